@@ -1,0 +1,1 @@
+"""The vehicle service: perception, FDII, control, the Zenoh node and the CLI."""

@@ -1,0 +1,1 @@
+"""Benchmarks (``v2v bench NAME``): speed targets live here, not in timed tests."""
