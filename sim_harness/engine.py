@@ -1,0 +1,230 @@
+"""``Simulation``: the pure, Zenoh-free world loop both the harness process and in-process
+runners drive.
+
+Usage (one control tick at a time, ``control_dt`` apart; LiDAR frames at ``lidar_rate_hz``)::
+
+    sim = Simulation(load_scenario(path), np.random.default_rng(scenario.seed))
+    while not sim.done:
+        obs = sim.observe()          # states for every vehicle, the SimLidar frames due now,
+                                     # and their ground truth (obs.truth, None if no frame)
+        cmds = {vid: controller(obs.states[vid], obs.lidar.get(vid)) for vid in obs.states}
+        sim.step(cmds)               # apply ControlCommands (missing ones are counted), advance
+
+``observe`` and ``step`` alternate. ``sim.failures`` lists scene failures (an ``expect:``
+label not met, an AO object the victim's detector found); ``sim.warnings`` anything
+unverified. Shared poses carry the scenario's localisation noise and latency; the states
+are the true states. Everything random comes from the Generator passed in.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from proto.control import ControlCommand
+from proto.scan import Pose
+from proto.sim import SimLidar, SimMap, SimState
+from sim_harness import attacker, truth as T
+from sim_harness.lidar import LidarCaster, make_request, sensor_model, world_directions
+from sim_harness.scenario import Scenario
+from sim_harness.world import AO_NAME, World
+
+
+@dataclass
+class Observation:
+    tick: int
+    stamp_ns: int
+    states: dict[str, SimState]
+    lidar: dict[str, SimLidar]
+    truth: T.FrameTruth | None
+    collisions: list[tuple[str, str]]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class Simulation:
+    """The world, the LiDARs and the attacker of one scenario; see the module docstring."""
+
+    def __init__(self, scenario: Scenario, rng: np.random.Generator) -> None:
+        self.scenario = scenario
+        self.rng = rng
+        self.world = World(scenario)
+        self.caster = LidarCaster(self.world.static_meshes)
+        self.sim_map = SimMap(tuple(scenario.walls), scenario.name)
+        self.vehicle_ids = tuple(v.id for v in scenario.vehicles)
+        nz = scenario.noise
+        self._sensors = {v.id: sensor_model(v.lidar, nz.pose_position_stddev, nz.pose_yaw_stddev)
+                         for v in scenario.vehicles}
+        self._requests = {v.id: make_request(v.lidar, v.size, *v.pose) for v in scenario.vehicles}
+        self.dt_ns = int(round(scenario.control_dt * 1e9))
+        self.period_ns = int(round(1e9 / scenario.lidar_rate_hz))
+        self.n_ticks = max(1, int(round(scenario.duration_s / scenario.control_dt)))
+        self.tick = 0
+        self.seq = -1
+        self._next_frame_ns = 0
+        self._observed = False
+        self._history: list[tuple[int, dict[str, tuple[float, float, float]]]] = []
+        self.misses: dict[str, int] = {vid: 0 for vid in self.vehicle_ids}
+        self.failures: list[str] = []
+        self.warnings: list[str] = []
+        self.collisions_seen: set[tuple[str, str]] = set()
+        self._expect_bad: dict[str, int] = {}
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.tick * self.dt_ns
+
+    @property
+    def done(self) -> bool:
+        return self.tick >= self.n_ticks
+
+    def sensor(self, vid: str):
+        return self._sensors[vid]
+
+    # --- the loop ---------------------------------------------------------------------
+    def observe(self) -> Observation:
+        """States of every vehicle at this tick, plus the LiDAR frames (and truth) due now."""
+        if self._observed:
+            raise RuntimeError("observe() called twice without step()")
+        if self.done:
+            raise RuntimeError("the scenario has ended")
+        self._observed = True
+        stamp = self.stamp_ns
+        poses = {vid: (*st.xy, st.yaw_rad) for vid, st in self.world.vehicles.items()}
+        self._history.append((stamp, poses))
+        lidar: dict[str, SimLidar] = {}
+        truth = None
+        timings: dict[str, float] = {}
+        if stamp >= self._next_frame_ns:
+            self._next_frame_ns += self.period_ns
+            self.seq += 1
+            lidar, truth, timings = self._lidar_frame(stamp, poses)
+        collisions = self.world.collisions()
+        for c in collisions:
+            if c not in self.collisions_seen:
+                self.collisions_seen.add(c)
+        states = {}
+        for vid, st in self.world.vehicles.items():
+            goal = st.cfg.goal if st.cfg.goal is not None else (math.nan, math.nan)
+            states[vid] = SimState(vid, self.tick, stamp, st.model, st.x.copy(), np.asarray(goal, float), self.seq)
+        return Observation(self.tick, stamp, states, lidar, truth, collisions, timings)
+
+    def step(self, commands: dict[str, ControlCommand]) -> None:
+        """Apply this tick's commands and advance one control_dt. Vehicles under ``mpc``
+        without a command (or with one for another tick or model) count a miss."""
+        if not self._observed:
+            raise RuntimeError("step() before observe()")
+        inputs = {}
+        for vid, st in self.world.vehicles.items():
+            cmd = commands.get(vid)
+            if cmd is None or cmd.tick != self.tick:
+                self.misses[vid] += 1
+                continue
+            if st.cfg.controller == "mpc" and cmd.model == st.cfg.dynamics and cmd.u.size == 2:
+                inputs[vid] = cmd.u
+        self.world.step(self.scenario.control_dt, inputs)
+        self.tick += 1
+        self._observed = False
+
+    # --- one LiDAR frame ----------------------------------------------------------------
+    def _shared_pose(self, vid: str, stamp: int) -> tuple[float, float, float]:
+        lat_ns = int(round(self.scenario.noise.latency_ms * 1e6))
+        pose = self._history[0][1][vid]
+        for t, p in self._history:
+            if t <= stamp - lat_ns:
+                pose = p[vid]
+        nz = self.scenario.noise
+        dx, dy = self.rng.normal(0.0, nz.pose_position_stddev, 2) if nz.pose_position_stddev else (0.0, 0.0)
+        dyaw = self.rng.normal(0.0, nz.pose_yaw_stddev) if nz.pose_yaw_stddev else 0.0
+        return pose[0] + dx, pose[1] + dy, pose[2] + dyaw
+
+    def _lidar_frame(self, stamp: int, poses):
+        sc = self.scenario
+        t0 = time.perf_counter()
+        scene = self.caster.scene(self.world.dynamic_meshes())
+        reqs = []
+        for v in sc.vehicles:
+            x, y, yaw = poses[v.id]
+            r = self._requests[v.id]
+            reqs.append(type(r)(r.cfg, x, y, r.z_m, yaw, r.skip_m, r.dirs))
+        scans = dict(zip(self.vehicle_ids, self.caster.cast(scene, reqs, self.rng)))
+        t1 = time.perf_counter()
+        footprints = self.world.footprints()
+        a = sc.attack
+        active = a is not None and a.active(stamp / 1e9)
+        lidar, vtruth = {}, {}
+        for v, req in zip(sc.vehicles, reqs):
+            s = scans[v.id]
+            ranges, extra = s.ranges_m, np.zeros((0, 3), np.float32)
+            mask = np.zeros(ranges.shape, bool)
+            label, info = "NONE", {}
+            origin = np.array([req.x_m, req.y_m, req.z_m])
+            if active and v.id == a.victim and a.kind in ("NEO", "PRA"):
+                dirs_w = world_directions(req.dirs, req.yaw_rad)
+                if a.kind == "NEO":
+                    tp = attacker.apply_neo(ranges, dirs_w, origin, a, v.lidar.range, v.lidar.noise_stddev, self.rng)
+                    info = {"neo_requested_points": tp.requested_points,
+                            "neo_budget_exceeded": tp.requested_points > a.point_budget}
+                    label = "NEO" if tp.spoofed_mask.any() else "NONE"
+                else:
+                    tp = attacker.apply_pra(ranges, dirs_w, origin, req.yaw_rad, a, v.lidar.range, self.rng)
+                    frac, best = self._pra_visibility(scene, reqs, v.id, poses)
+                    info = {"pra_visible_fraction": frac, "pra_best_neighbour": best}
+                    label = T.pra_label(frac) if tp.spoofed_mask.any() else "NONE"
+                ranges, extra, mask = tp.ranges_m, tp.extra_points_m, tp.spoofed_mask
+            bx, by, byaw = self._shared_pose(v.id, stamp)
+            msg = SimLidar(v.id, self.seq, stamp, Pose(bx, by, v.lidar.height, byaw), Pose(bx, by, 0.0, byaw),
+                           v.size, self._sensors[v.id], ranges, extra)
+            lidar[v.id] = msg
+            present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
+            counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))
+            per_obj = {n: int(c) for n, c in zip(s.object_names, counts) if c}
+            if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
+                info["ao_check"], detail = T.ao_detector_check(ranges, extra, msg.sensor, msg.pose, self.sim_map,
+                                                               footprints[AO_NAME])
+                if v.id == a.victim:
+                    label = "AO"
+                    if info["ao_check"] == "detected":
+                        self._fail(f"AO scene {sc.name}: the victim {v.id}'s detector finds the adversarial "
+                                   f"object at frame {self.seq}: {detail}")
+                    elif info["ao_check"] == "unavailable":
+                        self._warn(f"AO check not run: {detail}")
+                elif info["ao_check"] == "missed":
+                    label = "AO"
+            vtruth[v.id] = T.VehicleTruth(v.id, self.seq, label, mask, int(len(extra)), per_obj, **info)
+            self._check_expect(v.id, label, active or a is None)
+        t2 = time.perf_counter()
+        return lidar, T.FrameTruth(self.tick, stamp, footprints, vtruth), {
+            "cast_ms": (t1 - t0) * 1e3, "attack_truth_ms": (t2 - t1) * 1e3}
+
+    def _pra_visibility(self, scene, reqs, victim: str, poses) -> tuple[float, str | None]:
+        a = self.scenario.attack
+        nbs = T.neighbours_in_range({k: p[:2] for k, p in poses.items()}, victim, self.scenario.comm_range)
+        pts, hs = T.spoof_area_samples(a.center, a.radius, a.height)
+        best, best_id = 0.0, None
+        for r, vid in zip(reqs, self.vehicle_ids):
+            if vid in nbs:
+                f = T.visible_fraction(scene, np.array([r.x_m, r.y_m, r.z_m]), r.cfg, vid, pts, hs)
+                if f > best or best_id is None:
+                    best, best_id = f, vid
+        return best, best_id
+
+    def _check_expect(self, vid: str, label: str, applies: bool) -> None:
+        want = self.scenario.expect.get(vid)
+        if want is None or not applies or label == want:
+            return
+        n = self._expect_bad.get(vid, 0)
+        self._expect_bad[vid] = n + 1
+        if n == 0:
+            self._fail(f"scene {self.scenario.name}: vehicle {vid} expected {want} but the harness "
+                       f"labels {label} at frame {self.seq}")
+
+    def _fail(self, msg: str) -> None:
+        if msg not in self.failures:
+            self.failures.append(msg)
+
+    def _warn(self, msg: str) -> None:
+        if msg not in self.warnings:
+            self.warnings.append(msg)

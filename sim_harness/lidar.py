@@ -1,0 +1,321 @@
+"""Spinning LiDAR on open3d's ``RaycastingScene`` (CARLA ``sensor.lidar.ray_cast`` semantics).
+
+The paper's observation model (section 3.A): beam i has range s^r_i, azimuth s^a_i and
+elevation s^phi_i; the scan S is organised here as (channels x columns) ranges with NaN for
+no return. Parameters follow CARLA: ``channels``, ``range``, ``upper_fov``/``lower_fov``
+[deg], ``horizontal_resolution`` [deg] (or ``points_per_second`` with
+``rotation_frequency``), ``noise_stddev`` applied along the ray, ``dropoff_general_rate``
+and the intensity drop-off (``atmosphere_attenuation_rate``, ``dropoff_intensity_limit``,
+``dropoff_zero_intensity``): intensity I = reflectivity * exp(-a d); a return with
+I <= limit survives with probability 1 - zero * (1 - I / limit). ``reflectivity`` per
+object (1.0 by default) is this harness's addition; it is how an adversarial object can be
+sparse.
+
+The vehicle's own body is never hit by its own rays: each ray starts where it leaves the own
+body box (a per-sensor constant, :func:`own_body_skip_m`). All vehicles' rays are cast in
+one multithreaded ``cast_rays`` call (:class:`LidarCaster`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from proto.scan import BodySize, SensorModel
+
+#: Beyond this many sigmas the range noise is clipped, so ``noise_bound_m`` is a true bound.
+NOISE_CLIP_SIGMAS = 3.0
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """One vehicle's LiDAR; angles in degrees as in CARLA, lengths in metres."""
+
+    channels: int = 32
+    upper_fov: float = 10.0
+    lower_fov: float = -30.0
+    horizontal_resolution: float | None = 0.2
+    points_per_second: float | None = None
+    rotation_frequency: float | None = None
+    range: float = 50.0
+    height: float = 1.8
+    noise_stddev: float = 0.02
+    dropoff_general_rate: float = 0.0
+    dropoff_intensity_limit: float = 0.8
+    dropoff_zero_intensity: float = 0.4
+    atmosphere_attenuation_rate: float = 0.004
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.channels, int) and 1 <= self.channels <= 256):
+            raise ValueError(f"channels must be an integer in [1, 256], got {self.channels!r}")
+        if not (-90.0 <= self.lower_fov < self.upper_fov <= 90.0) and not (
+                self.channels == 1 and self.lower_fov == self.upper_fov):
+            raise ValueError(f"need -90 <= lower_fov < upper_fov <= 90, got {self.lower_fov}, {self.upper_fov}")
+        by_res = self.horizontal_resolution is not None
+        by_pps = self.points_per_second is not None or self.rotation_frequency is not None
+        if by_res == by_pps:
+            raise ValueError("give either horizontal_resolution or points_per_second with rotation_frequency")
+        if by_pps and (not self.points_per_second or not self.rotation_frequency
+                       or self.points_per_second <= 0 or self.rotation_frequency <= 0):
+            raise ValueError("points_per_second and rotation_frequency must both be positive")
+        if by_res and not (0.01 <= self.horizontal_resolution <= 45.0):
+            raise ValueError(f"horizontal_resolution must be in [0.01, 45] deg, got {self.horizontal_resolution}")
+        if not 1 <= self.columns <= 8192:
+            raise ValueError(f"the scan would have {self.columns} columns; allowed 1..8192")
+        if not (0.5 <= self.range <= 1000.0):
+            raise ValueError(f"range must be in [0.5, 1000] m, got {self.range}")
+        if not (0.1 <= self.height <= 10.0):
+            raise ValueError(f"height must be in [0.1, 10] m, got {self.height}")
+        if not (0.0 <= self.noise_stddev <= 1.0):
+            raise ValueError(f"noise_stddev must be in [0, 1] m, got {self.noise_stddev}")
+        for n in ("dropoff_general_rate", "dropoff_intensity_limit", "dropoff_zero_intensity"):
+            if not (0.0 <= getattr(self, n) <= 1.0):
+                raise ValueError(f"{n} must be in [0, 1], got {getattr(self, n)}")
+        if not (0.0 <= self.atmosphere_attenuation_rate <= 1.0):
+            raise ValueError("atmosphere_attenuation_rate must be in [0, 1] 1/m")
+
+    @property
+    def columns(self) -> int:
+        """Columns of one revolution (CARLA: points_per_second / (rotation_frequency * channels))."""
+        if self.horizontal_resolution is not None:
+            return int(round(360.0 / self.horizontal_resolution))
+        return int(round(self.points_per_second / (self.rotation_frequency * self.channels)))
+
+    @property
+    def elevation_rad(self) -> np.ndarray:
+        """Channel elevations, top channel first [rad]."""
+        return np.deg2rad(np.linspace(self.upper_fov, self.lower_fov, self.channels))
+
+    @property
+    def azimuth_start_rad(self) -> float:
+        return -math.pi
+
+    @property
+    def azimuth_step_rad(self) -> float:
+        return 2.0 * math.pi / self.columns
+
+
+def sensor_model(cfg: LidarConfig, pose_position_stddev_m: float = 0.0,
+                 pose_yaw_stddev_rad: float = 0.0) -> SensorModel:
+    """The wire ``SensorModel`` of a config; the noise bound zeta_n is 3 sigma (clipped noise)."""
+    return SensorModel(cfg.elevation_rad, cfg.azimuth_start_rad, cfg.azimuth_step_rad, cfg.columns,
+                       float(cfg.range), NOISE_CLIP_SIGMAS * cfg.noise_stddev,
+                       pose_position_stddev_m, pose_yaw_stddev_rad)
+
+
+def ray_directions(cfg: LidarConfig) -> np.ndarray:
+    """Unit ray directions in the sensor frame (x forward, y left, z up), shape (C, W, 3)."""
+    el = cfg.elevation_rad[:, None]
+    az = (cfg.azimuth_start_rad + cfg.azimuth_step_rad * np.arange(cfg.columns))[None, :]
+    return np.stack(np.broadcast_arrays(np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
+                                        np.sin(el)), axis=-1)
+
+
+def own_body_skip_m(cfg: LidarConfig, body: BodySize) -> np.ndarray:
+    """Distance along each ray to where it leaves the own body box (0: never enters), (C, W).
+
+    The sensor sits above the body centre at ``cfg.height``; the body box spans
+    +-length/2, +-width/2 and z in [0, body height] in the body frame.
+    """
+    d = ray_directions(cfg)
+    origin = np.array([0.0, 0.0, cfg.height])
+    lo = np.array([-body.length_m / 2, -body.width_m / 2, 0.0])
+    hi = np.array([body.length_m / 2, body.width_m / 2, body.height_m])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - origin) / d
+        t2 = (hi - origin) / d
+    tmin = np.nanmax(np.minimum(t1, t2), axis=-1)
+    tmax = np.nanmin(np.maximum(t1, t2), axis=-1)
+    hit = (tmax >= np.maximum(tmin, 0.0)) & np.isfinite(tmax)
+    return np.where(hit, tmax + 1e-3, 0.0)
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A triangle mesh of one object in the world frame, with its name and reflectivity."""
+
+    name: str
+    vertices_m: np.ndarray
+    triangles: np.ndarray
+    reflectivity: float = 1.0
+
+
+def box_mesh(name: str, x_m: float, y_m: float, yaw_rad: float, length_m: float, width_m: float,
+             height_m: float, z0_m: float = 0.0, reflectivity: float = 1.0) -> Mesh:
+    """A yawed box standing on ``z0_m``."""
+    sx = np.array([-1, 1, 1, -1, -1, 1, 1, -1]) * length_m / 2
+    sy = np.array([-1, -1, 1, 1, -1, -1, 1, 1]) * width_m / 2
+    sz = np.array([0, 0, 0, 0, 1, 1, 1, 1]) * height_m + z0_m
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    v = np.stack([x_m + c * sx - s * sy, y_m + s * sx + c * sy, sz], axis=1)
+    f = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                  [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    return Mesh(name, v, f, reflectivity)
+
+
+def cylinder_mesh(name: str, x_m: float, y_m: float, radius_m: float, height_m: float,
+                  sides: int = 24, reflectivity: float = 1.0) -> Mesh:
+    """A vertical prism with ``sides`` faces approximating a cylinder standing on the ground."""
+    a = 2 * math.pi * np.arange(sides) / sides
+    ring = np.stack([x_m + radius_m * np.cos(a), y_m + radius_m * np.sin(a)], axis=1)
+    v = np.concatenate([np.c_[ring, np.zeros(sides)], np.c_[ring, np.full(sides, height_m)],
+                        [[x_m, y_m, 0.0], [x_m, y_m, height_m]]])
+    i = np.arange(sides)
+    j = (i + 1) % sides
+    side = np.concatenate([np.stack([i, j, j + sides], 1), np.stack([i, j + sides, i + sides], 1)])
+    caps = np.concatenate([np.stack([np.full(sides, 2 * sides), j, i], 1),
+                           np.stack([np.full(sides, 2 * sides + 1), i + sides, j + sides], 1)])
+    return Mesh(name, v, np.concatenate([side, caps]), reflectivity)
+
+
+@dataclass(frozen=True)
+class SensorRequest:
+    """One scan to cast: config, true sensor pose (x, y, z, yaw) and the own-body skip."""
+
+    cfg: LidarConfig
+    x_m: float
+    y_m: float
+    z_m: float
+    yaw_rad: float
+    skip_m: np.ndarray
+    dirs: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class LidarScan:
+    """A cast scan: ranges (C, W) float32 NaN = no return, hit object index (-1 none),
+    intensity, and the object names the indices refer to (ground truth, like CARLA's
+    semantic LiDAR)."""
+
+    ranges_m: np.ndarray
+    object_index: np.ndarray
+    intensity: np.ndarray
+    object_names: tuple[str, ...]
+
+    def object_ids(self) -> np.ndarray:
+        """Object name per beam ('' for no return), (C, W) array of str."""
+        names = np.array(list(self.object_names) + [""], dtype=object)
+        return names[self.object_index]
+
+
+def make_request(cfg: LidarConfig, body: BodySize, x_m: float, y_m: float, yaw_rad: float) -> SensorRequest:
+    """A request for a sensor mounted above the body centre (x, y) at ``cfg.height``."""
+    return SensorRequest(cfg, x_m, y_m, cfg.height, yaw_rad, own_body_skip_m(cfg, body), ray_directions(cfg))
+
+
+class CastScene:
+    """One tick's ray-casting scene: static map plus dynamic meshes, with object bookkeeping."""
+
+    def __init__(self, static, dynamic_meshes: list[Mesh]) -> None:
+        sv, sf, s_owner, s_refl, s_names = static
+        dv, df, d_owner, d_refl, d_names = _merge(dynamic_meshes, len(s_names))
+        self.names: tuple[str, ...] = s_names + d_names
+        self.owner = np.concatenate([s_owner, d_owner])
+        self.refl = np.concatenate([s_refl, d_refl])
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.dynamic_id = -1
+        if len(sf):
+            self.scene.add_triangles(o3d.core.Tensor(sv), o3d.core.Tensor(sf))
+        if len(df):
+            self.dynamic_id = self.scene.add_triangles(o3d.core.Tensor(dv), o3d.core.Tensor(df))
+        self.offset = len(sf)
+
+    def first_hit(self, origins: np.ndarray, dirs: np.ndarray, nthreads: int = 0):
+        """Distance to the first hit (inf: none), owning triangle index and object index (-1)."""
+        rays = np.concatenate([np.broadcast_to(origins, dirs.shape), dirs], axis=-1).reshape(-1, 6)
+        out = self.scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)), nthreads=nthreads)
+        t = out["t_hit"].numpy()
+        prim = out["primitive_ids"].numpy().astype(np.int64)
+        tri = np.where(out["geometry_ids"].numpy() == self.dynamic_id, prim + self.offset, prim)
+        hit = np.isfinite(t)
+        tri = np.where(hit, tri, 0)
+        obj = np.where(hit, self.owner[tri] if len(self.owner) else -1, -1)
+        return t, tri, obj
+
+
+class LidarCaster:
+    """Casts many sensors' scans against a static scene plus this tick's dynamic meshes.
+
+    The static meshes are merged once; :meth:`scene` builds a fresh ``RaycastingScene`` from
+    the cached static arrays and the merged dynamic triangles (a few hundred: well under a
+    millisecond), and :meth:`cast` casts every sensor's rays in one multithreaded call.
+    """
+
+    def __init__(self, static_meshes: list[Mesh]) -> None:
+        self._static = _merge(static_meshes, 0)
+
+    def scene(self, dynamic_meshes: list[Mesh]) -> CastScene:
+        return CastScene(self._static, dynamic_meshes)
+
+    def cast(self, scene: CastScene | list[Mesh], requests: list[SensorRequest],
+             rng: np.random.Generator, nthreads: int = 0) -> list[LidarScan]:
+        """One scan per request; ``scene`` is a :class:`CastScene` or this tick's dynamic meshes."""
+        if not isinstance(scene, CastScene):
+            scene = self.scene(scene)
+        if not requests:
+            return []
+        origins, dirs = [], []
+        for r in requests:
+            dw = world_directions(r.dirs.reshape(-1, 3), r.yaw_rad)
+            origins.append(np.array([r.x_m, r.y_m, r.z_m]) + dw * r.skip_m.reshape(-1, 1))
+            dirs.append(dw)
+        t_all, tri_all, obj_all = scene.first_hit(np.concatenate(origins), np.concatenate(dirs), nthreads)
+        scans, start = [], 0
+        for r in requests:
+            n = r.skip_m.size
+            sl = slice(start, start + n)
+            start += n
+            scans.append(_finish(r, t_all[sl], tri_all[sl], obj_all[sl], scene, rng))
+        return scans
+
+
+def world_directions(dirs_sensor: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """Rotate sensor-frame directions (..., 3) by the sensor yaw into the world frame."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    d = dirs_sensor
+    return np.stack([c * d[..., 0] - s * d[..., 1], s * d[..., 0] + c * d[..., 1], d[..., 2]], axis=-1)
+
+
+def _merge(meshes: list[Mesh], first_index: int):
+    if not meshes:
+        return (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros(0, np.int32),
+                np.zeros(0), ())
+    vs, fs, own, refl, base = [], [], [], [], 0
+    for k, m in enumerate(meshes):
+        vs.append(m.vertices_m)
+        fs.append(m.triangles + base)
+        base += len(m.vertices_m)
+        own.append(np.full(len(m.triangles), first_index + k, np.int32))
+        refl.append(np.full(len(m.triangles), m.reflectivity))
+    return (np.concatenate(vs).astype(np.float32), np.concatenate(fs).astype(np.uint32),
+            np.concatenate(own), np.concatenate(refl), tuple(m.name for m in meshes))
+
+
+def _finish(r: SensorRequest, t_hit, tri, obj, scene: CastScene, rng) -> LidarScan:
+    cfg = r.cfg
+    shape = r.skip_m.shape
+    dist = t_hit.astype(np.float64) + r.skip_m.reshape(-1)
+    hit = np.isfinite(dist) & (dist <= cfg.range)
+    rho = np.where(hit, scene.refl[tri] if len(scene.refl) else 1.0, 0.0)
+    intensity = rho * np.exp(-cfg.atmosphere_attenuation_rate * np.where(hit, dist, 0.0))
+    u = rng.random((2, dist.size))
+    keep = u[0] >= cfg.dropoff_general_rate
+    low = intensity <= cfg.dropoff_intensity_limit
+    p_keep = 1.0 - cfg.dropoff_zero_intensity * (1.0 - intensity / max(cfg.dropoff_intensity_limit, 1e-9))
+    keep &= ~low | (u[1] < p_keep)
+    hit &= keep
+    noise = np.clip(rng.normal(0.0, 1.0, dist.size), -NOISE_CLIP_SIGMAS, NOISE_CLIP_SIGMAS) * cfg.noise_stddev
+    ranges = np.where(hit, np.maximum(dist + noise, 0.0), np.nan).astype(np.float32)
+    idx = np.where(hit, obj, -1).astype(np.int32)
+    return LidarScan(ranges.reshape(shape), idx.reshape(shape),
+                     np.where(hit, intensity, np.nan).astype(np.float32).reshape(shape), scene.names)
+
+
+def scan_points_sensor(ranges_m: np.ndarray, cfg: LidarConfig) -> np.ndarray:
+    """Sensor-frame points (N, 3) of the finite returns of an organised scan."""
+    d = ray_directions(cfg)
+    ok = np.isfinite(ranges_m)
+    return (d[ok] * ranges_m[ok][:, None]).astype(np.float64)

@@ -1,0 +1,113 @@
+"""Ground truth per LiDAR frame and vehicle (never sent to a vehicle).
+
+The attack class follows the paper's threat model (section 3.B): NONE, NEO, PRA1/2/3 or
+AO. PRA is split by how much of the spoofed area an uncompromised LiDAR observes; here by
+ray-casting from every neighbour within communication range to sample points of the spoof
+cylinder (footprint grid x a few heights; a footprint sample counts as seen if any of its
+heights is seen): the best-placed neighbour's visible fraction f gives PRA1 for f >= 0.95,
+PRA3 for f <= 0.05 and PRA2 between. A sample is seen if it is within the neighbour's range
+and vertical field of view and the segment to it crosses no real object (the neighbour's
+own body excepted).
+
+The AO check runs the vehicles' own detector (``services.perception.perceive``) on a scan:
+the object is missed if no detected box's footprint intersects the object's footprint.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_harness.geometry import convex_overlap
+from sim_harness.lidar import CastScene, LidarConfig
+
+PRA1_MIN_VISIBLE = 0.95
+PRA3_MAX_VISIBLE = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleTruth:
+    """Truth for one vehicle's LiDAR frame ``seq``."""
+
+    vehicle_id: str
+    seq: int
+    label: str
+    spoofed_mask: np.ndarray
+    """(C, W) bool: beams the attacker set (NEO: injected; PRA: removed)."""
+    extra_spoofed: int = 0
+    """Off-grid injected points (all of ``extra_points_m`` are spoofed)."""
+    returns_per_object: dict[str, int] = field(default_factory=dict)
+    neo_requested_points: int = 0
+    neo_budget_exceeded: bool = False
+    pra_visible_fraction: float | None = None
+    pra_best_neighbour: str | None = None
+    ao_check: str | None = None
+    """AO: ``missed``, ``detected`` or ``unavailable`` (detector not importable)."""
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class FrameTruth:
+    tick: int
+    stamp_ns: int
+    footprints: dict[str, np.ndarray]
+    vehicles: dict[str, VehicleTruth]
+
+
+def pra_label(fraction: float) -> str:
+    if fraction >= PRA1_MIN_VISIBLE:
+        return "PRA1"
+    if fraction <= PRA3_MAX_VISIBLE:
+        return "PRA3"
+    return "PRA2"
+
+
+def spoof_area_samples(center_m, radius_m: float, height_m: float, spacing_m: float | None = None):
+    """Footprint grid points inside the disc (n, 2) and sample heights (k,)."""
+    step = spacing_m or max(radius_m / 6.0, 0.02)
+    g = np.arange(-radius_m + step / 2, radius_m, step)
+    xx, yy = np.meshgrid(g, g)
+    ok = np.hypot(xx, yy) <= radius_m
+    pts = np.stack([xx[ok] + center_m[0], yy[ok] + center_m[1]], axis=1)
+    if len(pts) == 0:
+        pts = np.array([center_m], dtype=float)
+    return pts, np.array([0.1, 0.5, 0.9]) * height_m
+
+
+def visible_fraction(scene: CastScene, sensor_xyz: np.ndarray, cfg: LidarConfig, own_name: str,
+                     footprint_pts: np.ndarray, heights: np.ndarray) -> float:
+    """Share of footprint samples this sensor sees at one or more of the heights."""
+    n, k = len(footprint_pts), len(heights)
+    targets = np.concatenate([np.c_[footprint_pts, np.full(n, h)] for h in heights])
+    vec = np.asarray(sensor_xyz, dtype=float) - targets
+    dist = np.linalg.norm(vec, axis=1)
+    dirs = vec / dist[:, None]
+    elev = np.degrees(np.arcsin(np.clip(-dirs[:, 2], -1, 1)))
+    in_view = (dist <= cfg.range) & (elev <= cfg.upper_fov + 1e-6) & (elev >= cfg.lower_fov - 1e-6)
+    # cast from the target back to the sensor: the first thing met must be the sensor's own
+    # body (or nothing) before reaching the sensor
+    t, _, obj = scene.first_hit(targets, dirs)
+    names = np.array(list(scene.names) + [""], dtype=object)[obj]
+    clear = ~np.isfinite(t) | (t >= dist - 1e-3) | (names == own_name)
+    seen = (in_view & clear).reshape(k, n).any(axis=0)
+    return float(seen.mean())
+
+
+def ao_detector_check(ranges_m, extra_points_m, sensor, pose, sim_map, ao_footprint) -> tuple[str, str]:
+    """Run the vehicles' detector on a scan: (``missed``/``detected``/``unavailable``, detail)."""
+    try:
+        from services.perception import PerceptionConfig, perceive
+    except ImportError as e:
+        return "unavailable", f"services.perception is not importable ({e})"
+    p = perceive(ranges_m, extra_points_m, sensor, pose, sim_map, PerceptionConfig())
+    hits = [i for i, b in enumerate(p.boxes) if convex_overlap(np.asarray(b.footprint_m), ao_footprint)]
+    if hits:
+        return "detected", f"box(es) {hits} of {len(p.boxes)} intersect the AO object's footprint"
+    return "missed", f"{len(p.boxes)} box(es), none on the AO object"
+
+
+def neighbours_in_range(positions: dict[str, tuple[float, float]], victim: str, comm_range_m: float) -> list[str]:
+    vx, vy = positions[victim]
+    return [j for j, (x, y) in positions.items() if j != victim and math.hypot(x - vx, y - vy) <= comm_range_m]
