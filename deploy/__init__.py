@@ -1,0 +1,1 @@
+"""Deployment: certificates, access control, compose files and the swarm runner."""
