@@ -1,0 +1,124 @@
+"""Detector: boxes B_k and obstacle observations O^b_k(x, S) from clustered points.
+
+The paper uses a learned 3-D detector; this is the interface plus a geometric default:
+2-D grid connected components, and a cluster becomes a box when it fits the object
+priors (point count, height, footprint size, and a surface prior: one return per beam).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from proto.scan import SensorModel
+from services.perception.cluster import grid_components, split_labels
+from services.perception.config import PerceptionConfig
+from services.perception.geometry import oriented_rectangle
+
+
+@dataclass(frozen=True, eq=False)
+class Box:
+    """Bounding box B_k with its points O^b_k(x, S).
+
+    ``footprint_m`` (4, 2) CCW world polygon; ``center_m`` (3,); ``size_m`` (length, width,
+    height); ``source`` is ``detector`` or ``body`` (a reported vehicle body, ``vehicle_id``).
+    ``indices`` index the points in ``Perception.points_m``.
+    """
+
+    footprint_m: np.ndarray
+    points_m: np.ndarray
+    center_m: np.ndarray
+    size_m: np.ndarray
+    yaw_rad: float
+    indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    source: str = "detector"
+    vehicle_id: str = ""
+
+
+def fit_box(points_m: np.ndarray, indices: np.ndarray | None = None, source: str = "detector",
+            vehicle_id: str = "") -> Box:
+    """Oriented box B_k around points: yaw from the principal axis of P(O^b_k), z from 0 to the top."""
+    p = np.asarray(points_m, dtype=np.float64)
+    xy = p[:, :2]
+    c = xy.mean(axis=0)
+    if p.shape[0] >= 2:
+        cov = np.cov((xy - c).T)
+        w, v = np.linalg.eigh(cov)
+        ax = v[:, int(np.argmax(w))]
+        yaw = math.atan2(ax[1], ax[0])
+    else:
+        yaw = 0.0
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    loc = (xy - c) @ np.array([[cy, -sy], [sy, cy]])
+    lo, hi = loc.min(axis=0), loc.max(axis=0)
+    mid = 0.5 * (lo + hi)
+    centre = c + np.array([cy * mid[0] - sy * mid[1], sy * mid[0] + cy * mid[1]])
+    length, width = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    top = float(p[:, 2].max())
+    fp = oriented_rectangle(centre, length, width, yaw)
+    return Box(fp, p, np.array([centre[0], centre[1], 0.5 * top]), np.array([length, width, top]), yaw,
+               np.zeros(0, np.int64) if indices is None else indices, source, vehicle_id)
+
+
+def beams_hit(points_m: np.ndarray, channel: np.ndarray, column: np.ndarray, sensor: SensorModel,
+              sensor_xyz: np.ndarray, yaw_rad: float) -> int:
+    """Number of distinct beams (channel, column) a cluster's points lie on.
+
+    On-grid points carry their beam; off-grid points are snapped to the nearest beam.
+    """
+    ch = channel.astype(np.int64).copy()
+    col = column.astype(np.int64).copy()
+    off = ch < 0
+    if off.any():
+        q = points_m[off]
+        d = np.hypot(q[:, 0] - sensor_xyz[0], q[:, 1] - sensor_xyz[1])
+        el = np.arctan2(q[:, 2] - sensor_xyz[2], d)
+        order = np.argsort(sensor.elevation_rad)
+        se = sensor.elevation_rad[order]
+        pos = np.clip(np.searchsorted(se, el), 1, se.size - 1) if se.size > 1 else np.zeros(el.size, int)
+        if se.size > 1:
+            pos = np.where(np.abs(se[pos - 1] - el) < np.abs(se[pos] - el), pos - 1, pos)
+        ch[off] = order[pos]
+        az = np.arctan2(q[:, 1] - sensor_xyz[1], q[:, 0] - sensor_xyz[0]) - yaw_rad
+        col[off] = np.round((az - sensor.azimuth_start_rad) / sensor.azimuth_step_rad).astype(np.int64) % sensor.columns
+    return int(np.unique(ch * (sensor.columns + 1) + col).size)
+
+
+class Detector(Protocol):
+    """Detector interface: cluster index arrays that are boxes, given the obstacle points."""
+
+    def __call__(self, points_m: np.ndarray, channel: np.ndarray, column: np.ndarray, sensor: SensorModel,
+                 sensor_xyz: np.ndarray, yaw_rad: float, config: PerceptionConfig
+                 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Return (box clusters, residual clusters) as index arrays into ``points_m``."""
+        ...
+
+
+def fits_priors(box: Box, n_beams: int, config: PerceptionConfig) -> bool:
+    """Object priors of the geometric detector: count, height, footprint, one return per beam."""
+    n = box.points_m.shape[0]
+    length, width, top = (float(v) for v in box.size_m)
+    return (n >= config.min_box_points and config.min_box_height_m <= top <= config.max_box_height_m
+            and length <= config.max_box_length_m and width <= config.max_box_width_m
+            and n <= config.max_points_per_beam * max(n_beams, 1))
+
+
+def geometric_detector(points_m: np.ndarray, channel: np.ndarray, column: np.ndarray, sensor: SensorModel,
+                       sensor_xyz: np.ndarray, yaw_rad: float, config: PerceptionConfig
+                       ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Default detector: grid connected components; clusters fitting the priors are boxes."""
+    labels, k = grid_components(points_m[:, :2], config.cluster_cell_m)
+    boxes: list[np.ndarray] = []
+    rest: list[np.ndarray] = []
+    for idx in split_labels(labels, k):
+        if idx.size >= config.min_box_points:
+            b = fit_box(points_m[idx])
+            nb = beams_hit(points_m[idx], channel[idx], column[idx], sensor, sensor_xyz, yaw_rad)
+            if fits_priors(b, nb, config):
+                boxes.append(idx)
+                continue
+        rest.append(idx)
+    return boxes, rest

@@ -1,0 +1,219 @@
+"""Planar convex geometry for occupied areas U_jk and the unsafe region (paper section 4).
+
+All polygons are (n, 2) float64 arrays of vertices in counter-clockwise order. The paper's
+half-plane form of a convex polygon is h_l(s) = a_l . s + b_l <= 0 for every edge l
+(inside), with unit outward normals a_l, so hbar(s) = max_l h_l(s) is the signed distance
+bound used by the controller (>= 0 outside).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+EMPTY = np.zeros((0, 2), dtype=np.float64)
+#: Polygons below this area [m^2] count as empty (numerical slivers of a clip).
+AREA_EPS_M2 = 1e-9
+
+
+def _monotone_chain(pts: np.ndarray) -> np.ndarray:
+    """Convex hull of a small point set (Andrew's monotone chain), CCW, no duplicates."""
+    p = np.unique(pts, axis=0)
+    if p.shape[0] <= 2:
+        return p
+    def cross(o, a, b):  # noqa: ANN001
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    lower: list[np.ndarray] = []
+    for q in p:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
+            lower.pop()
+        lower.append(q)
+    upper: list[np.ndarray] = []
+    for q in p[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
+            upper.pop()
+        upper.append(q)
+    return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
+
+
+def convex_hull(points_xy: np.ndarray) -> np.ndarray:
+    """Convex hull (CCW vertices) of planar points; degenerate sets give 1 or 2 vertices."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        return EMPTY
+    if pts.shape[0] <= 32:
+        return _monotone_chain(pts)
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:  # collinear or coincident points
+        return _monotone_chain(pts)
+    return pts[hull.vertices]  # qhull returns 2-D hulls counter-clockwise
+
+
+def _octagon(radius_m: float) -> np.ndarray:
+    """Octagon circumscribing the disc of ``radius_m`` (so a Minkowski sum with it covers the disc)."""
+    ang = np.arange(8) * (math.pi / 4) + math.pi / 8
+    r = radius_m / math.cos(math.pi / 8)
+    return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+
+
+def inflate(poly: np.ndarray, radius_m: float) -> np.ndarray:
+    """Minkowski sum of a convex polygon with a circumscribed octagon of ``radius_m``.
+
+    This is the paper's inflation of U_jk by zeta_h (h_l - ||a_l|| zeta_h <= 0 moves every
+    edge out by zeta_h); using the octagon instead of mitred edges keeps sharp wedge tips
+    from growing long spikes, and still contains every point within ``radius_m``.
+    """
+    poly = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+    if poly.shape[0] == 0 or radius_m <= 0:
+        return poly
+    return convex_hull((poly[:, None, :] + _octagon(radius_m)[None, :, :]).reshape(-1, 2))
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Area |U| of a simple polygon [m^2] (shoelace; 0 for fewer than 3 vertices)."""
+    p = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] < 3:
+        return 0.0
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half-planes (a_l, b_l) of a CCW convex polygon: a_l unit outward normals, a_l.s + b_l <= 0 inside."""
+    p = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] < 3:
+        return np.zeros((0, 2)), np.zeros(0)
+    e = np.roll(p, -1, axis=0) - p
+    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+    norm = np.linalg.norm(n, axis=1)
+    keep = norm > 1e-12
+    a = n[keep] / norm[keep, None]
+    b = -np.einsum("ij,ij->i", a, p[keep])
+    return a, b
+
+
+def hbar(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """hbar(s) = max_l (a_l . s + b_l): <= 0 inside the convex polygon, >= 0 outside."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if a.shape[0] == 0:
+        return np.full(pts.shape[0], np.inf)
+    return (pts @ a.T + b[None, :]).max(axis=1)
+
+
+def points_in_convex(points_xy: np.ndarray, poly: np.ndarray, tol_m: float = 0.0) -> np.ndarray:
+    """Vectorised point-in-convex-polygon test with an outward tolerance ``tol_m`` [m]."""
+    a, b = halfplanes(poly)
+    return hbar(points_xy, a, b) <= tol_m
+
+
+def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
+    """Part of convex ``poly`` with a . s + b <= 0 (one Sutherland-Hodgman step)."""
+    if poly.shape[0] == 0:
+        return EMPTY
+    d = poly @ a + b
+    inside = d <= 0
+    if inside.all():
+        return poly
+    if not inside.any():
+        return EMPTY
+    nxt = np.roll(np.arange(poly.shape[0]), -1)
+    out: list[np.ndarray] = []
+    for i in range(poly.shape[0]):
+        j = nxt[i]
+        if inside[i]:
+            out.append(poly[i])
+        if inside[i] != inside[j]:
+            t = d[i] / (d[i] - d[j])
+            out.append(poly[i] + t * (poly[j] - poly[i]))
+    return np.array(out, dtype=np.float64) if out else EMPTY
+
+
+def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """Exact intersection of two convex polygons (Sutherland-Hodgman); EMPTY if none.
+
+    This is the exact U_Ak cap U_jm of Theorem 1 (the paper approximates it by the hull of
+    the scan points inside it).
+    """
+    s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
+    if s.shape[0] < 3 or clip.shape[0] < 3 or not bbox_overlap(s, clip):
+        return EMPTY
+    a, b = halfplanes(clip)
+    for l in range(a.shape[0]):
+        s = clip_halfplane(s, a[l], b[l])
+        if s.shape[0] == 0:
+            return EMPTY
+    return s if polygon_area(s) > AREA_EPS_M2 else EMPTY
+
+
+def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
+    """Convex pieces covering ``subject`` minus convex ``hole`` (one piece per hole edge).
+
+    Piece l is subject cap {outside edge l} cap {inside edges 0..l-1}; their union is exactly
+    subject \\ hole (up to the shared boundaries).
+    """
+    s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
+    if s.shape[0] < 3:
+        return []
+    if hole.shape[0] < 3 or not bbox_overlap(s, hole):
+        return [s]
+    a, b = halfplanes(hole)
+    pieces: list[np.ndarray] = []
+    rest = s
+    for l in range(a.shape[0]):
+        out = clip_halfplane(rest, -a[l], -b[l])
+        if out.shape[0] >= 3 and polygon_area(out) > AREA_EPS_M2:
+            pieces.append(out)
+        rest = clip_halfplane(rest, a[l], b[l])
+        if rest.shape[0] < 3:
+            break
+    return pieces
+
+
+def bbox_overlap(p: np.ndarray, q: np.ndarray, margin_m: float = 0.0) -> bool:
+    """Axis-aligned bounding boxes of two polygons overlap (cheap pre-test)."""
+    return bool((p[:, 0].min() <= q[:, 0].max() + margin_m) and (q[:, 0].min() <= p[:, 0].max() + margin_m)
+                and (p[:, 1].min() <= q[:, 1].max() + margin_m) and (q[:, 1].min() <= p[:, 1].max() + margin_m))
+
+
+def regular_polygon(center_xy: np.ndarray, radius_m: float, n: int = 24, outer: bool = False) -> np.ndarray:
+    """Regular n-gon around a disc: inscribed (inside the disc) or, if ``outer``, circumscribed."""
+    ang = np.arange(n) * (2 * math.pi / n)
+    r = radius_m / math.cos(math.pi / n) if outer else radius_m
+    c = np.asarray(center_xy, dtype=np.float64).reshape(2)
+    return np.stack([c[0] + r * np.cos(ang), c[1] + r * np.sin(ang)], axis=1)
+
+
+def oriented_rectangle(center_xy: np.ndarray, length_m: float, width_m: float, yaw_rad: float) -> np.ndarray:
+    """CCW corners (4, 2) of a rectangle of ``length_m`` along ``yaw_rad`` and ``width_m`` across."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    hl, hw = 0.5 * length_m, 0.5 * width_m
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    local = local[[2, 3, 0, 1]]  # start bottom-left: CCW order
+    rot = np.array([[c, -s], [s, c]])
+    return local @ rot.T + np.asarray(center_xy, dtype=np.float64).reshape(1, 2)
+
+
+def sample_polygon(poly: np.ndarray, spacing_m: float, max_samples: int = 4000) -> np.ndarray:
+    """Grid samples inside a convex polygon plus its vertices and edge midpoints.
+
+    The spacing grows if the polygon is large so at most about ``max_samples`` come out.
+    """
+    p = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] < 3:
+        return p
+    area = polygon_area(p)
+    step = max(spacing_m, math.sqrt(area / max_samples)) if area > 0 else spacing_m
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    xs = np.arange(lo[0] + 0.5 * step, hi[0], step)
+    ys = np.arange(lo[1] + 0.5 * step, hi[1], step)
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    if grid.shape[0]:
+        grid = grid[points_in_convex(grid, p, 0.0)]
+    mids = 0.5 * (p + np.roll(p, -1, axis=0))
+    # pull the boundary samples a hair inside so a shared edge does not count as outside
+    c = p.mean(axis=0)
+    edge = np.concatenate([p, mids]) * (1 - 1e-6) + c * 1e-6
+    return np.concatenate([edge, grid])

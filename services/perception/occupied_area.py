@@ -1,0 +1,88 @@
+"""Occupied areas U_jk (paper section 4.A, Lemma 1) and the inflation zeta_h."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from proto.scan import SensorModel
+from services.perception.geometry import EMPTY, convex_hull, halfplanes, inflate
+from services.perception.oblique_projection import oblique_projection, vertical_projection
+
+
+@dataclass(frozen=True, eq=False)
+class Area:
+    """One convex occupied area: CCW polygon, its half-planes (a_l, b_l) and provenance.
+
+    ``tag`` as in proto.occupied (obstacle / residual / body); ``index`` is the box or
+    cluster it belongs to in the source's perception; ``inflation_m`` the zeta_h applied.
+    """
+
+    polygon_m: np.ndarray
+    a_l: np.ndarray
+    b_l: np.ndarray
+    source_vehicle: str
+    tag: str
+    index: int
+    inflation_m: float
+
+    @property
+    def empty(self) -> bool:
+        return self.polygon_m.shape[0] < 3
+
+
+def zeta_r(distance_m: float, sensor: SensorModel) -> float:
+    """zeta_r: bound on the gap between neighbouring samples at ``distance_m`` (angular resolution)."""
+    return float(distance_m) * max(sensor.azimuth_step_rad, sensor.elevation_step_rad)
+
+
+def zeta_pose(distance_m: float, sensor: SensorModel, k_sigma: float) -> float:
+    """Pose-uncertainty term of zeta_h for shared data: k (sigma_pos + sigma_yaw * distance)."""
+    return k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * float(distance_m))
+
+
+def zeta_h(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_sigma: float,
+           with_pose: bool = True) -> float:
+    """zeta_h = zeta_n + zeta_r (+ pose term) for the points of one obstacle seen from one sensor.
+
+    zeta_r uses the farthest horizontal distance of the obstacle's points plus their extent
+    (the unseen silhouette lies at most that far out), times the coarser angular step.
+    """
+    p = np.asarray(points_m, dtype=np.float64)
+    if p.shape[0] == 0:
+        return sensor.noise_bound_m
+    d = np.hypot(p[:, 0] - sensor_xyz[0], p[:, 1] - sensor_xyz[1])
+    ext = float(np.hypot(*(p[:, :2].max(axis=0) - p[:, :2].min(axis=0))))
+    far = float(d.max()) + ext
+    z = sensor.noise_bound_m + zeta_r(far, sensor)
+    if with_pose:
+        z += zeta_pose(far, sensor, k_sigma)
+    return z
+
+
+def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, source_vehicle: str,
+                  tag: str, index: int, k_sigma: float, with_pose: bool = True,
+                  extra_inflation_m: float = 0.0) -> Area:
+    """U_jk: convex hull of P(O^b_k) cup O^p_k, inflated by zeta_h (Lemma 1 contains the footprint)."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    if p.shape[0] == 0:
+        return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
+    s = np.asarray(sensor_xyz, dtype=np.float64)
+    pv = vertical_projection(p)
+    po = oblique_projection(p, s, sensor.max_range_m)
+    hull_v = convex_hull(pv)
+    hull_o = convex_hull(po)
+    hull = convex_hull(np.concatenate([hull_v, hull_o]))
+    z = zeta_h(p, s, sensor, k_sigma, with_pose) + extra_inflation_m
+    poly = inflate(hull, max(z, 1e-3))
+    a, b = halfplanes(poly)
+    return Area(poly, a, b, source_vehicle, tag, index, float(z))
+
+
+def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m: float) -> Area:
+    """Occupied area of a reported vehicle body: its footprint inflated by the pose margin."""
+    poly = inflate(convex_hull(footprint_m), max(margin_m, 1e-3))
+    a, b = halfplanes(poly)
+    return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
+
