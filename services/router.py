@@ -10,6 +10,7 @@ import argparse
 import signal
 import sys
 import threading
+from pathlib import Path
 
 from services.zconfig import TlsFiles, ZenohSettings, build_config
 
@@ -25,6 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--certs", default="certs", help="certificate folder (secure mode)")
     p.add_argument("--acl", default=None, help="access-control JSON5 file (secure mode)")
     p.add_argument("--shm", action="store_true", help="allow shared memory transport")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="a zenohd json5 config (deploy/zenoh/*.json5); --listen/--connect win")
 
 
 def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
@@ -40,13 +43,35 @@ def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
                          lease_ms=args.lease_ms, shared_memory=args.shm, tls=tls, acl_file=acl)
 
 
+def config_from_file(path: str, listen: list[str] | None, connect: list[str]):
+    """``zenoh.Config`` from a zenohd json5 file (the one docker compose mounts), with the
+    command line's endpoints applied on top; returns it and the listen endpoints."""
+    import json
+
+    import json5
+    import zenoh
+
+    text = Path(path).read_text()
+    conf = zenoh.Config.from_json5(text)
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    endpoints = listen or json5.loads(text).get("listen", {}).get("endpoints", [])
+    return conf, tuple(endpoints)
+
+
 def run(args: argparse.Namespace) -> int:
     import zenoh
 
     try:
-        settings = settings_from_args(args)
-        conf = build_config(settings)
-    except (ValueError, OSError) as e:
+        if args.config is not None:
+            conf, listen = config_from_file(args.config, args.listen, args.connect)
+            settings = ZenohSettings(mode="router", listen=listen, lease_ms=args.lease_ms)
+        else:
+            settings = settings_from_args(args)
+            conf = build_config(settings)
+    except (ValueError, OSError, zenoh.ZError) as e:
         print(f"v2v router: {e}", file=sys.stderr)
         return 2
     stop = threading.Event()
