@@ -111,15 +111,17 @@ class Simulation:
             states[vid] = SimState(vid, self.tick, stamp, st.model, st.x.copy(), np.asarray(goal, float), self.seq)
         return Observation(self.tick, stamp, states, lidar, truth, collisions, timings)
 
-    def step(self, commands: dict[str, ControlCommand]) -> None:
-        """Apply this tick's commands and advance one control_dt. Vehicles under ``mpc``
-        without a command (or with one for another tick or model) count a miss."""
+    def step(self, commands: dict[str, ControlCommand], require_tick: bool = True) -> None:
+        """Apply this tick's commands and advance one control_dt. A vehicle without a
+        command for this tick counts a miss (``require_tick=False``, for wall-clock runs,
+        accepts each vehicle's newest command whatever its tick). Only ``mpc`` vehicles'
+        inputs move them, and only if the command's model matches their dynamics."""
         if not self._observed:
             raise RuntimeError("step() before observe()")
         inputs = {}
         for vid, st in self.world.vehicles.items():
             cmd = commands.get(vid)
-            if cmd is None or cmd.tick != self.tick:
+            if cmd is None or (require_tick and cmd.tick != self.tick):
                 self.misses[vid] += 1
                 continue
             if st.cfg.controller == "mpc" and cmd.model == st.cfg.dynamics and cmd.u.size == 2:
