@@ -79,15 +79,17 @@ def _check_ranges(ranges_m: object, step_m: float) -> tuple[np.ndarray, np.ndarr
     if not np.issubdtype(r.dtype, np.floating):
         raise ValueError(f"ranges_m must be a float array, got dtype {r.dtype}")
     valid = ~np.isnan(r)
-    scaled = np.where(valid, r, 0.0).astype(np.float64) / step_m
-    if not np.isfinite(scaled).all():
+    q = np.divide(r, step_m, dtype=np.float64)
+    np.rint(q, out=q)
+    hi, lo = np.fmax.reduce(q, axis=None), np.fmin.reduce(q, axis=None)  # NaN-ignoring
+    if np.isinf(hi) or np.isinf(lo):
         raise ValueError("ranges_m must be finite or NaN (no return); found infinity")
-    q = np.rint(scaled)
-    if q.size and q.min() < 0:
+    if lo < 0:
         raise ValueError("ranges_m must be >= 0")
-    if q.size and q.max() >= Q_LIMIT:
+    if hi >= Q_LIMIT:
         raise ValueError(f"ranges_m must be below {Q_LIMIT} steps ({Q_LIMIT * step_m:g} m at "
-                         f"step {step_m:g} m), got {np.nanmax(r):g} m")
+                         f"step {step_m:g} m), got {hi * step_m:g} m")
+    np.copyto(q, 0.0, where=~valid)
     return q.astype(np.int32), valid
 
 
@@ -211,12 +213,12 @@ def decode_scan(data: bytes, max_channels: int = 256, max_columns: int = 8192,
         q = tr.inverse(valid, coarse_log2, coarse_mode, values[0], values[1:])
     except ValueError as exc:
         raise WireError(f"inconsistent residual streams: {exc}", cause="malformed") from exc
-    qv = q[valid]
-    if qv.size and (qv.min() < 0 or qv.max() >= Q_LIMIT):
+    q_valid = np.where(valid, q, 0)
+    if q_valid.min() < 0 or q_valid.max() >= Q_LIMIT:
         raise WireError("decoded range out of bounds", cause="range")
     if not np.isfinite(extras).all():
         raise WireError("extra points must be finite", cause="non_finite")
-    ranges = np.full((channels, columns), np.nan, np.float32)
-    ranges[valid] = (qv * step).astype(np.float32)
+    ranges = (q_valid * step).astype(np.float32)
+    np.copyto(ranges, np.float32(np.nan), where=~valid)
     return DecodedScan(ranges_m=ranges, extra_points_m=extras.astype(np.float32),
                        step_m=float(step))

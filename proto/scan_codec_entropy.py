@@ -37,18 +37,24 @@ def to_symbols(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     v = values.astype(np.int32, copy=False)
     zz = ((v << 1) ^ (v >> 31)).view(np.uint32)
     big = zz >= ESCAPE
-    return np.minimum(zz, ESCAPE).astype(np.uint8), zz[big] - np.uint32(ESCAPE)
+    sym = zz.astype(np.uint8)
+    sym[big] = ESCAPE
+    return sym, zz[big] - np.uint32(ESCAPE)
+
+
+#: zig-zag decoding of the 255 non-escape byte values
+_UNZIGZAG = np.array([(k >> 1) ^ -(k & 1) for k in range(256)], np.int32)
 
 
 def from_symbols(symbols: np.ndarray, escapes: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_symbols`; ``escapes`` must hold exactly one value per escape."""
-    zz = symbols.astype(np.int64)
-    big = symbols == ESCAPE
-    zz[big] += escapes
-    values = (zz >> 1) ^ -(zz & 1)
-    if values.size and np.abs(values).max() > MAX_RESIDUAL:
-        raise WireError("residual out of range", cause="range")
-    return values.astype(np.int32)
+    values = _UNZIGZAG[symbols]
+    if escapes.size:
+        if escapes.max() > 2 * MAX_RESIDUAL:
+            raise WireError("residual out of range", cause="range")
+        zz = escapes.astype(np.int32) + ESCAPE
+        values[symbols == ESCAPE] = (zz >> 1) ^ -(zz & 1)
+    return values
 
 
 def escapes_to_planes(escapes: np.ndarray) -> bytes:

@@ -81,15 +81,18 @@ def predict_level(v: np.ndarray, m: np.ndarray, s: int) -> tuple[slice, np.ndarr
     m_left, m_right = mp[:, 4:4 + n], mp[:, 5:5 + n]
     both = m_left & m_right
     pair = left + right
-    pred = np.where(m_left == m_right, pair >> 1, np.where(m_left, left, right))
+    pred = pair >> 1
+    one_sided = m_left != m_right
+    if one_sided.any():
+        pred[one_sided] = np.where(m_left, left, right)[one_sided]
     sd = np.abs(kp[:, :-2] - 2 * kp[:, 1:-1] + kp[:, 2:])  # |second difference| at known k+1
     activity = sd[:, 3:3 + n] + sd[:, 4:4 + n]
     ctx = (activity >= ACTIVITY_BINS[0]).view(np.uint8) + (activity >= ACTIVITY_BINS[1])
     ctx[~both] = EDGE
     if s <= SMOOTH_MAX_STRIDE:
-        bend = np.maximum(np.maximum(sd[:, 1:1 + n], sd[:, 2:2 + n]),
-                          np.maximum(sd[:, 5:5 + n], sd[:, 6:6 + n]))
-        bend = np.maximum(bend, np.maximum(sd[:, 3:3 + n], sd[:, 4:4 + n]))
+        pair_max = np.maximum(sd[:, :-1], sd[:, 1:])  # largest |second difference| of the
+        quad = np.maximum(pair_max[:, :-2], pair_max[:, 2:])  # six around the target
+        bend = np.maximum(quad[:, 1:1 + n], pair_max[:, 5:5 + n])
         smooth = both & (bend < SMOOTH_MAX)
         smooth &= mp[:, 1:1 + n] & mp[:, 2:2 + n] & mp[:, 7:7 + n] & mp[:, 8:8 + n]
         p = np.arange(s, width, 2 * s)
