@@ -5,7 +5,8 @@ runs every method on every scan in turn) so that load from other processes hits 
 methods alike. Reported per method: ``bytes`` (median over scans), ``encode_ms`` and
 ``decode_ms`` (medians over all runs), ``max_error_m`` (worst over scans of the largest
 Euclidean distance between an original 3-D point, from range, elevation and azimuth, and
-its decoded counterpart).
+its decoded counterpart). ``encode_cpu_ms``/``decode_cpu_ms`` are the same medians in
+thread CPU time, which other processes on a shared machine disturb less than wall time.
 
 - ``ours``: :func:`proto.scan_codec.encode_scan` / ``decode_scan`` (1 cm step).
 - ``draco14`` / ``draco16``: DracoPy point cloud of the valid x,y,z (float32),
@@ -157,19 +158,19 @@ def measure(scans: list, repeats: int) -> tuple[dict, list[str]]:
         factories["draco14"] = lambda s: _Draco(s, 14, draco)
         factories["draco16"] = lambda s: _Draco(s, 16, draco)
     coders = {name: [make(s) for s in scans] for name, make in factories.items()}
-    times = {name: ([], []) for name in coders}
+    times = {name: ([], [], [], []) for name in coders}
     last = {name: [None] * len(scans) for name in coders}
     for _ in range(repeats):
         for i in range(len(scans)):
             for name, per_scan in coders.items():
                 coder = per_scan[i]
-                t0 = time.perf_counter()
+                c0, t0 = time.thread_time(), time.perf_counter()
                 data = coder.encode()
-                t1 = time.perf_counter()
+                c1, t1 = time.thread_time(), time.perf_counter()
                 decoded = coder.decode(data)
-                t2 = time.perf_counter()
-                times[name][0].append(t1 - t0)
-                times[name][1].append(t2 - t1)
+                c2, t2 = time.thread_time(), time.perf_counter()
+                for k, dt in enumerate((t1 - t0, t2 - t1, c1 - c0, c2 - c1)):
+                    times[name][k].append(dt)
                 last[name][i] = (data, decoded)
     cells = scans[0][0].size
     out = {}
@@ -180,7 +181,9 @@ def measure(scans: list, repeats: int) -> tuple[dict, list[str]]:
         errors = [c.max_error(dec) for c, (_, dec) in zip(coders[name], last[name])]
         out[name] = {"bytes": int(np.median(sizes)), "bits_per_point": 8 * float(
             np.median(sizes)) / cells, "encode_ms": 1e3 * float(np.median(times[name][0])),
-            "decode_ms": 1e3 * float(np.median(times[name][1])), "max_error_m": max(errors)}
+            "decode_ms": 1e3 * float(np.median(times[name][1])), "max_error_m": max(errors),
+            "encode_cpu_ms": 1e3 * float(np.median(times[name][2])),
+            "decode_cpu_ms": 1e3 * float(np.median(times[name][3]))}
     return out, notes
 
 
@@ -212,10 +215,11 @@ def run(args: argparse.Namespace) -> int:
     m = result["machine"]
     print(f"machine: {m['cpu']}, {m['cores']} cores; medians of {args.repeats} interleaved runs")
     print(f"{'method':<9}{'bytes':>10}{'bits/pt':>9}{'encode ms':>11}{'decode ms':>11}"
-          f"{'max err mm':>12}")
+          f"{'(cpu ms)':>14}{'max err mm':>12}")
     for name, r in methods.items():
+        cpu = f"{r['encode_cpu_ms']:.2f}/{r['decode_cpu_ms']:.2f}"
         print(f"{name:<9}{r['bytes']:>10}{r['bits_per_point']:>9.2f}{r['encode_ms']:>11.2f}"
-              f"{r['decode_ms']:>11.2f}{1e3 * r['max_error_m']:>12.4f}")
+              f"{r['decode_ms']:>11.2f}{cpu:>14}{1e3 * r['max_error_m']:>12.4f}")
     for name, ok in checks.items():
         print(f"target {name}: {'met' if ok else 'NOT met'}")
     for note in notes:
