@@ -1,0 +1,150 @@
+"""Judge one fault run from its run record (pure functions on plain data).
+
+The rules (issue 7), per LiDAR frame of the record, with the fault window ``[t0, t1]`` in
+scene time and a grace of :data:`RECOVERY_S` after it:
+
+- never a wrong class from any vehicle: its FdiiReport's ``attack_class`` is either the
+  truth label of that vehicle's frame or ``UNVERIFIED``; a missing report is fail-safe
+  (counted unverified), a ``NONE`` while the truth is an attack is the worst case (a wrong
+  "all clear", counted separately as well);
+- the victim's verdicts are correct again within ``RECOVERY_S`` after the fault ends:
+  ``recovery_s`` is the time from ``t1`` to the frame from which every later frame of the
+  victim is correct (None: never);
+- no collision in any tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+RECOVERY_S = 1.5
+FAIL_SAFE = "UNVERIFIED"
+
+
+@dataclass(frozen=True)
+class FrameVerdict:
+    """One vehicle's LiDAR frame: scene time, truth label and its reported class (or None)."""
+
+    t_s: float
+    vehicle_id: str
+    seq: int
+    truth: str
+    verdict: str | None
+
+    @property
+    def correct(self) -> bool:
+        return self.verdict == self.truth
+
+    @property
+    def wrong(self) -> bool:
+        return self.verdict is not None and self.verdict not in (FAIL_SAFE, self.truth)
+
+    @property
+    def wrong_all_clear(self) -> bool:
+        return self.verdict == "NONE" and self.truth != "NONE"
+
+
+def frame_verdicts(ticks: list[dict[str, Any]], reports: list[dict[str, Any]],
+                   t_origin_ns: int) -> list[FrameVerdict]:
+    """Pair every recorded frame's truth with the report of the same vehicle and seq."""
+    by_key = {(r["vehicle_id"], r["seq"]): r["attack_class"] for r in reports}
+    out = []
+    for t in ticks:
+        truth = t.get("truth")
+        if not truth:
+            continue
+        t_s = (t["stamp_ns"] - t_origin_ns) / 1e9
+        for vid, vt in truth["vehicles"].items():
+            out.append(FrameVerdict(t_s, vid, vt["seq"], vt["label"], by_key.get((vid, vt["seq"]))))
+    return out
+
+
+def recovery_time(frames: list[FrameVerdict], t1: float) -> float | None:
+    """Seconds after ``t1`` from which every frame is correct; None if the run ends wrong."""
+    later = sorted((f for f in frames if f.t_s >= t1), key=lambda f: f.t_s)
+    if not later:
+        return None
+    start = None
+    for f in later:
+        if f.correct:
+            start = f.t_s if start is None else start
+        else:
+            start = None
+    return None if start is None else max(0.0, start - t1)
+
+
+def collisions(ticks: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    """Distinct collision pairs over the run."""
+    seen: dict[tuple[str, str], None] = {}
+    for t in ticks:
+        for c in t.get("collisions") or []:
+            seen[tuple(str(x) for x in c)] = None
+    return list(seen)
+
+
+@dataclass(frozen=True)
+class FaultScore:
+    """The table row of one fault (what ``v2v swarm --json`` prints) plus the reasons."""
+
+    fault: str
+    frames: int
+    wrong_verdicts: int
+    wrong_all_clear: int
+    unverified_frames: int
+    recovery_s: float | None
+    collisions: int
+    max_rss_mb: float
+    crashes: tuple[str, ...] = ()
+    hangs: tuple[str, ...] = ()
+    problems: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def row(self) -> dict[str, Any]:
+        return {"fault": self.fault, "frames": self.frames, "wrong_verdicts": self.wrong_verdicts,
+                "wrong_all_clear": self.wrong_all_clear, "unverified_frames": self.unverified_frames,
+                "recovery_s": None if self.recovery_s is None else round(self.recovery_s, 3),
+                "collisions": self.collisions, "max_rss_mb": round(self.max_rss_mb, 1),
+                "crashes": list(self.crashes), "hangs": list(self.hangs), "ok": self.ok,
+                "problems": list(self.problems)}
+
+
+def score(fault: str, frames: list[FrameVerdict], victim: str, window: tuple[float, float | None],
+          n_collisions: int, max_rss_mb: float, rss_limit_mb: float,
+          crashes: tuple[str, ...] = (), hangs: tuple[str, ...] = (),
+          run_end_s: float | None = None, expected_frames: int = 0) -> FaultScore:
+    """Apply the rules to one run; ``window[1]`` None means the fault lasts to the end."""
+    problems: list[str] = []
+    victim_frames = [f for f in frames if f.vehicle_id == victim]
+    wrong = [f for f in frames if f.wrong]
+    all_clear = [f for f in wrong if f.wrong_all_clear]
+    unverified = [f for f in victim_frames if not f.correct and not f.wrong]
+    t0, t1 = window
+    recovery = None
+    if t1 is not None:
+        recovery = recovery_time(victim_frames, t1)
+        if recovery is None or recovery > RECOVERY_S:
+            last = sorted(victim_frames, key=lambda f: f.t_s)[-3:]
+            problems.append(f"victim {victim} not correct within {RECOVERY_S} s after the fault "
+                            f"ended at t={t1:.2f} s (recovery {recovery}); last frames "
+                            + ", ".join(f"t={f.t_s:.2f}:{f.verdict}/{f.truth}" for f in last))
+    if all_clear:
+        problems.append(f"{len(all_clear)} wrong all-clear (NONE under attack), first "
+                        f"{all_clear[0].vehicle_id} t={all_clear[0].t_s:.2f} s")
+    if wrong:
+        problems.append(f"{len(wrong)} wrong verdicts, e.g. {wrong[0].vehicle_id} t={wrong[0].t_s:.2f} s "
+                        f"said {wrong[0].verdict} for {wrong[0].truth}")
+    if expected_frames and len(victim_frames) < 0.8 * expected_frames:
+        problems.append(f"only {len(victim_frames)} of ~{expected_frames} victim frames recorded (hang?)")
+    if not any(f.truth != "NONE" for f in victim_frames):
+        problems.append(f"no attacked frame of victim {victim} in the record")
+    if n_collisions:
+        problems.append(f"{n_collisions} collisions")
+    if max_rss_mb > rss_limit_mb:
+        problems.append(f"max RSS {max_rss_mb:.0f} MB > {rss_limit_mb:.0f} MB")
+    problems += [f"crash: {c}" for c in crashes] + [f"hang: {h}" for h in hangs]
+    return FaultScore(fault, len(victim_frames), len(wrong), len(all_clear), len(unverified),
+                      recovery, n_collisions, max_rss_mb, tuple(crashes), tuple(hangs), tuple(problems))

@@ -1,0 +1,57 @@
+"""The network-fault suite (issue 7) on real isolated hosts, through the swarm runner.
+
+Every case plays ``scenarios/faults/neo-swarm.yaml`` (NEO on A; neighbours B and C; 8 s,
+realtime) from ``deploy/docker-compose.yml`` on fresh namespaces, injects one fault and
+asserts from the run record: no crash or hang of any process, no collision, the victim's
+verdicts during the fault are UNVERIFIED or correct (never a wrong class, never NONE under
+attack), correct again within 1.5 s after the fault ends, and every process's RSS bounded.
+Needs root; skipped (with the reason) if ``v2v vehicle`` or ``v2v harness`` is missing.
+About 20 s per case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from deploy import netns
+from deploy.suite import SUITE, run_case
+from deploy.swarm import build_config
+from services.cli import COMMANDS
+
+REPO = Path(__file__).resolve().parents[2]
+MISSING = [c for c in ("vehicle", "harness") if importlib.util.find_spec(COMMANDS[c]) is None]
+
+pytestmark = [
+    pytest.mark.netns, pytest.mark.integration,
+    pytest.mark.skipif(not netns.is_root(), reason="needs root for network namespaces"),
+    pytest.mark.skipif(bool(netns.tools_missing()), reason=f"missing tools {netns.tools_missing()}"),
+    pytest.mark.skipif(bool(MISSING), reason=f"v2v {' and '.join(MISSING)} not in this checkout yet"),
+]
+
+
+@pytest.fixture(scope="module")
+def suite_config(tmp_path_factory: pytest.TempPathFactory):
+    args = argparse.Namespace(compose=str(REPO / "deploy/docker-compose.yml"), vehicles=None,
+                              scenario=None, secure=False, profile=[], rss_limit_mb=1500.0,
+                              out=str(tmp_path_factory.mktemp("swarm")))
+    return build_config(args, REPO)
+
+
+@pytest.mark.timeout(150)
+@pytest.mark.parametrize("case", SUITE, ids=[c.name for c in SUITE])
+def test_fault(case, suite_config) -> None:
+    s = run_case(case, suite_config)
+    print(json.dumps(s.row()))
+    assert s.frames > 0, s.problems
+    assert not s.hangs and not s.crashes, s.problems
+    assert s.collisions == 0, s.problems
+    assert s.wrong_all_clear == 0, s.problems
+    assert s.wrong_verdicts == 0, s.problems
+    if case.duration_s is not None:
+        assert s.recovery_s is not None and s.recovery_s <= 1.5, s.problems
+    assert s.ok, s.problems
