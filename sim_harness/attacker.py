@@ -70,18 +70,25 @@ def ray_cylinder(origin_m: np.ndarray, dirs: np.ndarray, center_m, radius_m: flo
     return np.where(hi >= lo, lo, np.inf).reshape(dirs.shape[:-1])
 
 
-def _window(dirs: np.ndarray, origin_m: np.ndarray, center_m, max_angle_deg: float) -> np.ndarray:
-    bearing = math.atan2(center_m[1] - origin_m[1], center_m[0] - origin_m[0])
-    az = np.arctan2(dirs[..., 1], dirs[..., 0])
+def spoof_entry(dirs: np.ndarray, origin_m: np.ndarray, attack: AttackConfig) -> np.ndarray:
+    """(C, W) entry distance into the spoof cylinder, inf outside the spoofer's angular window.
+
+    Every channel of a column shares its azimuth, so only the window's columns are tested.
+    """
+    bearing = math.atan2(attack.center[1] - origin_m[1], attack.center[0] - origin_m[0])
+    az = np.arctan2(dirs[0, :, 1], dirs[0, :, 0])
     off = (az - bearing + np.pi) % (2 * np.pi) - np.pi
-    return np.abs(off) <= math.radians(max_angle_deg) / 2
+    cols = np.flatnonzero(np.abs(off) <= math.radians(attack.max_angle_deg) / 2)
+    t = np.full(dirs.shape[:2], np.inf)
+    if cols.size:
+        t[:, cols] = ray_cylinder(origin_m, dirs[:, cols], attack.center, attack.radius, attack.height)
+    return t
 
 
 def apply_neo(ranges_m: np.ndarray, dirs_world: np.ndarray, origin_m: np.ndarray, attack: AttackConfig,
               max_range_m: float, noise_stddev_m: float, rng: np.random.Generator) -> Tamper:
     """Inject a fake cylinder's returns, at most ``attack.point_budget`` of them."""
-    t = ray_cylinder(origin_m, dirs_world, attack.center, attack.radius, attack.height)
-    t = np.where(_window(dirs_world, origin_m, attack.center, attack.max_angle_deg), t, np.inf)
+    t = spoof_entry(dirs_world, origin_m, attack)
     cand = (t <= max_range_m) & (t > 0) & ~(ranges_m <= t)
     idx = np.flatnonzero(cand)
     requested = int(idx.size)
@@ -98,8 +105,7 @@ def apply_neo(ranges_m: np.ndarray, dirs_world: np.ndarray, origin_m: np.ndarray
 def apply_pra(ranges_m: np.ndarray, dirs_world: np.ndarray, origin_m: np.ndarray, yaw_rad: float,
               attack: AttackConfig, max_range_m: float, rng: np.random.Generator) -> Tamper:
     """Remove every return behind the spoof cylinder; inject Gaussian points inside it."""
-    t = ray_cylinder(origin_m, dirs_world, attack.center, attack.radius, attack.height)
-    t = np.where(_window(dirs_world, origin_m, attack.center, attack.max_angle_deg), t, np.inf)
+    t = spoof_entry(dirs_world, origin_m, attack)
     mask = (t <= max_range_m) & ~(ranges_m < t)
     out = ranges_m.copy()
     out[mask] = np.nan

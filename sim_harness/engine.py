@@ -18,6 +18,7 @@ are the true states. Everything random comes from the Generator passed in.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -51,7 +52,7 @@ class Simulation:
         self.scenario = scenario
         self.rng = rng
         self.world = World(scenario)
-        self.caster = LidarCaster(self.world.static_meshes)
+        self.caster = LidarCaster(self.world.static_meshes, ground_index=0)  # World puts the ground first
         self.sim_map = SimMap(tuple(scenario.walls), scenario.name)
         self.vehicle_ids = tuple(v.id for v in scenario.vehicles)
         nz = scenario.noise
@@ -150,7 +151,7 @@ class Simulation:
         for v in sc.vehicles:
             x, y, yaw = poses[v.id]
             r = self._requests[v.id]
-            reqs.append(type(r)(r.cfg, x, y, r.z_m, yaw, r.skip_m, r.dirs))
+            reqs.append(dataclasses.replace(r, x_m=x, y_m=y, yaw_rad=yaw))
         scans = dict(zip(self.vehicle_ids, self.caster.cast(scene, reqs, self.rng)))
         t1 = time.perf_counter()
         footprints = self.world.footprints()

@@ -182,6 +182,13 @@ class SensorRequest:
     yaw_rad: float
     skip_m: np.ndarray
     dirs: np.ndarray
+    probe_skip_m: np.ndarray | None = None
+    """(W,) where a horizontal ray from the sensor axis leaves the own footprint [m]."""
+
+    @property
+    def horizontal_norm(self) -> np.ndarray:
+        """(C*W,) cos(elevation) of each ray (its horizontal length per unit length)."""
+        return np.repeat(np.cos(self.cfg.elevation_rad), self.cfg.columns)
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,7 +210,11 @@ class LidarScan:
 
 def make_request(cfg: LidarConfig, body: BodySize, x_m: float, y_m: float, yaw_rad: float) -> SensorRequest:
     """A request for a sensor mounted above the body centre (x, y) at ``cfg.height``."""
-    return SensorRequest(cfg, x_m, y_m, cfg.height, yaw_rad, own_body_skip_m(cfg, body), ray_directions(cfg))
+    az = cfg.azimuth_start_rad + cfg.azimuth_step_rad * np.arange(cfg.columns)
+    with np.errstate(divide="ignore"):
+        probe = np.minimum(body.length_m / 2 / np.abs(np.cos(az)), body.width_m / 2 / np.abs(np.sin(az)))
+    return SensorRequest(cfg, x_m, y_m, cfg.height, yaw_rad, own_body_skip_m(cfg, body),
+                         ray_directions(cfg).astype(np.float32), probe + 1e-3)
 
 
 class CastScene:
@@ -222,11 +233,17 @@ class CastScene:
         if len(df):
             self.dynamic_id = self.scene.add_triangles(o3d.core.Tensor(dv), o3d.core.Tensor(df))
         self.offset = len(sf)
+        self.ground_refl = 1.0
 
     def first_hit(self, origins: np.ndarray, dirs: np.ndarray, nthreads: int = 0):
         """Distance to the first hit (inf: none), owning triangle index and object index (-1)."""
         rays = np.concatenate([np.broadcast_to(origins, dirs.shape), dirs], axis=-1).reshape(-1, 6)
-        out = self.scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)), nthreads=nthreads)
+        return self.cast_rays(rays, nthreads)
+
+    def cast_rays(self, rays: np.ndarray, nthreads: int = 0):
+        """:meth:`first_hit` for an (N, 6) array of rays (origin, unit direction)."""
+        rays = np.ascontiguousarray(rays, dtype=np.float32)
+        out = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=nthreads)
         t = out["t_hit"].numpy()
         prim = out["primitive_ids"].numpy().astype(np.int64)
         tri = np.where(out["geometry_ids"].numpy() == self.dynamic_id, prim + self.offset, prim)
@@ -236,15 +253,35 @@ class CastScene:
         return t, tri, obj
 
 
+#: Height of the horizontal probe rays that find each column's nearest footprint [m].
+PROBE_Z_M = 0.02
+
+
 class LidarCaster:
     """Casts many sensors' scans against a static scene plus this tick's dynamic meshes.
 
     The static meshes are merged once; :meth:`scene` builds a fresh ``RaycastingScene`` from
     the cached static arrays and the merged dynamic triangles (a few hundred: well under a
     millisecond), and :meth:`cast` casts every sensor's rays in one multithreaded call.
+
+    Analytic ground (exact): with ``ground_index`` naming the flat ground mesh (top at
+    z = 0), the ground is not put into the ray-casting scene (its huge triangles slow every
+    ray down) but intersected in closed form, and the nearer of the two hits wins. And as
+    every other mesh stands on the ground (vertical extrusions from z = 0, as
+    :func:`box_mesh` and :func:`cylinder_mesh` build them), a ray can only meet an object
+    where its horizontal projection crosses that object's footprint: one horizontal probe
+    ray per column just above the ground finds the nearest footprint along that azimuth,
+    and a downward ray whose ground point is nearer than that is not cast at all.
     """
 
-    def __init__(self, static_meshes: list[Mesh]) -> None:
+    def __init__(self, static_meshes: list[Mesh], ground_index: int | None = None) -> None:
+        self._ground = ground_index
+        self._ground_refl = 1.0
+        if ground_index is not None:
+            g = static_meshes[ground_index]
+            self._ground_refl = g.reflectivity
+            static_meshes = list(static_meshes)
+            static_meshes[ground_index] = Mesh(g.name, np.zeros((0, 3)), np.zeros((0, 3), np.int64), g.reflectivity)
         self._static = _merge(static_meshes, 0)
 
     def scene(self, dynamic_meshes: list[Mesh]) -> CastScene:
@@ -257,26 +294,76 @@ class LidarCaster:
             scene = self.scene(scene)
         if not requests:
             return []
-        origins, dirs = [], []
-        for r in requests:
-            dw = world_directions(r.dirs.reshape(-1, 3), r.yaw_rad)
-            origins.append(np.array([r.x_m, r.y_m, r.z_m]) + dw * r.skip_m.reshape(-1, 1))
-            dirs.append(dw)
-        t_all, tri_all, obj_all = scene.first_hit(np.concatenate(origins), np.concatenate(dirs), nthreads)
+        prep = [self._prepare(r) for r in requests]
+        if self._ground is not None:
+            probes = np.concatenate([p["probe"] for p in prep])
+            t_p, _, _ = scene.cast_rays(probes, nthreads)
+            start = 0
+            for p, r in zip(prep, requests):
+                w = r.cfg.columns
+                d2 = r.probe_skip_m + t_p[start:start + w]
+                start += w
+                p["ground"] = p["ground_ok"] & (p["g_h"] < np.tile(d2 - 1e-3, r.cfg.channels))
+        cast_rays = np.concatenate([p["rays"][~p["ground"]] for p in prep])
+        t_c, tri_c, obj_c = scene.cast_rays(cast_rays, nthreads)
         scans, start = [], 0
-        for r in requests:
+        for p, r in zip(prep, requests):
             n = r.skip_m.size
-            sl = slice(start, start + n)
-            start += n
-            scans.append(_finish(r, t_all[sl], tri_all[sl], obj_all[sl], scene, rng))
+            dist = np.empty(n)
+            tri = np.empty(n, np.int64)
+            obj = np.empty(n, np.int64)
+            g = p["ground"]
+            m = int((~g).sum())
+            dist[~g] = t_c[start:start + m] + r.skip_m.reshape(-1)[~g]
+            tri[~g] = tri_c[start:start + m]
+            obj[~g] = obj_c[start:start + m]
+            start += m
+            if self._ground is not None:
+                on_ground = g | (p["ground_ok"] & (p["t_g"] < dist))
+                dist[on_ground] = p["t_g"][on_ground]
+                tri[on_ground] = -1
+                obj[on_ground] = self._ground
+            scene.ground_refl = self._ground_refl
+            scans.append(_finish(r, dist, tri, obj, scene, rng))
         return scans
+
+    def _prepare(self, r: SensorRequest) -> dict:
+        dw = world_directions(r.dirs.reshape(-1, 3), r.yaw_rad)
+        sensor = np.array([r.x_m, r.y_m, r.z_m])
+        rays = np.empty((dw.shape[0], 6), np.float32)
+        skip = r.skip_m.reshape(-1)
+        for k in range(3):
+            rays[:, k] = sensor[k] + dw[:, k] * skip
+        rays[:, 3:] = dw
+        out = {"rays": rays, "ground": np.zeros(dw.shape[0], bool)}
+        if self._ground is not None:
+            dz = dw[:, 2]
+            down = dz < -1e-9
+            with np.errstate(divide="ignore"):
+                t_g = np.where(down, r.z_m / -dz, np.inf)
+            out["t_g"] = t_g
+            out["g_h"] = t_g * r.horizontal_norm
+            out["ground_ok"] = down & (t_g > r.skip_m.reshape(-1))
+            az = r.cfg.azimuth_start_rad + r.cfg.azimuth_step_rad * np.arange(r.cfg.columns) + r.yaw_rad
+            probe = np.zeros((r.cfg.columns, 6), np.float32)
+            probe[:, 0] = r.x_m + np.cos(az) * r.probe_skip_m
+            probe[:, 1] = r.y_m + np.sin(az) * r.probe_skip_m
+            probe[:, 2] = PROBE_Z_M
+            probe[:, 3] = np.cos(az)
+            probe[:, 4] = np.sin(az)
+            out["probe"] = probe
+        return out
 
 
 def world_directions(dirs_sensor: np.ndarray, yaw_rad: float) -> np.ndarray:
     """Rotate sensor-frame directions (..., 3) by the sensor yaw into the world frame."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     d = dirs_sensor
-    return np.stack([c * d[..., 0] - s * d[..., 1], s * d[..., 0] + c * d[..., 1], d[..., 2]], axis=-1)
+    out = np.empty(d.shape, dtype=d.dtype)
+    out[..., 0] = c * d[..., 0] - s * d[..., 1]
+    out[..., 1] = s * d[..., 0] + c * d[..., 1]
+    out[..., 2] = d[..., 2]
+    return out
 
 
 def _merge(meshes: list[Mesh], first_index: int):
@@ -294,24 +381,42 @@ def _merge(meshes: list[Mesh], first_index: int):
             np.concatenate(own), np.concatenate(refl), tuple(m.name for m in meshes))
 
 
-def _finish(r: SensorRequest, t_hit, tri, obj, scene: CastScene, rng) -> LidarScan:
+def _finish(r: SensorRequest, dist: np.ndarray, tri: np.ndarray, obj: np.ndarray, scene: CastScene,
+            rng: np.random.Generator) -> LidarScan:
+    """Range limit, drop-off (general, then intensity) and range noise along the ray."""
     cfg = r.cfg
     shape = r.skip_m.shape
-    dist = t_hit.astype(np.float64) + r.skip_m.reshape(-1)
-    hit = np.isfinite(dist) & (dist <= cfg.range)
-    rho = np.where(hit, scene.refl[tri] if len(scene.refl) else 1.0, 0.0)
-    intensity = rho * np.exp(-cfg.atmosphere_attenuation_rate * np.where(hit, dist, 0.0))
-    u = rng.random((2, dist.size))
-    keep = u[0] >= cfg.dropoff_general_rate
-    low = intensity <= cfg.dropoff_intensity_limit
-    p_keep = 1.0 - cfg.dropoff_zero_intensity * (1.0 - intensity / max(cfg.dropoff_intensity_limit, 1e-9))
-    keep &= ~low | (u[1] < p_keep)
-    hit &= keep
-    noise = np.clip(rng.normal(0.0, 1.0, dist.size), -NOISE_CLIP_SIGMAS, NOISE_CLIP_SIGMAS) * cfg.noise_stddev
-    ranges = np.where(hit, np.maximum(dist + noise, 0.0), np.nan).astype(np.float32)
-    idx = np.where(hit, obj, -1).astype(np.int32)
-    return LidarScan(ranges.reshape(shape), idx.reshape(shape),
-                     np.where(hit, intensity, np.nan).astype(np.float32).reshape(shape), scene.names)
+    idx = np.flatnonzero(dist <= cfg.range)  # inf and NaN compare False
+    d = dist[idx].astype(np.float32)
+    ti = tri[idx]
+    if len(scene.refl):
+        rho = scene.refl.astype(np.float32)[np.maximum(ti, 0)]
+        rho[ti < 0] = scene.ground_refl
+    else:
+        rho = np.full(idx.size, scene.ground_refl, np.float32)
+    intensity = rho * np.exp(np.float32(-cfg.atmosphere_attenuation_rate) * d)
+    keep = None
+    if cfg.dropoff_general_rate > 0:
+        keep = rng.random(idx.size, dtype=np.float32) >= cfg.dropoff_general_rate
+    low = np.flatnonzero(intensity <= cfg.dropoff_intensity_limit)
+    if cfg.dropoff_zero_intensity > 0 and low.size:
+        keep = np.ones(idx.size, bool) if keep is None else keep
+        limit = max(cfg.dropoff_intensity_limit, 1e-9)
+        p_keep = 1.0 - cfg.dropoff_zero_intensity * (1.0 - intensity[low] / limit)
+        keep[low] &= rng.random(low.size, dtype=np.float32) < p_keep
+    if keep is not None:
+        idx, d, intensity = idx[keep], d[keep], intensity[keep]
+    noise = rng.standard_normal(idx.size, dtype=np.float32)
+    np.clip(noise, -NOISE_CLIP_SIGMAS, NOISE_CLIP_SIGMAS, out=noise)
+    noise *= np.float32(cfg.noise_stddev)
+    n = dist.size
+    ranges = np.full(n, np.nan, np.float32)
+    ranges[idx] = np.maximum(d + noise, 0.0)
+    oid = np.full(n, -1, np.int32)
+    oid[idx] = obj[idx]
+    inten = np.full(n, np.nan, np.float32)
+    inten[idx] = intensity
+    return LidarScan(ranges.reshape(shape), oid.reshape(shape), inten.reshape(shape), scene.names)
 
 
 def scan_points_sensor(ranges_m: np.ndarray, cfg: LidarConfig) -> np.ndarray:

@@ -75,6 +75,21 @@ def step_double_integrator(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarra
     return np.array([px + dt * vx + DI_B_POS * u[0], py + dt * vy + DI_B_POS * u[1], vx + u[0], vy + u[1]])
 
 
+def wall_mesh(name: str, start_m, end_m, thickness_m: float, height_m: float, piece_m: float = 5.0) -> Mesh:
+    """A wall as boxes of at most ``piece_m`` length (long thin triangles slow the BVH)."""
+    (x0, y0), (x1, y1) = start_m, end_m
+    length = math.hypot(x1 - x0, y1 - y0)
+    n = max(1, math.ceil(length / piece_m))
+    yaw = math.atan2(y1 - y0, x1 - x0)
+    vs, fs = [], []
+    for k in range(n):
+        f = (k + 0.5) / n
+        b = box_mesh(name, x0 + f * (x1 - x0), y0 + f * (y1 - y0), yaw, length / n, thickness_m, height_m)
+        fs.append(b.triangles + 8 * k)
+        vs.append(b.vertices_m)
+    return Mesh(name, np.concatenate(vs), np.concatenate(fs))
+
+
 class World:
     """Static map meshes (built once) and the dynamic actors of one scenario."""
 
@@ -87,8 +102,7 @@ class World:
         for i, w in enumerate(scenario.walls):
             (x0, y0), (x1, y1) = w.start_m, w.end_m
             name = f"map:wall{i}"
-            self.static_meshes.append(box_mesh(name, (x0 + x1) / 2, (y0 + y1) / 2, math.atan2(y1 - y0, x1 - x0),
-                                               math.hypot(x1 - x0, y1 - y0), w.thickness_m, w.height_m))
+            self.static_meshes.append(wall_mesh(name, w.start_m, w.end_m, w.thickness_m, w.height_m))
             self.wall_footprints[name] = wall_footprint(w.start_m, w.end_m, w.thickness_m)
         self.vehicles: dict[str, VehicleState] = {v.id: _initial_state(v) for v in scenario.vehicles}
         self.obstacle_xy: dict[str, np.ndarray] = {o.id: np.array(o.position, dtype=float)

@@ -110,3 +110,15 @@ def test_config_validation():
         LidarConfig(points_per_second=1000, rotation_frequency=10)  # both ways given
     with pytest.raises(ValueError):
         LidarConfig(upper_fov=-40.0)
+
+
+def test_ground_shortcut_is_exact():
+    cfg = LidarConfig(channels=32, horizontal_resolution=0.5, noise_stddev=0.0)
+    statics = [GROUND, box_mesh("wall", 0, 9.0, 0, 60, 0.5, 4)]
+    dyn = [box_mesh("A", 0, 0, 0.3, 4.7, 1.9, 1.5), box_mesh("B", 9, 2, 0.0, 4.7, 1.9, 1.5),
+           cylinder_mesh("ped", -5, -3, 0.3, 1.8), box_mesh("low", 4, -4, 0.5, 1.0, 0.8, 0.3)]
+    req = make_request(cfg, BodySize(), 0, 0, 0.3)
+    slow = LidarCaster(statics).cast(dyn, [req], np.random.default_rng(1))[0]
+    fast = LidarCaster(statics, ground_index=0).cast(dyn, [req], np.random.default_rng(1))[0]
+    assert np.array_equal(slow.object_index, fast.object_index)
+    assert np.allclose(slow.ranges_m, fast.ranges_m, atol=2e-4, equal_nan=True)
