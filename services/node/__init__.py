@@ -1,0 +1,1 @@
+"""The vehicle service: a pure brain (:mod:`services.node.brain`) and its Zenoh shell."""

@@ -1,0 +1,291 @@
+"""The vehicle's brain: everything one vehicle does per frame, as plain functions of bytes.
+
+The same object runs inside the Zenoh node (:mod:`services.node.node`) and in the
+in-process runner (:mod:`services.inprocess`), and both feed it the same encoded messages,
+so the two give the same verdicts. Data flow per LiDAR frame (DESIGN.md section 2)::
+
+    SimLidar -> encode ScanFrame (codec) -> perceive own scan -> OccupiedAreas
+             -> plan neighbour queries (range, view overlap, ROI)
+             -> neighbours' ScanFrames (or none: late/missing) -> FDII -> FdiiReport
+    SimState -> MPC-DCBF on the latest unsafe region -> ControlCommand
+
+Every decode goes through the strict wire contract; bad input raises WireError to the
+shell, which counts it. Missing evidence never removes an obstacle (the FDII marks it
+UNVERIFIED and keeps it in the unsafe region).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from proto import keys
+from proto.control import ControlCommand
+from proto.envelope import decode, encode
+from proto.errors import WireError
+from proto.fdii import FdiiReport
+from proto.occupied import OccupiedAreas
+from proto.scan import ScanFrame
+from proto.scan_codec import encode_scan
+from proto.sim import SimLidar, SimMap, SimState
+from services.node.fdii_adapter import FdiiStage, neighbour_view
+from services.node.frames import FrameRing, StoredFrame, column_window, crop
+from services.node.plausibility import Plausibility
+
+
+class QueryRefused(Exception):
+    """A neighbour's scan query we cannot answer; ``cause`` is counted, text is replied."""
+
+    def __init__(self, message: str, cause: str) -> None:
+        super().__init__(message)
+        self.cause = cause
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """A vehicle's behaviour; validated at start-up."""
+
+    vehicle_id: str
+    comm_range_m: float = 100.0
+    """Neighbours further than this are not asked [m]."""
+    query_deadline_s: float = 0.040
+    """Answers arriving later than this after our frame are ignored (-> UNVERIFIED) [s]."""
+    history_s: float = 1.0
+    """How long our own frames are kept for neighbours' queries [s]."""
+    codec_step_m: float = 0.01
+    """Range quantisation of the scan codec [m] (error <= step/2)."""
+    roi_margin_m: float = 4.0
+    """Margin around our boxes and residual clusters in the region we ask about [m]."""
+    lookahead_m: float = 30.0
+    """The corridor ahead of us is always part of the region we ask about [m]."""
+    max_stamp_skew_s: float = 0.15
+    """A neighbour frame further than this from our stamp is stale: not used [s]."""
+    controller: str = "auto"
+    """``auto`` (the model the harness reports), or ``none``."""
+
+    def __post_init__(self) -> None:
+        keys.check_vehicle_id(self.vehicle_id)
+        checks = {"comm_range_m": (1.0, 10_000.0), "query_deadline_s": (0.001, 5.0),
+                  "history_s": (0.05, 60.0), "codec_step_m": (0.001, 0.1),
+                  "roi_margin_m": (0.0, 50.0), "lookahead_m": (0.0, 500.0),
+                  "max_stamp_skew_s": (0.0, 10.0)}
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"VehicleConfig.{name}={v!r} must be in [{lo}, {hi}]")
+        if self.controller not in ("auto", "none"):
+            raise ValueError("VehicleConfig.controller must be 'auto' or 'none'")
+
+
+@dataclass
+class OwnFrame:
+    """Our frame in flight: the raw scan, what we published, and what we ask about."""
+
+    lidar: SimLidar
+    scan_bytes: bytes
+    occupied: OccupiedAreas
+    occupied_bytes: bytes
+    perception: Any
+    roi_m: tuple[float, float, float, float]
+    t_received: float = field(default_factory=time.perf_counter)
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    """A message and its encoding, ready to publish."""
+
+    msg: Any
+    data: bytes
+
+
+class VehicleBrain:
+    """One vehicle's logic; not thread-safe except :meth:`answer_query` (uses the ring)."""
+
+    def __init__(self, config: VehicleConfig, fdii: FdiiStage | None = None,
+                 controller_factory=None) -> None:
+        self.config = config
+        self.vehicle_id = config.vehicle_id
+        self.ring = FrameRing(config.history_s)
+        self.fdii = fdii or FdiiStage()
+        self.static_map: SimMap | None = None
+        self.neighbour_poses: dict[str, tuple[int, float, float]] = {}
+        self.counters: Counter[str] = Counter()
+        self.plausible = Plausibility()
+        self.last_report: FdiiReport | None = None
+        self._controller_factory = controller_factory
+        self._controller = None
+        self._encode_kw: dict[str, Any] = {}
+        self._verifier = None
+        self._latest_lidar_seq = -1
+
+    def set_codec(self, encode_kw: dict[str, Any], verifier=None) -> None:
+        """Secure mode: sign what we send, verify what neighbours send (issue 8)."""
+        self._encode_kw = dict(encode_kw)
+        self._verifier = verifier
+
+    def _decode_v2v(self, data: bytes, expect: type):
+        if self._verifier is not None:
+            return self._verifier.decode(data, expect)
+        return decode(data, expect)
+
+    # ---- inputs from the harness ------------------------------------------------------
+    def on_map(self, data: bytes) -> None:
+        self.static_map = decode(data, SimMap)
+
+    def on_lidar(self, data: bytes) -> OwnFrame | None:
+        """Our own scan: store it, encode it for the V2V link, perceive it."""
+        lidar: SimLidar = decode(data, SimLidar)
+        if lidar.vehicle_id != self.vehicle_id:
+            raise WireError(f"SimLidar for {lidar.vehicle_id} on {self.vehicle_id}'s key", "params")
+        if self.static_map is None:
+            self.counters["lidar_before_map"] += 1
+            return None
+        full = ScanFrame(self.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, lidar.body_pose, lidar.body,
+                         lidar.sensor, encode_scan(lidar.ranges_m, lidar.extra_points_m, self.config.codec_step_m),
+                         0, lidar.sensor.columns)
+        scan_bytes = encode(full, **self._encode_kw)
+        self.ring.append(StoredFrame(lidar, full))
+        self._latest_lidar_seq = lidar.seq
+        perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
+        roi = self._roi(lidar, perception)
+        return OwnFrame(lidar, scan_bytes, occupied, encode(occupied, **self._encode_kw), perception, roi)
+
+    def _roi(self, lidar: SimLidar, perception) -> tuple[float, float, float, float]:
+        """World box we ask neighbours about: our boxes, residual clusters, and the corridor
+        ahead (so an obstacle removed from our scan without a trace is still asked about)."""
+        pts = [self.fdii.interest_points(perception)]
+        yaw = lidar.body_pose.yaw_rad
+        ahead = np.array([[lidar.pose.x_m, lidar.pose.y_m],
+                          [lidar.pose.x_m + self.config.lookahead_m * math.cos(yaw),
+                           lidar.pose.y_m + self.config.lookahead_m * math.sin(yaw)]])
+        pts.append(ahead)
+        allp = np.vstack([p for p in pts if p.size])
+        m = self.config.roi_margin_m
+        return (float(allp[:, 0].min() - m), float(allp[:, 1].min() - m),
+                float(allp[:, 0].max() + m), float(allp[:, 1].max() + m))
+
+    def on_neighbour_occupied(self, data: bytes) -> None:
+        """Track neighbours' positions from their published occupied areas."""
+        occ: OccupiedAreas = self._decode_v2v(data, OccupiedAreas)
+        if occ.vehicle_id == self.vehicle_id:
+            return
+        self.neighbour_poses[occ.vehicle_id] = (occ.stamp_ns, occ.pose.x_m, occ.pose.y_m)
+
+    # ---- neighbour queries --------------------------------------------------------------
+    def plan_queries(self, frame: OwnFrame, alive: list[str]) -> list[tuple[str, str]]:
+        """Which neighbours to ask, and the query parameters (stamp + ROI).
+
+        Not asked: neighbours beyond ``comm_range_m`` or whose LiDAR cannot reach our ROI
+        (no view overlap). A neighbour whose position we do not know yet is asked.
+        """
+        from proto.keys import ScanQuery
+
+        params = ScanQuery(frame.lidar.stamp_ns, frame.roi_m).to_parameters()
+        me = frame.lidar.pose
+        out = []
+        for nb in alive:
+            if nb == self.vehicle_id:
+                continue
+            known = self.neighbour_poses.get(nb)
+            if known is not None:
+                d = math.hypot(known[1] - me.x_m, known[2] - me.y_m)
+                if d > self.config.comm_range_m:
+                    self.counters["skip_out_of_comm_range"] += 1
+                    continue
+                x0, y0, x1, y1 = frame.roi_m
+                dx = max(x0 - known[1], 0.0, known[1] - x1)
+                dy = max(y0 - known[2], 0.0, known[2] - y1)
+                if math.hypot(dx, dy) > frame.lidar.sensor.max_range_m * 2.0:
+                    self.counters["skip_no_view_overlap"] += 1
+                    continue
+            out.append((nb, params))
+        return out
+
+    def answer_query(self, parameters: str, wait_s: float = 0.0) -> bytes:
+        """Our frame nearest the requested stamp, cropped to the columns that see the ROI."""
+        try:
+            q = keys.parse_scan_query(parameters)
+        except WireError as e:
+            raise QueryRefused(f"bad parameters: {e}", "params") from None
+        stored = self.ring.nearest(q.stamp_ns, wait_s=wait_s)
+        if stored is None:
+            raise QueryRefused(f"no frame near stamp {q.stamp_ns}", "no_frame")
+        lidar = stored.lidar
+        if abs(lidar.stamp_ns - q.stamp_ns) > self.config.max_stamp_skew_s * 1e9:
+            raise QueryRefused(f"no frame within {self.config.max_stamp_skew_s} s of {q.stamp_ns}", "no_frame")
+        start, count = column_window(lidar, q.roi_m)
+        if count >= lidar.sensor.columns:
+            frame = stored.full
+        else:
+            ranges, extra = crop(lidar, start, count)
+            frame = ScanFrame(self.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, lidar.body_pose,
+                              lidar.body, lidar.sensor, encode_scan(ranges, extra, self.config.codec_step_m),
+                              start, count)
+        return encode(frame, **self._encode_kw)
+
+    def on_neighbour_replies(self, frame: OwnFrame, replies: dict[str, bytes],
+                             missing: list[str]) -> Outgoing:
+        """Decode the neighbours' answers, check them, run FDII, keep the unsafe region."""
+        views = []
+        missing = list(missing)
+        for nb, data in sorted(replies.items()):
+            try:
+                sf: ScanFrame = self._decode_v2v(data, ScanFrame)
+                self.plausible.check_reply(sf, nb, frame.lidar, self.config.max_stamp_skew_s)
+                views.append(neighbour_view(sf))
+            except WireError as e:
+                self.counters[f"bad_reply_{e.cause}"] += 1
+                missing.append(nb)
+                continue
+            self.neighbour_poses[nb] = (sf.stamp_ns, sf.pose.x_m, sf.pose.y_m)
+        report = self.fdii.assess(frame.lidar, frame.perception, views, missing, self.static_map)
+        self.last_report = report
+        return Outgoing(report, encode(report, **self._encode_kw))
+
+    # ---- control ------------------------------------------------------------------------
+    def on_state(self, data: bytes) -> Outgoing | None:
+        """One control tick: MPC-DCBF on the latest unsafe region (brake if it fails)."""
+        st: SimState = decode(data, SimState)
+        if st.vehicle_id != self.vehicle_id:
+            raise WireError(f"SimState for {st.vehicle_id} on {self.vehicle_id}'s key", "params")
+        model = "none" if self.config.controller == "none" else st.model
+        if model == "none":
+            u, degraded, reason, solve_ms = np.zeros(0), False, "", 0.0
+        else:
+            ctrl = self._get_controller(model)
+            polygons = self.fdii.unsafe_polygons(self.last_report, st)
+            res = ctrl.step(st.x, polygons, st.goal_m)
+            u, degraded, reason, solve_ms = res.u, res.degraded, res.reason, res.solve_ms
+        cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, u, degraded, reason, solve_ms,
+                             self.last_report.seq if self.last_report is not None else -1,
+                             self._latest_lidar_seq)
+        return Outgoing(cmd, encode(cmd, **self._encode_kw))
+
+    def _get_controller(self, model: str):
+        if self._controller is None or self._controller[0] != model:
+            if self._controller_factory is not None:
+                ctrl = self._controller_factory(model)
+            else:
+                from services.control import MpcConfig, SafeController
+
+                ctrl = SafeController(MpcConfig(model=model))
+            self._controller = (model, ctrl)
+        return self._controller[1]
+
+    def status(self, shell_counters: Counter | None = None, alive: list[str] | None = None) -> dict:
+        c = Counter(self.counters)
+        if shell_counters:
+            c.update(shell_counters)
+        return {"vehicle_id": self.vehicle_id, "counters": dict(c), "alive": alive or [],
+                "latest_lidar_seq": self._latest_lidar_seq,
+                "last_class": self.last_report.attack_class if self.last_report else None}
+
+    def status_bytes(self, shell_counters: Counter | None = None, alive: list[str] | None = None) -> bytes:
+        import json
+
+        return json.dumps(self.status(shell_counters, alive)).encode()

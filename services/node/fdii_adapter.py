@@ -1,0 +1,95 @@
+"""The brain's perception + FDII stage: wire messages in, pure pipeline, wire messages out.
+
+Decodes neighbours' ScanFrames (strict codec; a frame whose shape disagrees with its sensor
+model, or whose ranges exceed the sensor's stated range, is refused), builds the
+:class:`services.fdii.NeighbourView` of each, runs :func:`services.fdii.run_fdii`, and picks
+the unsafe polygons the controller should respect.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from proto.errors import WireError
+from proto.fdii import FdiiReport
+from proto.occupied import OccupiedAreas
+from proto.scan import ScanFrame
+from proto.scan_codec import decode_scan
+from proto.sim import SimLidar, SimMap, SimState
+from services.fdii import FdiiConfig, NeighbourView, occupied_areas_message, run_fdii, victim_areas
+from services.perception import perceive
+from services.perception.bodies import KnownBody
+
+
+def neighbour_view(sf: ScanFrame) -> NeighbourView:
+    """ScanFrame -> NeighbourView (decoded scan); WireError if the scan does not fit the frame."""
+    dec = decode_scan(sf.scan, max_columns=sf.sensor.columns)
+    if dec.ranges_m.shape != (sf.sensor.channels, sf.column_count):
+        raise WireError(f"scan of {sf.vehicle_id} is {dec.ranges_m.shape}, frame says "
+                        f"({sf.sensor.channels}, {sf.column_count})", "shape")
+    finite = dec.ranges_m[np.isfinite(dec.ranges_m)]
+    if finite.size and finite.max() > sf.sensor.max_range_m * 1.05 + 0.1:
+        raise WireError(f"{sf.vehicle_id}: range {finite.max():.1f} m beyond its sensor's "
+                        f"{sf.sensor.max_range_m} m", "implausible")
+    if dec.extra_points_m.size and np.abs(dec.extra_points_m).max() > sf.sensor.max_range_m * 1.05 + 0.1:
+        raise WireError(f"{sf.vehicle_id}: off-grid return beyond its sensor range", "implausible")
+    return NeighbourView(sf.vehicle_id, dec.ranges_m, sf.sensor, sf.pose, sf.body_pose, sf.body,
+                         dec.extra_points_m, sf.column_start)
+
+
+class FdiiStage:
+    """Perception of our own scan, FDII with the neighbours' frames, and the region for MPC."""
+
+    def __init__(self, config: FdiiConfig | None = None, max_polygons: int = 8) -> None:
+        self.config = config or FdiiConfig()
+        self.max_polygons = max_polygons
+        self._bodies: dict[str, KnownBody] = {}
+        self._perceived_with: dict[str, tuple[float, float, float]] = {}
+
+    def perceive_own(self, lidar: SimLidar, static_map: SimMap) -> tuple[object, OccupiedAreas]:
+        """Perception of our own frame with the neighbours' last reported bodies."""
+        bodies = list(self._bodies.values())
+        p = perceive(lidar.ranges_m, lidar.extra_points_m, lidar.sensor, lidar.pose, static_map,
+                     self.config.perception, lidar.body_pose, lidar.body, bodies)
+        self._perceived_with = {b.vehicle_id: (b.pose.x_m, b.pose.y_m, b.pose.yaw_rad) for b in bodies}
+        areas = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma).all
+        return p, occupied_areas_message(lidar.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, areas)
+
+    @staticmethod
+    def interest_points(perception) -> np.ndarray:
+        """World xy of what we would ask neighbours about: box footprints and residual points."""
+        pts = [b.footprint_m for b in perception.boxes]
+        if perception.residual_clusters:
+            pts.append(perception.residual_points_m[:, :2])
+        return np.vstack(pts) if pts else np.zeros((0, 2))
+
+    def assess(self, lidar: SimLidar, perception, views: list[NeighbourView], missing: list[str],
+               static_map: SimMap) -> FdiiReport:
+        """run_fdii on our frame and the neighbours' frames that arrived in time.
+
+        Our perception is reused when it already explained every replying neighbour's body
+        at the pose it reports now; otherwise run_fdii perceives again with the fresh bodies.
+        """
+        for v in views:
+            kb = v.known_body()
+            if kb is not None:
+                self._bodies[v.vehicle_id] = kb
+        fresh = {v.vehicle_id: (v.body_pose.x_m, v.body_pose.y_m, v.body_pose.yaw_rad) for v in views}
+        reuse = all(vid in self._perceived_with and
+                    max(abs(a - b) for a, b in zip(self._perceived_with[vid], xyz)) < 1e-3
+                    for vid, xyz in fresh.items())
+        victim = NeighbourView(lidar.vehicle_id, lidar.ranges_m, lidar.sensor, lidar.pose, lidar.body_pose,
+                               lidar.body, lidar.extra_points_m, 0, perception if reuse else None)
+        return run_fdii(victim, views, self.config, static_map, lidar.seq, lidar.stamp_ns, tuple(sorted(set(missing))))
+
+    def unsafe_polygons(self, report: FdiiReport | None, state: SimState) -> list[np.ndarray]:
+        """The unsafe pieces nearest the ego (at most ``max_polygons``), as vertex arrays."""
+        if report is None:
+            return []
+        if state.model == "double_integrator":
+            ego = state.x[:2]
+        else:
+            ego = state.x[1:3]
+        polys = [u.vertices_m for u in report.unsafe_region if u.vertices_m.shape[0] >= 3]
+        polys.sort(key=lambda v: float(np.min(np.hypot(v[:, 0] - ego[0], v[:, 1] - ego[1]))))
+        return polys[: self.max_polygons]

@@ -1,0 +1,121 @@
+"""The vehicle's own recent frames: a one-second ring buffer and column cropping.
+
+A neighbour's query names a stamp and a world-frame region of interest; the answer is the
+frame nearest that stamp cropped to the columns whose rays can reach the region (less to
+send than the full scan, and exactly the rays that carry evidence about the region).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from proto.scan import ScanFrame
+from proto.sim import SimLidar
+
+
+def column_window(lidar: SimLidar, roi_m: tuple[float, float, float, float] | None,
+                  margin_columns: int = 2) -> tuple[int, int]:
+    """Columns ``(start, count)`` of ``lidar.sensor`` whose azimuths cover ``roi_m``.
+
+    The ROI is an axis-aligned world box (xmin, ymin, xmax, ymax). From outside a convex
+    region every ray that meets it lies within the arc spanned by its corners (< pi), so
+    the window is that arc plus a margin. A sensor inside the ROI gets the full scan.
+    """
+    s = lidar.sensor
+    if roi_m is None:
+        return 0, s.columns
+    xmin, ymin, xmax, ymax = roi_m
+    px, py, yaw = lidar.pose.x_m, lidar.pose.y_m, lidar.pose.yaw_rad
+    if xmin <= px <= xmax and ymin <= py <= ymax:
+        return 0, s.columns
+    corners = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]])
+    ang = np.arctan2(corners[:, 1] - py, corners[:, 0] - px) - yaw
+    ref = math.atan2((ymin + ymax) / 2 - py, (xmin + xmax) / 2 - px) - yaw
+    d = (ang - ref + math.pi) % (2 * math.pi) - math.pi
+    lo, hi = ref + float(d.min()), ref + float(d.max())
+    step = s.azimuth_step_rad
+    c_lo = math.floor((lo - s.azimuth_start_rad) / step) - margin_columns
+    c_hi = math.ceil((hi - s.azimuth_start_rad) / step) + margin_columns
+    count = c_hi - c_lo + 1
+    if count >= s.columns:
+        return 0, s.columns
+    return c_lo % s.columns, count
+
+
+def crop(lidar: SimLidar, start: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ranges of columns ``start .. start+count-1`` (wrapping) and the off-grid returns
+    whose azimuth falls inside that window (none is dropped inside it)."""
+    s = lidar.sensor
+    cols = (start + np.arange(count)) % s.columns
+    ranges = lidar.ranges_m[:, cols]
+    extra = lidar.extra_points_m
+    if count >= s.columns or extra.shape[0] == 0:
+        return ranges, extra
+    az = np.arctan2(extra[:, 1], extra[:, 0])
+    rel = (az - (s.azimuth_start_rad + start * s.azimuth_step_rad)) % (2 * math.pi)
+    keep = rel <= (count + 0.5) * s.azimuth_step_rad
+    return ranges, extra[keep]
+
+
+@dataclass(frozen=True)
+class StoredFrame:
+    """One of our own frames: the raw scan and, once encoded, the full ScanFrame."""
+
+    lidar: SimLidar
+    full: ScanFrame
+
+
+class FrameRing:
+    """Thread-safe ring of the last ``history_s`` seconds of our own frames.
+
+    The vehicle loop appends; the query worker reads. ``nearest`` can wait a little for a
+    frame at or after the requested stamp (a neighbour asking for the frame we are about to
+    receive).
+    """
+
+    def __init__(self, history_s: float = 1.0) -> None:
+        if not (0.05 <= history_s <= 60.0):
+            raise ValueError("history_s must be in [0.05, 60] s")
+        self._history_ns = int(history_s * 1e9)
+        self._frames: deque[StoredFrame] = deque()
+        self._cond = threading.Condition()
+
+    def append(self, frame: StoredFrame) -> None:
+        with self._cond:
+            self._frames.append(frame)
+            newest = frame.lidar.stamp_ns
+            while self._frames and newest - self._frames[0].lidar.stamp_ns > self._history_ns:
+                self._frames.popleft()
+            self._cond.notify_all()
+
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self._frames)
+
+    def latest(self) -> StoredFrame | None:
+        with self._cond:
+            return self._frames[-1] if self._frames else None
+
+    def nearest(self, stamp_ns: int, wait_s: float = 0.0, tolerance_ns: int = 0) -> StoredFrame | None:
+        """The frame whose stamp is nearest ``stamp_ns``; None if the ring is empty or the
+        nearest frame is further than the history window from the request.
+
+        With ``wait_s`` > 0, waits up to that long for a frame stamped at or after
+        ``stamp_ns - tolerance_ns`` before answering.
+        """
+        with self._cond:
+            if wait_s > 0:
+                self._cond.wait_for(
+                    lambda: bool(self._frames) and self._frames[-1].lidar.stamp_ns >= stamp_ns - tolerance_ns,
+                    timeout=wait_s)
+            if not self._frames:
+                return None
+            best = min(self._frames, key=lambda f: abs(f.lidar.stamp_ns - stamp_ns))
+            if abs(best.lidar.stamp_ns - stamp_ns) > self._history_ns:
+                return None
+            return best

@@ -1,0 +1,231 @@
+"""The Zenoh shell around :class:`services.node.brain.VehicleBrain`.
+
+Thin on purpose: open the session, move bytes between the wire and the brain, count what
+went wrong. Zenoh callbacks only enqueue; the vehicle's own loop does the work, and a small
+query worker answers neighbours' scan queries (so our FDII never delays their replies).
+The session is always closed (notes/zenoh.md: an open session can hang the interpreter at
+exit), and SIGTERM/Ctrl-C stop the loop within a poll period.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+from proto import keys
+from proto.errors import WireError
+from services.node.brain import QueryRefused, VehicleBrain
+from services.zconfig import ZenohSettings, build_config
+
+log = logging.getLogger("v2v.vehicle")
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """Run-time settings of the shell (the brain has its own VehicleConfig)."""
+
+    zenoh: ZenohSettings
+    open_timeout_s: float = 30.0
+    """Give up if no router answers for this long at start-up."""
+    map_timeout_s: float = 30.0
+    """Wait this long for the harness's default map (sim/v1/map)."""
+    inbox_size: int = 256
+    poll_s: float = 0.05
+    query_wait_s: float = 0.030
+    """A neighbour asking for a frame we have not received yet waits at most this long."""
+
+    def __post_init__(self) -> None:
+        if not (0 < self.open_timeout_s <= 600 and 0 < self.map_timeout_s <= 600):
+            raise ValueError("timeouts must be in (0, 600] s")
+        if not (8 <= self.inbox_size <= 100_000):
+            raise ValueError("inbox_size must be in [8, 100000]")
+
+
+class VehicleNode:
+    """One vehicle process: ``run(stop)`` until ``stop`` is set."""
+
+    def __init__(self, brain: VehicleBrain, settings: NodeSettings, signer=None, verifier=None) -> None:
+        self.brain = brain
+        self.settings = settings
+        self.inbox: queue.Queue = queue.Queue(maxsize=settings.inbox_size)
+        self.queries: queue.Queue = queue.Queue(maxsize=64)
+        self.counters: Counter[str] = Counter()
+        self.alive: set[str] = set()
+        self._stop = threading.Event()
+        self._encode_kw = {} if signer is None else {"signer": signer.name, "sign": signer.sign}
+        self.brain.set_codec(encode_kw=self._encode_kw, verifier=verifier)
+
+    # ---- callbacks: enqueue only -------------------------------------------------------
+    def _enqueue(self, item: tuple) -> None:
+        try:
+            self.inbox.put_nowait(item)
+        except queue.Full:
+            self.counters["inbox_overflow"] += 1
+
+    def _on_query(self, query) -> None:
+        try:
+            self.queries.put_nowait(query)
+        except queue.Full:
+            self.counters["query_overflow"] += 1
+            query.reply_err(b"busy")
+
+    # ---- the query worker ----------------------------------------------------------------
+    def _query_worker(self) -> None:
+        while not self._stop.is_set():
+            try:
+                q = self.queries.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if q is None:
+                return
+            try:
+                payload = self.brain.answer_query(str(q.parameters), wait_s=self.settings.query_wait_s)
+                q.reply(q.key_expr, payload)
+                self.counters["queries_answered"] += 1
+            except QueryRefused as e:
+                self.counters[f"query_refused_{e.cause}"] += 1
+                q.reply_err(str(e).encode())
+            finally:
+                del q
+
+    # ---- the loop -----------------------------------------------------------------------
+    def _open(self):
+        import zenoh
+
+        deadline = time.monotonic() + self.settings.open_timeout_s
+        conf_err = None
+        while not self._stop.is_set() and time.monotonic() < deadline:
+            try:
+                return zenoh.open(build_config(self.settings.zenoh))
+            except zenoh.ZError as e:  # router not up yet: retry
+                conf_err = e
+                time.sleep(0.2)
+        raise RuntimeError(f"could not open a zenoh session: {conf_err}")
+
+    def _fetch_map(self, session) -> bool:
+        deadline = time.monotonic() + self.settings.map_timeout_s
+        while not self._stop.is_set() and time.monotonic() < deadline:
+            for reply in session.get(keys.SIM_MAP_KEY, timeout=1.0):
+                if reply.ok is not None:
+                    try:
+                        self.brain.on_map(reply.ok.payload.to_bytes())
+                        return True
+                    except WireError as e:
+                        self.counters[f"bad_map_{e.cause}"] += 1
+            time.sleep(0.2)
+        return False
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def run(self) -> int:
+        import zenoh
+
+        vid = self.brain.vehicle_id
+        session = self._open()
+        worker = threading.Thread(target=self._query_worker, name=f"query-{vid}", daemon=True)
+        decls = []
+        try:
+            pub = {t: session.declare_publisher(keys.vehicle_key(vid, t),
+                                                congestion_control=zenoh.CongestionControl.DROP)
+                   for t in ("scan", "occupied", "fdii", "cmd", "status")}
+            decls += list(pub.values())
+            decls.append(session.declare_subscriber(
+                keys.sim_vehicle_key(vid, "lidar"), lambda s: self._enqueue(("lidar", s.payload.to_bytes()))))
+            decls.append(session.declare_subscriber(
+                keys.sim_vehicle_key(vid, "state"), lambda s: self._enqueue(("state", s.payload.to_bytes()))))
+            decls.append(session.declare_subscriber(
+                keys.all_vehicle_topic_wildcard("occupied"),
+                lambda s: self._enqueue(("occupied", s.payload.to_bytes()))))
+            decls.append(session.declare_queryable(keys.vehicle_key(vid, "scan"), self._on_query))
+            decls.append(session.declare_queryable(
+                keys.vehicle_key(vid, "status"),
+                lambda q: q.reply(q.key_expr, self.brain.status_bytes(self.counters, sorted(self.alive)))))
+            decls.append(session.liveliness().declare_subscriber(
+                keys.ALIVE_WILDCARD, lambda s: self._enqueue(("alive", str(s.key_expr), str(s.kind))),
+                history=True))
+            worker.start()
+            token = session.liveliness().declare_token(keys.alive_key(vid))
+            decls.append(token)
+            if not self._fetch_map(session):
+                log.error("%s: no default map from the harness within %.0f s", vid, self.settings.map_timeout_s)
+                return 3
+            log.info("%s: running", vid)
+            while not self._stop.is_set():
+                try:
+                    item = self.inbox.get(timeout=self.settings.poll_s)
+                except queue.Empty:
+                    continue
+                self._dispatch(session, pub, item)
+            return 0
+        finally:
+            self._stop.set()
+            self.queries.put(None)
+            if worker.is_alive():
+                worker.join(timeout=1.0)
+            for d in reversed(decls):
+                try:
+                    d.undeclare()
+                except zenoh.ZError:
+                    pass
+            session.close()
+
+    def _dispatch(self, session, pub, item: tuple) -> None:
+        kind = item[0]
+        try:
+            if kind == "lidar":
+                self._on_lidar(session, pub, item[1])
+            elif kind == "state":
+                cmd = self.brain.on_state(item[1])
+                if cmd is not None:
+                    pub["cmd"].put(cmd.data)
+            elif kind == "occupied":
+                self.brain.on_neighbour_occupied(item[1])
+            elif kind == "alive":
+                parsed = keys.parse_key(item[1])
+                if parsed.vehicle_id != self.brain.vehicle_id:
+                    (self.alive.add if item[2].endswith("PUT") else self.alive.discard)(parsed.vehicle_id)
+        except WireError as e:
+            self.counters[f"bad_{kind}_{e.cause}"] += 1
+            if self.counters[f"bad_{kind}_{e.cause}"] == 1:
+                log.warning("%s: dropped bad %s (%s): %s", self.brain.vehicle_id, kind, e.cause, e)
+
+    def _on_lidar(self, session, pub, data: bytes) -> None:
+        frame = self.brain.on_lidar(data)
+        if frame is None:
+            return
+        pub["scan"].put(frame.scan_bytes)
+        pub["occupied"].put(frame.occupied_bytes)
+        replies: queue.Queue = queue.Queue()
+        plans = self.brain.plan_queries(frame, sorted(self.alive))
+        t0 = time.perf_counter()
+        for nb, params in plans:
+            session.get(f"{keys.vehicle_key(nb, 'scan')}?{params}",
+                        handler=lambda r, nb=nb: replies.put((nb, r)),
+                        timeout=self.brain.config.query_deadline_s)
+        got: dict[str, bytes] = {}
+        errors: dict[str, str] = {}
+        deadline = t0 + self.brain.config.query_deadline_s
+        pending = {nb for nb, _ in plans}
+        while pending and time.perf_counter() < deadline:
+            try:
+                nb, r = replies.get(timeout=max(0.0, deadline - time.perf_counter()))
+            except queue.Empty:
+                break
+            if nb not in pending:
+                continue
+            pending.discard(nb)
+            if r.ok is not None:
+                got[nb] = r.ok.payload.to_bytes()
+            else:
+                errors[nb] = r.err.payload.to_bytes().decode("utf-8", "replace")[:120]
+        for nb in pending:
+            self.counters["neighbour_late"] += 1
+        for nb in errors:
+            self.counters["neighbour_refused"] += 1
+        report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
+        pub["fdii"].put(report.data)
