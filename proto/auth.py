@@ -178,11 +178,18 @@ def decode_authenticated(data: bytes, expect: type | None, verifier: Verifier,
 
     Order: envelope limits, signature (before any body parsing), body decode, signer vs
     message, expected vehicle, freshness (``guard=None`` skips it; ``ordered=False`` keeps
-    the window but skips the ordering check, for query replies). Only WireError escapes.
+    the window but skips the ordering check, for query replies). Only WireError escapes:
+    a TypeError/ValueError from a decoder bug (see tests/proto/test_fuzz_decoders.py
+    KNOWN_BUGS) is turned into cause ``"malformed"`` here, so a node never dies of one.
     """
-    env = open_envelope(data, limits)
-    verifier.verify(env)
-    msg = decode_body(env, expect, limits)
+    try:
+        env = open_envelope(data, limits)
+        verifier.verify(env)
+        msg = decode_body(env, expect, limits)
+    except WireError:
+        raise
+    except (TypeError, ValueError, OverflowError) as e:  # defence in depth: a decoder bug
+        raise WireError(f"malformed input ({type(e).__name__}: {str(e)[:80]})", "malformed") from None
     verifier.authorize(env, msg)
     if expect_vehicle is not None and getattr(msg, "vehicle_id", None) != expect_vehicle:
         raise WireError(f"{env.kind} is from {getattr(msg, 'vehicle_id', None)!r}, "
