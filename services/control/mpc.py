@@ -1,0 +1,216 @@
+"""SafeController: MPC with discrete-time control barrier functions (paper eq. 5).
+
+Each ``step`` takes the current state, the unsafe polygons from FDII (world frame, not yet
+inflated) and the reference, and returns the first input of the optimal sequence. The QP
+(see :mod:`services.control.qp` for the exact treatment of hbar = max_l h_l) is built once
+per polygon count 0..max_polygons (at construction) and warm-started from the shifted previous solution, which also
+picks the active face per polygon and step. A failed or unsafe solve never raises: the
+result is a braking command with ``degraded=True`` and the reason, and the warm start is
+reset so the next frame retries from scratch.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import polygons as poly
+from .config import MpcConfig
+from .qp import build, model_of
+
+
+@dataclass(frozen=True, eq=False)
+class ControlResult:
+    """u: input to apply; predicted_states: (T+1, nx) (braking rollout when degraded);
+    min_hbar: min over polygons of the inflated hbar at the current state (+inf if none,
+    >= 0 means the ego footprint is outside every unsafe polygon)."""
+
+    u: np.ndarray
+    degraded: bool
+    reason: str
+    solve_ms: float
+    predicted_states: np.ndarray
+    min_hbar: float
+
+
+class _Compiled:
+    """One built QP function with zero-copy numpy buffers (CasADi FunctionBuffer)."""
+
+    def __init__(self, qp, nU: int, nX: int) -> None:
+        self.qp, self.lay = qp, qp.offsets
+        self.p, self.U, self.X, self.viol = (np.zeros(qp.n_param), np.zeros(nU),
+                                             np.zeros(nX), np.zeros(1))
+        self.buf, self.eval = qp.fn.buffer()
+        self.buf.set_arg(0, memoryview(self.p))
+        for k, out in enumerate((self.U, self.X, self.viol)):
+            self.buf.set_res(k, memoryview(out))
+
+
+class SafeController:
+    """MPC-DCBF for the double integrator (eq. fblinear) or the kinematic bicycle (eq. 3).
+
+    ``reference`` in :meth:`step` is either a full state x_r (nx,) or a goal position (2,):
+    then the other components are 0 (double integrator: stop at the goal) or free (bicycle
+    heading: its weights in Q and F are set to 0).
+    """
+
+    def __init__(self, config: MpcConfig) -> None:
+        self.config = config
+        self.model = model_of(config)
+        t0 = time.perf_counter()
+        self._compiled: dict[int, _Compiled] = {}
+        for n in range(config.max_polygons + 1) if config.prebuild else (0, 1):
+            self._compiled[n] = self._compile(n)
+        self.build_ms = (time.perf_counter() - t0) * 1e3
+        self._u_lo, self._u_hi = (np.asarray(v, dtype=float) for v in config.input_bounds)
+        q, _, f = config.weights()
+        self._q, self._f = np.asarray(q), np.asarray(f)
+        self._pos = list(self.model.pos)
+        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self.reset()
+
+    def _compile(self, n: int) -> _Compiled:
+        T, m = self.config.horizon, self.model
+        return _Compiled(build(self.config, n), m.nu * T, m.nx * (T + 1))
+
+    def reset(self) -> None:
+        """Forget the warm start (the next step starts from the initial guess)."""
+        self._U: np.ndarray | None = None
+        self._X: np.ndarray | None = None
+
+    # --- polygons -------------------------------------------------------------------------
+    def _faces(self, polygons, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Inflated half-planes (n, F, 2), (n, F). More than max_polygons polygons: the
+        nearest P-1 are kept and the rest merged into their convex hull (a superset)."""
+        cfg = self.config
+        P, F = cfg.max_polygons, cfg.max_faces
+        polys = [np.asarray(v, dtype=float) for v in polygons]
+        cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        planes = []
+        for v in polys:
+            key = v.tobytes() + str(v.shape).encode()
+            ab = self._cache.get(key)
+            if ab is None:
+                a, b = poly.half_planes(v, F)
+                ab = (a, poly.inflate(b, cfg.ego_radius_m))
+            cache[key] = ab
+            planes.append(ab)
+        self._cache = cache
+        if len(planes) > P:
+            order = np.argsort([poly.hbar(a, b, s0) for a, b in planes])
+            rest = np.vstack([polys[i] for i in order[P - 1:]])
+            a, b = poly.half_planes(poly.convex_hull(rest), F)
+            planes = [planes[i] for i in order[:P - 1]] + [(a, poly.inflate(b, cfg.ego_radius_m))]
+        A, B = np.empty((len(planes), F, 2)), np.empty((len(planes), F))
+        for k, (a, b) in enumerate(planes):
+            n = len(b)
+            A[k, :n], B[k, :n] = a, b
+            A[k, n:], B[k, n:] = a[0], b[0]      # repeat a face: harmless padding
+        return A, B
+
+    # --- the controller -------------------------------------------------------------------
+    def step(self, x, polygons, reference) -> ControlResult:
+        """One MPC-DCBF step (eq. 5). Never raises: bad input or a failed solve gives a
+        braking command with ``degraded=True`` and the reason."""
+        t0 = time.perf_counter()
+        nx, nu = self.model.nx, self.model.nu
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (nx,) or not np.isfinite(x).all():
+            x = np.zeros(nx) if x.shape != (nx,) else np.nan_to_num(x)
+            return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
+        s0 = x[self._pos]
+        try:
+            A, B = self._faces(polygons, s0)
+            xr, wq, wf = self._reference(reference)
+        except (ValueError, TypeError) as exc:
+            return self._brake(x, t0, f"bad input: {exc}", np.nan)
+        n, g1 = len(B), 1.0 - self.config.gamma
+        h0 = A @ s0 + B                                           # h_l(s0)  (n, F)
+        hbar0 = h0.max(axis=1)
+        min_hbar = float(hbar0.min()) if n else np.inf
+        if n and min_hbar < 0.0:
+            k = int(np.argmin(hbar0))
+            return self._brake(x, t0, f"inside inflated unsafe polygon {k} "
+                               f"(hbar={min_hbar:.3f} m)", min_hbar)
+        U, Xbar = self._warm_start(x)
+        c = self._compiled.get(n) or self._compiled.setdefault(n, self._compile(n))
+        p, lay = c.p, c.lay
+        p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]], p[lay["ubar"]] = x, xr, wq, wf, U
+        if n:
+            a_sel, b_sel = self._select_faces(A, B, h0, Xbar[:, self._pos])
+            p[lay["a"]], p[lay["b"]], p[lay["hbar0"]] = a_sel.reshape(-1), b_sel.reshape(-1), hbar0
+        try:
+            c.eval()
+        except RuntimeError as exc:                               # a plugin that throws
+            return self._brake(x, t0, f"{self.config.solver} failed: "
+                               + str(exc).splitlines()[0], min_hbar)
+        U_new, X_new, viol = c.U.copy(), c.X.reshape(-1, nx).copy(), float(c.viol[0])
+        if not (np.isfinite(U_new).all() and np.isfinite(X_new).all()):
+            return self._brake(x, t0, f"{self.config.solver} returned non-finite values", min_hbar)
+        if viol > self.config.feasibility_tol:
+            return self._brake(x, t0, f"QP infeasible or failed ({self.config.solver}, "
+                               f"constraint violation {viol:.2e})", min_hbar)
+        if n:
+            short = float((g1 * hbar0 - (A @ X_new[1, self._pos] + B).max(axis=1)).max())
+            if short > self.config.feasibility_tol:
+                return self._brake(x, t0, f"applied step misses the DCBF by {short:.2e} m "
+                                   "(linearisation error)", min_hbar)
+        self._U, self._X = U_new, X_new
+        return ControlResult(u=U_new[:nu].copy(), degraded=False, reason="",
+                             solve_ms=(time.perf_counter() - t0) * 1e3,
+                             predicted_states=X_new, min_hbar=min_hbar)
+
+    def _reference(self, reference) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r = np.asarray(reference, dtype=float).reshape(-1)
+        nx = self.model.nx
+        if not np.isfinite(r).all():
+            raise ValueError("reference must be finite")
+        if r.shape == (nx,):
+            return r, self._q, self._f
+        if r.shape != (2,):
+            raise ValueError(f"reference must have {nx} or 2 entries, got {r.shape}")
+        xr = np.zeros(nx)
+        xr[self._pos] = r
+        if self.model.linear:
+            return xr, self._q, self._f
+        wq, wf = self._q.copy(), self._f.copy()
+        wq[0] = wf[0] = 0.0                                      # bicycle heading is free
+        return xr, wq, wf
+
+    def _warm_start(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Shifted previous solution (U, X), or the initial guess after a reset."""
+        nu, T = self.model.nu, self.config.horizon
+        if self._U is None:
+            guess = np.zeros(nu) if self.model.linear else np.clip(
+                np.array([1.0, 0.0]), self._u_lo, self._u_hi)     # paper: initial guess [1, 0]
+            return np.tile(guess, T), np.tile(x, (T + 1, 1))
+        U = np.concatenate([self._U[nu:], self._U[-nu:]])
+        X = np.concatenate([self._X[1:], self._X[-1:]])
+        X[0] = x
+        return U, X
+
+    def _select_faces(self, A, B, h0, s_bar) -> tuple[np.ndarray, np.ndarray]:
+        """Face l_t per polygon and step: the face that best separates the predicted segment
+        [xbar[t], xbar[t+1]] from the polygon, max_l min(h_l(xbar[t]), h_l(xbar[t+1]));
+        at t = 0 only faces with h_l(x[0]) >= 0 qualify (segment safety of the applied step)
+        and among them the largest h_l(xbar[1]) wins."""
+        h = np.einsum("pfk,tk->ptf", A, s_bar) + B[:, None, :]   # (n, T+1, F)
+        h[:, 0, :] = h0
+        score = np.minimum(h[:, :-1, :], h[:, 1:, :])
+        score[:, 0, :] = np.where(h0 >= 0.0, h[:, 1, :], -np.inf)
+        l_sel = score.argmax(axis=2)                              # (n, T)
+        rows = np.arange(len(B))[:, None]
+        return A[rows, l_sel], B[rows, l_sel]
+
+    def _brake(self, x: np.ndarray, t0: float, reason: str, min_hbar: float) -> ControlResult:
+        """Degraded braking command (model.brake) and its rollout; resets the warm start."""
+        self.reset()
+        u = self.model.brake(x, self._u_lo, self._u_hi)
+        xs = [x]
+        for _ in range(self.config.horizon):
+            xs.append(self.model.f(xs[-1], self.model.brake(xs[-1], self._u_lo, self._u_hi)))
+        return ControlResult(u=u, degraded=True, reason=reason,
+                             solve_ms=(time.perf_counter() - t0) * 1e3,
+                             predicted_states=np.array(xs), min_hbar=float(min_hbar))
