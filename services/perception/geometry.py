@@ -196,7 +196,7 @@ def oriented_rectangle(center_xy: np.ndarray, length_m: float, width_m: float, y
     return local @ rot.T + np.asarray(center_xy, dtype=np.float64).reshape(1, 2)
 
 
-def sample_polygon(poly: np.ndarray, spacing_m: float, max_samples: int = 4000) -> np.ndarray:
+def sample_polygon(poly: np.ndarray, spacing_m: float, max_samples: int = 600) -> np.ndarray:
     """Grid samples inside a convex polygon plus its vertices and edge midpoints.
 
     The spacing grows if the polygon is large so at most about ``max_samples`` come out.

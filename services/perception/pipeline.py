@@ -11,8 +11,9 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, as_known_bodies, body_point_mask
 from services.perception.config import PerceptionConfig
 from services.perception.detector import Box, Detector, fit_box, geometric_detector
+from services.perception.geometry import points_in_convex
 from services.perception.observation import Observation, observe
-from services.perception.occupied_area import zeta_pose, zeta_r
+from services.perception.occupied_area import occupied_area, zeta_pose, zeta_r
 from services.perception.prune import ground_mask, map_mask
 
 
@@ -64,6 +65,37 @@ def body_tolerance_m(points_m: np.ndarray, body: KnownBody, sensor: SensorModel,
             + body.pose_margin_m(config.k_sigma))
 
 
+def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[np.ndarray], sensor: SensorModel,
+                     sensor_xyz: np.ndarray, config: PerceptionConfig) -> list[np.ndarray]:
+    """Merge residual fragments lying in a box's own occupied area U_Ak into that box (in place).
+
+    Far objects are sampled more sparsely than the grid cell, so a car's far roof edge can
+    split off as a few stray points; they lie inside the area the box's points already
+    occupy or shadow (U_Ak from this sensor), so they belong to that obstacle.
+    Returns the residual clusters left.
+    """
+    if not box_idx or not res_idx:
+        return res_idx
+    areas: dict[int, np.ndarray] = {}
+    left: list[np.ndarray] = []
+    for c in res_idx:
+        q = pts[c]
+        lo, hi = q[:, :2].min(axis=0), q[:, :2].max(axis=0)
+        for k, bi in enumerate(box_idx):
+            b = pts[bi, :2]
+            if (b.min(axis=0) > hi + 3.0).any() or (b.max(axis=0) < lo - 3.0).any():
+                continue
+            if k not in areas:
+                areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k,
+                                         config.k_sigma).polygon_m
+            if points_in_convex(q[:, :2], areas[k], config.cluster_cell_m).all():
+                box_idx[k] = np.concatenate([box_idx[k], c])
+                break
+        else:
+            left.append(c)
+    return left
+
+
 def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
              static_map: SimMap | None, config: PerceptionConfig, body_pose: Pose | None = None,
              body: BodySize | None = None, known_bodies=(), column_start: int = 0,  # noqa: ANN001
@@ -104,9 +136,12 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     rest = np.nonzero(free)[0]
     det = detector or geometric_detector
     box_cl, res_cl = det(pts[rest], ch[rest], col[rest], sensor, obs.sensor_xyz, obs.yaw_rad, config)
-    boxes = [fit_box(pts[rest[c]], rest[c]) for c in box_cl]
-    residual = [rest[c] for c in res_cl if c.size >= config.min_residual_points]
-    small = [rest[c] for c in res_cl if c.size < config.min_residual_points]
+    box_idx = [rest[c] for c in box_cl]
+    res_idx = absorb_fragments(pts, box_idx, [rest[c] for c in res_cl], sensor, obs.sensor_xyz, config)
+    boxes = [fit_box(pts[i], i) for i in box_idx]
+    res_cl = res_idx
+    residual = [c for c in res_cl if c.size >= config.min_residual_points]
+    small = [c for c in res_cl if c.size < config.min_residual_points]
     clutter = np.concatenate(small) if small else np.zeros(0, np.int64)
     return Perception(obs, sensor, pose, pts, ch, col, boxes, bodies, residual, clutter,
                       int(g.sum()), int(w.sum()), tuple(kbs))

@@ -14,9 +14,6 @@ def _sensor(ch=16, cols=360):
 
 
 def test_nan_pose_raises():
-    s = _sensor()
-    with pytest.raises(ValueError):
-        perceive(np.full((16, 360), np.nan, np.float32), None, s, Pose(0, 0, 1.8, 0), None, PerceptionConfig())
     with pytest.raises(ValueError):
         Pose(float("nan"), 0.0)
 

@@ -1,0 +1,124 @@
+"""A neighbour's data in the victim's frame: O(x_j, S_j), O^b_k(x_A, S_j), U_jk, U^u_j, free space."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from proto.scan import BodySize, Pose, SensorModel
+from proto.sim import SimMap
+from services.perception.bodies import KnownBody, body_point_mask
+from services.perception.cluster import grid_components, split_labels
+from services.perception.config import PerceptionConfig
+from services.perception.geometry import points_in_convex
+from services.perception.observation import observe
+from services.perception.occupied_area import Area, occupied_area, zeta_pose
+from services.perception.pipeline import Perception, body_tolerance_m
+from services.perception.prune import ground_mask, map_mask
+from services.fdii.visibility import FreeSpace, angular_columns, free_space
+
+
+@dataclass(frozen=True, eq=False)
+class NeighbourView:
+    """One vehicle's frame as the victim holds it (decoded scan, world pose via ``pose``).
+
+    ``ranges_m`` (channels x column_count) starts at full-scan column ``column_start``;
+    ``extra_points_m`` are off-grid returns in the sensor frame. For the victim a ready
+    ``perception`` may be given.
+    """
+
+    vehicle_id: str
+    ranges_m: np.ndarray
+    sensor: SensorModel
+    pose: Pose
+    body_pose: Pose | None = None
+    body: BodySize | None = None
+    extra_points_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    column_start: int = 0
+    perception: Perception | None = None
+
+    def known_body(self) -> KnownBody | None:
+        """This vehicle's reported body (explains its car in the others' scans)."""
+        if self.body_pose is None or self.body is None:
+            return None
+        return KnownBody(self.vehicle_id, self.body_pose, self.body, self.sensor.pose_position_stddev_m,
+                         self.sensor.pose_yaw_stddev_rad)
+
+
+@dataclass(frozen=True, eq=False)
+class NeighbourData:
+    """What the scan match needs of neighbour j: its areas U_j (per victim box, residual, bodies)."""
+
+    vehicle_id: str
+    sensor: SensorModel
+    sensor_xyz: np.ndarray
+    box_areas: dict[int, Area]
+    residual_areas: list[Area]
+    body_areas: list[Area]
+    free: FreeSpace
+    n_points: int
+
+    @property
+    def areas(self) -> list[Area]:
+        return [*self.box_areas.values(), *self.residual_areas, *self.body_areas]
+
+
+def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[np.ndarray],
+                      static_map: SimMap | None, known_bodies: list[KnownBody], config: PerceptionConfig) -> NeighbourData:
+    """O(x_j, S_j) cropped to the columns that look at the victim's areas, then U_jk and U^u_j.
+
+    j's obstacle points are clustered; a cluster touching the victim's box B_k (within the
+    pose/noise bounds and one grid cell) is O^b_k(x_A, S_j) and makes U_jk; the other
+    clusters make U^u_j; points on reported bodies (the victim's own included) make body
+    areas (they still shadow). All from j's sensor position, inflated by j's zeta_h + pose term.
+    """
+    s = nb.sensor
+    pose = nb.pose
+    sensor_xyz = np.array([pose.x_m, pose.y_m, pose.z_m])
+    r = np.asarray(nb.ranges_m, dtype=np.float32)
+    cols_full = angular_columns(s, sensor_xyz, pose.yaw_rad, roi_polygons)
+    win_cols = (nb.column_start + np.arange(r.shape[1] if r.ndim == 2 else 0)) % s.columns
+    win_mask = cols_full[win_cols] if r.ndim == 2 else np.zeros(0, bool)
+    r_roi = np.where(win_mask[None, :], r, np.nan) if r.ndim == 2 else r
+    obs = observe(r_roi, nb.extra_points_m, s, pose, nb.column_start)
+    fs = free_space(r, s, sensor_xyz, pose.yaw_rad, config.zeta_z_m, config.min_obstacle_height_m,
+                    nb.column_start, win_mask)
+    pts = obs.points_m
+    keep = np.nonzero(~ground_mask(pts, config.zeta_z_m))[0]
+    keep = keep[~map_mask(pts[keep], static_map, config.map_margin_m + s.noise_bound_m)]
+    pts = pts[keep]
+    free = np.ones(pts.shape[0], dtype=bool)
+    body_areas: list[Area] = []
+    for i, kb in enumerate(known_bodies):
+        if kb.vehicle_id == nb.vehicle_id:
+            continue
+        cand = np.nonzero(free)[0]
+        if cand.size == 0:
+            break
+        m = body_point_mask(pts[cand], kb, body_tolerance_m(pts, kb, s, sensor_xyz, config))
+        if m.any():
+            free[cand[m]] = False
+            body_areas.append(occupied_area(pts[cand[m]], sensor_xyz, s, nb.vehicle_id, "body", i, config.k_sigma))
+    rest = pts[free]
+    labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)
+    clusters = split_labels(labels, k)
+    owner: dict[int, list[int]] = {}
+    claimed = np.zeros(len(clusters), dtype=bool)
+    for bi, box in enumerate(victim.boxes):
+        d = float(np.hypot(*(box.center_m[:2] - sensor_xyz[:2])))
+        tol = (config.cluster_cell_m + s.noise_bound_m + victim.sensor.noise_bound_m
+               + zeta_pose(d, s, config.k_sigma) + zeta_pose(d, victim.sensor, config.k_sigma))
+        lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
+        for ci, c in enumerate(clusters):
+            q = rest[c, :2]
+            if (q[:, 0].max() < lo[0] or q[:, 0].min() > hi[0] or q[:, 1].max() < lo[1] or q[:, 1].min() > hi[1]):
+                continue
+            if points_in_convex(q, box.footprint_m, tol).any():
+                owner.setdefault(bi, []).append(ci)
+                claimed[ci] = True
+    box_areas = {bi: occupied_area(rest[np.concatenate([clusters[c] for c in cis])], sensor_xyz, s, nb.vehicle_id,
+                                   "obstacle", bi, config.k_sigma) for bi, cis in owner.items()}
+    residual_areas = [occupied_area(rest[c], sensor_xyz, s, nb.vehicle_id, "residual", ci, config.k_sigma)
+                      for ci, c in enumerate(clusters) if not claimed[ci]]
+    return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]))

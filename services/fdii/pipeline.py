@@ -1,0 +1,118 @@
+"""run_fdii(): one victim frame against its neighbours' scans -> FdiiReport (paper section 4.B)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from proto.fdii import FdiiReport
+from proto.sim import SimMap
+from services.fdii.config import FdiiConfig
+from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
+from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbour
+from services.fdii.report import build_report, explained_verdict, verdict_of
+from services.fdii.scan_match import scan_match
+from services.fdii.unsafe_region import Piece, region_for_area, to_unsafe_polygon, view_polygons
+from services.perception.bodies import KnownBody
+from services.perception.occupied_area import Area, body_area, occupied_area
+from services.perception.pipeline import Perception, perceive
+
+
+@dataclass(frozen=True, eq=False)
+class VictimAreas:
+    """The victim's occupied areas: U_Ak per box, U^u_A per residual cluster, and reported bodies."""
+
+    boxes: list[Area]
+    residual: list[Area]
+    bodies: list[Area]
+
+    @property
+    def all(self) -> list[Area]:
+        return [*self.boxes, *self.residual, *self.bodies]
+
+
+def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float) -> VictimAreas:
+    """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported footprints."""
+    s, xyz = p.sensor, p.sensor_xyz
+    boxes = [occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma) for i, b in enumerate(p.boxes)]
+    res = [occupied_area(p.points_m[c], xyz, s, vehicle_id, "residual", i, k_sigma)
+           for i, c in enumerate(p.residual_clusters)]
+    by_id = {kb.vehicle_id: kb for kb in known}
+    bodies = []
+    for i, b in enumerate(p.bodies):
+        kb = by_id.get(b.vehicle_id)
+        if kb is not None:
+            bodies.append(body_area(kb.footprint_m, vehicle_id, i, kb.pose_margin_m(k_sigma) + s.noise_bound_m))
+    return VictimAreas(boxes, res, bodies)
+
+
+def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> list[KnownBody]:
+    out = []
+    for v in [victim, *neighbours]:
+        kb = v.known_body()
+        if kb is not None:
+            out.append(kb)
+    return out
+
+
+def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
+             static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = ()
+             ) -> FdiiReport:
+    """FDII of one frame of ``victim`` (its perception is computed unless given).
+
+    ``neighbours``: the frames that arrived (each with pose, sensor and body); ``missing``:
+    neighbours that were expected but are missing or late (reported; where only they could
+    have seen, subjects stay UNVERIFIED and keep their whole area).
+    """
+    if not isinstance(config, FdiiConfig):
+        raise ValueError("run_fdii needs an FdiiConfig")
+    ids = [n.vehicle_id for n in neighbours]
+    if victim.vehicle_id in ids or len(set(ids)) != len(ids):
+        raise ValueError("neighbours must be distinct vehicles other than the victim")
+    pc = config.perception
+    t0 = time.perf_counter()
+    known_all = _known_bodies(victim, neighbours)
+    others = [kb for kb in known_all if kb.vehicle_id != victim.vehicle_id]
+    p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
+                                      static_map, pc, victim.body_pose, victim.body, others,
+                                      column_start=victim.column_start)
+    va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma)
+    t1 = time.perf_counter()
+    roi = [a.polygon_m for a in va.boxes + va.residual]
+    nbs: list[NeighbourData] = []
+    if roi:
+        nbs = [prepare_neighbour(n, p, roi, static_map, known_all, pc) for n in neighbours]
+    t2 = time.perf_counter()
+    box_dec = [decide_box([scan_match(b.points_m, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma) for nb in nbs],
+                          config) for b in p.boxes]
+    res_dec: list[Decision] = []
+    for c in p.residual_clusters:
+        q = p.points_m[c]
+        depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
+        res_dec.append(decide_residual([scan_match(q, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma, depth)
+                                        for nb in nbs], config))
+    t3 = time.perf_counter()
+    views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
+    pieces: list[Piece] = []
+    verdicts = []
+    for i, (a, d) in enumerate(zip(va.boxes, box_dec)):
+        ps, ov = region_for_area(a, d.verdict, nbs, views, config.sample_spacing_m, pc.k_sigma)
+        pieces += ps
+        verdicts.append(verdict_of("box", i, d, a.polygon_m, ov))
+    for i, (a, d) in enumerate(zip(va.residual, res_dec)):
+        ps, ov = region_for_area(a, d.verdict, nbs, views, config.sample_spacing_m, pc.k_sigma)
+        pieces += ps
+        verdicts.append(verdict_of("residual", i, d, a.polygon_m, ov))
+    for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
+        pieces.append(Piece(a.polygon_m, "own"))
+        verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
+    unsafe = [to_unsafe_polygon(pc_, config.ego_radius_m) for pc_ in pieces if pc_.polygon_m.shape[0] >= 3]
+    t4 = time.perf_counter()
+    decisions = box_dec + res_dec
+    cls = frame_class(decisions)
+    stage = {"perception_ms": (t1 - t0) * 1e3, "neighbours_ms": (t2 - t1) * 1e3, "scan_match_ms": (t3 - t2) * 1e3,
+             "unsafe_region_ms": (t4 - t3) * 1e3}
+    return build_report(victim.vehicle_id, seq, stamp_ns, cls, verdicts, unsafe, tuple(ids), tuple(missing),
+                        any(d.verdict == "DISAGREE" for d in decisions), stage)

@@ -1,0 +1,175 @@
+"""Visibility: where a neighbour's silence is evidence (its free space, from its rays).
+
+The theorem only holds in I_A cap I_j. A neighbour's rays pass freely up to the first
+obstacle return in each column; beyond it, or where a beam that should meet the ground
+gave nothing, or beyond the distance up to which its ground samples are dense enough to
+catch any obstacle of ``min_obstacle_height_m``, or nearer than its steepest beam meets
+the ground, it has no evidence. Columns it did not send (a cropped frame) give none.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from proto.scan import SensorModel
+
+
+@dataclass(frozen=True, eq=False)
+class FreeSpace:
+    """Free space of one sensor: per full-scan column the horizontal distance its rays passed free.
+
+    ``free_m`` (columns,) is 0 where there is no evidence; ``first_return_m`` the nearest
+    obstacle return per column (inf: none); ``near_m``/``view_m`` the radii of the blind
+    disc and of the evidence disc I_j.
+    """
+
+    sensor_xyz: np.ndarray
+    yaw_rad: float
+    sensor: SensorModel
+    free_m: np.ndarray
+    first_return_m: np.ndarray
+    near_m: float
+    view_m: float
+
+
+def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: float) -> tuple[float, float]:
+    """(near, view): the blind radius under the steepest beam, and I_j's radius.
+
+    Adjacent downward channels meet the ground at d1 < d2; an obstacle of height H between
+    them is hit by the farther beam iff H >= h (1 - d1/d2). ``view`` is the largest d2 up to
+    which every pair from the nearest outwards satisfies that for H = min_obstacle_height_m.
+    """
+    el = np.sort(sensor.elevation_rad[sensor.elevation_rad < -1e-6])[::-1]  # shallow first
+    if el.size == 0 or height_m <= 0:
+        return 0.0, 0.0
+    g = height_m / np.tan(-el)  # far to near
+    g = g[::-1]  # near to far
+    near = float(g[0])
+    ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
+    view = near
+    for d1, d2 in zip(g[:-1], g[1:]):
+        if d1 / d2 < ratio_ok:
+            break
+        view = float(d2)
+    return near, float(min(view, sensor.max_range_m))
+
+
+def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray, yaw_rad: float,
+               zeta_z_m: float, min_obstacle_height_m: float, column_start: int = 0,
+               column_mask: np.ndarray | None = None) -> FreeSpace:
+    """Free space of sensor j from its organised scan (the non-obstacle scan-covered area I_j)."""
+    h = float(sensor_xyz[2])
+    near, view = view_radii(sensor, h, min_obstacle_height_m)
+    r = np.asarray(ranges_m, dtype=np.float32)
+    el = sensor.elevation_rad[:, None]
+    with np.errstate(invalid="ignore"):
+        hd = r * np.cos(el).astype(np.float32)
+        z = h + r * np.sin(el).astype(np.float32)
+        obst = np.isfinite(r) & (z > zeta_z_m)
+    first = np.where(obst, hd, np.inf).min(axis=0)
+    free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view)), view)
+    cols = (column_start + np.arange(r.shape[1])) % sensor.columns
+    free_full = np.zeros(sensor.columns)
+    first_full = np.full(sensor.columns, np.inf)
+    if column_mask is not None:
+        free_w = np.where(column_mask, free_w, 0.0)
+    free_full[cols] = free_w
+    first_full[cols] = first
+    return FreeSpace(np.asarray(sensor_xyz, float), float(yaw_rad), sensor, free_full, first_full, near, view)
+
+
+def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_obstacle_height_m: float,
+                       view_m: float) -> np.ndarray:
+    """Per column, how far the returned beams sample the ground densely enough to see any obstacle.
+
+    Downward channels, near to far: a return (ground or not) at nominal ground distance g_k
+    keeps the run going if the previous return's g is at least (1 - H/h) g_k; a dropout
+    (NaN) only widens the gap. The run ends at the last return before a too-wide gap.
+    """
+    down = np.nonzero(sensor.elevation_rad < -1e-6)[0]
+    if down.size == 0:
+        return np.zeros(r.shape[1])
+    g = height_m / np.tan(-sensor.elevation_rad[down])
+    order = np.argsort(g)
+    down, g = down[order], g[order]
+    ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
+    valid = np.isfinite(r[down])  # (k, W) near to far
+    reach = np.zeros(r.shape[1])
+    alive = np.ones(r.shape[1], dtype=bool)
+    prev = np.zeros(r.shape[1])
+    for i in range(g.size):
+        if g[i] > view_m:
+            break
+        v = valid[i] & alive
+        ok = (prev >= ratio_ok * g[i]) | (i == 0)
+        alive &= ~(valid[i] & ~ok)
+        v &= ok
+        prev = np.where(v, g[i], prev)
+        reach = np.where(v, g[i], reach)
+    return reach
+
+
+def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(column below, column above, horizontal distance) of points as seen by the sensor."""
+    dx = xy[:, 0] - fs.sensor_xyz[0]
+    dy = xy[:, 1] - fs.sensor_xyz[1]
+    d = np.hypot(dx, dy)
+    az = np.arctan2(dy, dx) - fs.yaw_rad - fs.sensor.azimuth_start_rad
+    c = az / fs.sensor.azimuth_step_rad
+    c0 = np.floor(c).astype(np.int64) % fs.sensor.columns
+    return c0, (c0 + 1) % fs.sensor.columns, d
+
+
+def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float) -> np.ndarray:
+    """Points whose ground position the sensor's rays passed freely (silence is evidence there)."""
+    if xy.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    c0, c1, d = column_of(fs, xy)
+    free = np.minimum(fs.free_m[c0], fs.free_m[c1])
+    return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
+
+
+def on_first_surface(fs: FreeSpace, xy: np.ndarray, depth_m: float, tol_m: np.ndarray | float) -> np.ndarray:
+    """Points where the sensor's first return toward them lies on them (within depth + tol before, tol after)."""
+    if xy.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    c0, c1, d = column_of(fs, xy)
+    s = np.minimum(fs.first_return_m[c0], fs.first_return_m[c1])
+    return (s >= d - depth_m - tol_m) & (s <= d + tol_m)
+
+
+def margin_for(sensor: SensorModel, distance_m: np.ndarray, k_sigma: float) -> np.ndarray:
+    """Visibility margin at a distance: zeta_n + k (sigma_pos + sigma_yaw d) + one column gap."""
+    return (sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * distance_m)
+            + distance_m * sensor.azimuth_step_rad)
+
+
+def angular_columns(sensor: SensorModel, sensor_xyz: np.ndarray, yaw_rad: float, polygons: list[np.ndarray],
+                    pad_columns: int = 2) -> np.ndarray:
+    """Full-scan columns of a sensor that look at any of the polygons (a region-of-interest crop)."""
+    mask = np.zeros(sensor.columns, dtype=bool)
+    step = sensor.azimuth_step_rad
+    for poly in polygons:
+        if poly.shape[0] == 0:
+            continue
+        rel = poly - sensor_xyz[None, :2]
+        if np.hypot(rel[:, 0], rel[:, 1]).min() < 1e-6 or _contains(poly, sensor_xyz[:2]):
+            mask[:] = True
+            return mask
+        ang = np.arctan2(rel[:, 1], rel[:, 0])
+        ref = ang[0]
+        off = (ang - ref + math.pi) % (2 * math.pi) - math.pi
+        lo, hi = ref + off.min(), ref + off.max()
+        c_lo = int(math.floor((lo - yaw_rad - sensor.azimuth_start_rad) / step)) - pad_columns
+        c_hi = int(math.ceil((hi - yaw_rad - sensor.azimuth_start_rad) / step)) + pad_columns
+        mask[np.arange(c_lo, c_hi + 1) % sensor.columns] = True
+    return mask
+
+
+def _contains(poly: np.ndarray, p: np.ndarray) -> bool:
+    e = np.roll(poly, -1, axis=0) - poly
+    q = p[None, :] - poly
+    return bool((e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] >= 0).all())
