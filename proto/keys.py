@@ -158,7 +158,7 @@ def parse_scan_query(parameters: str, max_abs_coord_m: float = 1e6) -> ScanQuery
     if "stamp" not in fields:
         raise WireError("query needs stamp=<ns>", "params")
     s = fields["stamp"]
-    if not s.isdigit() or len(s) > 20:
+    if not (s.isascii() and s.isdigit()) or len(s) > 20:
         raise WireError(f"stamp must be a non-negative integer of ns, got {s[:40]!r}", "params")
     stamp = int(s)
     if stamp >= 2**63:

@@ -108,6 +108,8 @@ class Reader:
             if optional:
                 return None
             raise WireError(f"{self.path}.{key}: missing field", "type")
+        if self._d[key] is None:
+            raise WireError(f"{self.path}.{key}: nil not allowed", "type")
         return self._d[key]
 
     def has(self, key: str) -> bool:

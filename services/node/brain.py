@@ -122,6 +122,7 @@ class VehicleBrain:
         self._encode_kw: dict[str, Any] = {}
         self._verifier = None
         self._latest_lidar_seq = -1
+        self._body = None
 
     def set_codec(self, encode_kw: dict[str, Any], verifier=None) -> None:
         """Secure mode: sign what we send, verify what neighbours send (issue 8)."""
@@ -151,6 +152,7 @@ class VehicleBrain:
         scan_bytes = encode(full, **self._encode_kw)
         self.ring.append(StoredFrame(lidar, full))
         self._latest_lidar_seq = lidar.seq
+        self._body = lidar.body
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
         roi = self._roi(lidar, perception)
         return OwnFrame(lidar, scan_bytes, occupied, encode(occupied, **self._encode_kw), perception, roi)
@@ -273,7 +275,10 @@ class VehicleBrain:
             else:
                 from services.control import MpcConfig, SafeController
 
-                ctrl = SafeController(MpcConfig(model=model))
+                # the whole car stays out: a disc of the body's half-diagonal around the
+                # reference point covers the footprint at any heading
+                ego_radius = 0.5 * math.hypot(self._body.length_m, self._body.width_m) if self._body else 2.6
+                ctrl = SafeController(MpcConfig(model=model, ego_radius_m=ego_radius))
             self._controller = (model, ctrl)
         return self._controller[1]
 
