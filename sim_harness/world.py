@@ -145,12 +145,18 @@ class World:
         """(vehicle id, other object) pairs whose footprints overlap now."""
         fp = self.footprints()
         fp.update(self.wall_footprints)
+        names = list(fp)
+        centre = np.array([fp[n].mean(axis=0) for n in names])
+        radius = np.array([np.linalg.norm(fp[n] - c, axis=1).max() for n, c in zip(names, centre)])
         out, ids = [], list(self.vehicles)
         for i, vid in enumerate(ids):
-            for name, poly in fp.items():
+            k = names.index(vid)
+            near = np.linalg.norm(centre - centre[k], axis=1) <= radius + radius[k]
+            for j in np.flatnonzero(near):
+                name = names[j]
                 if name == vid or (name in self.vehicles and ids.index(name) < i):
                     continue
-                if convex_overlap(fp[vid], poly):
+                if convex_overlap(fp[vid], fp[name]):
                     out.append((vid, name))
         return out
 
