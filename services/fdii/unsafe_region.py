@@ -1,11 +1,12 @@
 """Unsafe region (paper Theorem 1): (cup_k U_Ak) cap (cup_m U_jm), restricted to I_j, as half-planes.
 
-For each victim area a (a box U_Ak or a residual cluster U^u_A) and each neighbour j whose
-view of a is complete (every sample of a inside I_j and outside j's blind disc is either
-in j's free space or in one of j's areas), a is replaced by the exact convex pieces
-a cap U_jm (``verified``) plus a \\ I_j and a cap blind_j (``unverified``: j saw nothing
-there). With several such neighbours the pieces are united (sound if any one is honest).
-Without one, or when the verdict is UNVERIFIED / DISAGREE, a stays whole. A NEO box thus
+For each victim area a (a box U_Ak or a residual cluster U^u_A) and each neighbour j with a
+view of some of a, a is replaced by the exact convex pieces a cap U_jm (``verified``) plus
+everything of a where j's rays gave no evidence (``unverified``): a \\ I_j, a cap blind_j,
+and the cells of a inside I_j that are neither in j's free space nor in one of j's areas
+(occluded for j, e.g. behind a wall). With several such neighbours the pieces are united
+(sound if any one is honest). Without one, or when the verdict is UNVERIFIED / DISAGREE, a
+stays whole. A NEO box thus
 vanishes exactly because a cap U_jm is empty where j saw free space.
 """
 
@@ -41,24 +42,55 @@ def view_polygons(nb: NeighbourData, sides: int, k_sigma: float) -> tuple[np.nda
     return regular_polygon(c, max(view, 1e-3), sides), regular_polygon(c, max(near, 1e-3), sides, outer=True)
 
 
-def neighbour_saw_all(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
-                      k_sigma: float) -> bool:
-    """Every sample of a within I_j and outside j's blind disc is in j's free space or in U_j."""
-    s = sample_polygon(area.polygon_m, spacing_m)
-    if s.shape[0] == 0:
-        return True
-    s = s[points_in_convex(s, i_j) & ~points_in_convex(s, blind_j)]
-    if s.shape[0] == 0:
-        return True
+def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float) -> np.ndarray:
+    """Which samples j's rays give evidence about: in j's free space or in one of U_j."""
     d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
-    margin = margin_for(nb.sensor, d, k_sigma)
-    ok = in_free_space(nb.free, s, margin)
-    if ok.all():
-        return True
+    ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma))
     rest = ~ok
-    # between two columns a sample may be up to one column gap off j's sampled rays
-    ok[rest] = inside_any(s[rest], nb.areas, d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m)
-    return bool(ok.all())
+    if rest.any():
+        # between two columns a sample may be up to one column gap off j's sampled rays
+        ok[rest] = inside_any(s[rest], nb.areas, d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m)
+    return ok
+
+
+def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
+                  k_sigma: float, max_cells: int = 900) -> tuple[list[np.ndarray], bool]:
+    """The parts of a inside I_j (outside j's blind disc) where j's rays gave no evidence.
+
+    a is covered by square cells (side ``step``); a cell whose centre j did not see is
+    unseen, and each 8-connected group of unseen cells becomes one convex piece: the hull of
+    its cells' corners clipped to a. Returns (pieces, any_seen): ``any_seen`` is False when
+    j saw no cell of a at all (j has no view of a).
+    """
+    p = area.polygon_m
+    area_m2 = polygon_area(p)
+    step = max(spacing_m, float(np.sqrt(area_m2 / max_cells))) if area_m2 > 0 else spacing_m
+    lo, hi = p.min(axis=0) - 0.5 * step, p.max(axis=0) + 0.5 * step
+    nx, ny = max(1, int(np.ceil((hi[0] - lo[0]) / step))), max(1, int(np.ceil((hi[1] - lo[1]) / step)))
+    gx, gy = np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * step, lo[1] + (np.arange(ny) + 0.5) * step)
+    c = np.column_stack([gx.ravel(), gy.ravel()])
+    # cells that touch a: centre within half a cell diagonal of the polygon
+    touch = points_in_convex(c, p, 0.7072 * step)
+    judged = touch & points_in_convex(c, i_j) & ~points_in_convex(c, blind_j)
+    seen = np.zeros(c.shape[0], dtype=bool)
+    if judged.any():
+        seen[judged] = _seen(c[judged], nb, k_sigma)
+    unseen = (judged & ~seen).reshape(ny, nx)
+    if not unseen.any():
+        return [], bool(seen.any())
+    from scipy import ndimage
+
+    labels, k = ndimage.label(unseen, structure=np.ones((3, 3), dtype=int))
+    half = 0.5 * step
+    corners = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    out = []
+    for lab in range(1, k + 1):
+        cc = c[(labels == lab).ravel()]
+        hull = convex_hull((cc[:, None, :] + corners[None, :, :]).reshape(-1, 2))
+        piece = clip_convex(p, hull)
+        if piece.shape[0] >= 3:
+            out.append(piece)
+    return out, bool(seen.any())
 
 
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray) -> list[Piece]:
@@ -83,10 +115,12 @@ def region_for_area(area: Area, verdict: str, neighbours: list[NeighbourData], v
     used = False
     for nb in neighbours:
         i_j, blind_j = views[nb.vehicle_id]
-        if not neighbour_saw_all(area, nb, i_j, blind_j, spacing_m, k_sigma):
-            continue
+        unseen, any_seen = unseen_pieces(area, nb, i_j, blind_j, spacing_m, k_sigma)
+        if not any_seen:
+            continue  # j had no view of a: its silence is no evidence
         used = True
         pieces += pieces_for(area, nb, i_j, blind_j)
+        pieces += [Piece(q, "unverified") for q in unseen]
     if not used:
         return [Piece(area.polygon_m, "unverified")], 0.0
     return pieces, float(sum(polygon_area(p.polygon_m) for p in pieces if p.source == "verified"))
