@@ -283,6 +283,7 @@ class LidarCaster:
             static_meshes = list(static_meshes)
             static_meshes[ground_index] = Mesh(g.name, np.zeros((0, 3)), np.zeros((0, 3), np.int64), g.reflectivity)
         self._static = _merge(static_meshes, 0)
+        self._cache: dict[int, tuple] = {}
 
     def scene(self, dynamic_meshes: list[Mesh]) -> CastScene:
         return CastScene(self._static, dynamic_meshes)
@@ -294,65 +295,79 @@ class LidarCaster:
             scene = self.scene(scene)
         if not requests:
             return []
-        prep = [self._prepare(r) for r in requests]
+        pre = [self._static_part(r) for r in requests]
+        culled = [np.zeros(r.skip_m.size, bool) for r in requests]
         if self._ground is not None:
-            probes = np.concatenate([p["probe"] for p in prep])
+            probes = np.concatenate([self._probe_rays(r) for r in requests])
             t_p, _, _ = scene.cast_rays(probes, nthreads)
             start = 0
-            for p, r in zip(prep, requests):
+            for k, (p, r) in enumerate(zip(pre, requests)):
                 w = r.cfg.columns
                 d2 = r.probe_skip_m + t_p[start:start + w]
                 start += w
-                p["ground"] = p["ground_ok"] & (p["g_h"] < np.tile(d2 - 1e-3, r.cfg.channels))
-        cast_rays = np.concatenate([p["rays"][~p["ground"]] for p in prep])
-        t_c, tri_c, obj_c = scene.cast_rays(cast_rays, nthreads)
+                culled[k] = p["ground_ok"] & (p["g_h"] < np.tile(d2 - 1e-3, r.cfg.channels))
+        sels = [np.flatnonzero(~c) for c in culled]
+        rays = np.empty((sum(x.size for x in sels), 6), np.float32)
+        start = 0
+        for r, sel in zip(requests, sels):
+            dw = world_directions(r.dirs.reshape(-1, 3)[sel], r.yaw_rad)
+            skip = r.skip_m.reshape(-1)[sel]
+            block = rays[start:start + sel.size]
+            block[:, 0] = r.x_m + dw[:, 0] * skip
+            block[:, 1] = r.y_m + dw[:, 1] * skip
+            block[:, 2] = r.z_m + dw[:, 2] * skip
+            block[:, 3:] = dw
+            start += sel.size
+        t_c, tri_c, obj_c = scene.cast_rays(rays, nthreads)
+        scene.ground_refl = self._ground_refl
         scans, start = [], 0
-        for p, r in zip(prep, requests):
-            n = r.skip_m.size
-            dist = np.empty(n)
-            tri = np.empty(n, np.int64)
-            obj = np.empty(n, np.int64)
-            g = p["ground"]
-            m = int((~g).sum())
-            dist[~g] = t_c[start:start + m] + r.skip_m.reshape(-1)[~g]
-            tri[~g] = tri_c[start:start + m]
-            obj[~g] = obj_c[start:start + m]
-            start += m
+        ground = -1 if self._ground is None else self._ground
+        for p, r, sel, cul in zip(pre, requests, sels, culled):
+            rng_max = r.cfg.range
+            tc = t_c[start:start + sel.size] + r.skip_m.reshape(-1)[sel]
+            tri_s = tri_c[start:start + sel.size]
+            obj_s = obj_c[start:start + sel.size]
+            start += sel.size
             if self._ground is not None:
-                on_ground = g | (p["ground_ok"] & (p["t_g"] < dist))
-                dist[on_ground] = p["t_g"][on_ground]
-                tri[on_ground] = -1
-                obj[on_ground] = self._ground
-            scene.ground_refl = self._ground_refl
-            scans.append(_finish(r, dist, tri, obj, scene, rng))
+                tg = p["t_g"][sel]
+                gsel = p["ground_ok"][sel] & (tg < tc)
+                tc = np.where(gsel, tg, tc)
+                tri_s = np.where(gsel, -1, tri_s)
+                obj_s = np.where(gsel, ground, obj_s)
+                ci = np.flatnonzero(cul & (p["t_g"] <= rng_max))
+            else:
+                ci = np.zeros(0, np.int64)
+            keep = tc <= rng_max
+            idx = np.concatenate([ci, sel[keep]])
+            dist = np.concatenate([p["t_g"][ci] if ci.size else np.zeros(0), tc[keep]])
+            tri = np.concatenate([np.full(ci.size, -1, np.int64), tri_s[keep]])
+            obj = np.concatenate([np.full(ci.size, ground, np.int64), obj_s[keep]])
+            scans.append(_finish(r, idx, dist, tri, obj, scene, rng))
         return scans
 
-    def _prepare(self, r: SensorRequest) -> dict:
-        dw = world_directions(r.dirs.reshape(-1, 3), r.yaw_rad)
-        sensor = np.array([r.x_m, r.y_m, r.z_m])
-        rays = np.empty((dw.shape[0], 6), np.float32)
-        skip = r.skip_m.reshape(-1)
-        for k in range(3):
-            rays[:, k] = sensor[k] + dw[:, k] * skip
-        rays[:, 3:] = dw
-        out = {"rays": rays, "ground": np.zeros(dw.shape[0], bool)}
-        if self._ground is not None:
-            dz = dw[:, 2]
-            down = dz < -1e-9
-            with np.errstate(divide="ignore"):
-                t_g = np.where(down, r.z_m / -dz, np.inf)
-            out["t_g"] = t_g
-            out["g_h"] = t_g * r.horizontal_norm
-            out["ground_ok"] = down & (t_g > r.skip_m.reshape(-1))
-            az = r.cfg.azimuth_start_rad + r.cfg.azimuth_step_rad * np.arange(r.cfg.columns) + r.yaw_rad
-            probe = np.zeros((r.cfg.columns, 6), np.float32)
-            probe[:, 0] = r.x_m + np.cos(az) * r.probe_skip_m
-            probe[:, 1] = r.y_m + np.sin(az) * r.probe_skip_m
-            probe[:, 2] = PROBE_Z_M
-            probe[:, 3] = np.cos(az)
-            probe[:, 4] = np.sin(az)
-            out["probe"] = probe
-        return out
+    def _static_part(self, r: SensorRequest) -> dict:
+        """Yaw-independent ground geometry of a sensor's rays (cached per ray table)."""
+        key = id(r.skip_m)
+        hit = self._cache.get(key)
+        if hit is not None and hit[0] is r.skip_m and hit[1] == r.z_m:
+            return hit[2]
+        dz = r.dirs.reshape(-1, 3)[:, 2].astype(np.float64)
+        down = dz < -1e-9
+        with np.errstate(divide="ignore"):
+            t_g = np.where(down, r.z_m / -dz, np.inf)
+        part = {"t_g": t_g, "g_h": t_g * r.horizontal_norm, "ground_ok": down & (t_g > r.skip_m.reshape(-1))}
+        self._cache[key] = (r.skip_m, r.z_m, part)
+        return part
+
+    def _probe_rays(self, r: SensorRequest) -> np.ndarray:
+        az = r.cfg.azimuth_start_rad + r.cfg.azimuth_step_rad * np.arange(r.cfg.columns) + r.yaw_rad
+        probe = np.zeros((r.cfg.columns, 6), np.float32)
+        probe[:, 0] = r.x_m + np.cos(az) * r.probe_skip_m
+        probe[:, 1] = r.y_m + np.sin(az) * r.probe_skip_m
+        probe[:, 2] = PROBE_Z_M
+        probe[:, 3] = np.cos(az)
+        probe[:, 4] = np.sin(az)
+        return probe
 
 
 def world_directions(dirs_sensor: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -381,14 +396,14 @@ def _merge(meshes: list[Mesh], first_index: int):
             np.concatenate(own), np.concatenate(refl), tuple(m.name for m in meshes))
 
 
-def _finish(r: SensorRequest, dist: np.ndarray, tri: np.ndarray, obj: np.ndarray, scene: CastScene,
-            rng: np.random.Generator) -> LidarScan:
-    """Range limit, drop-off (general, then intensity) and range noise along the ray."""
+def _finish(r: SensorRequest, idx: np.ndarray, dist: np.ndarray, tri: np.ndarray, obj: np.ndarray,
+            scene: CastScene, rng: np.random.Generator) -> LidarScan:
+    """Returns within range (flat beam ``idx``, distance, triangle (-1: ground), object):
+    drop-off (general, then intensity) and range noise along the ray, into a LidarScan."""
     cfg = r.cfg
     shape = r.skip_m.shape
-    idx = np.flatnonzero(dist <= cfg.range)  # inf and NaN compare False
-    d = dist[idx].astype(np.float32)
-    ti = tri[idx]
+    d = dist.astype(np.float32)
+    ti = tri
     if len(scene.refl):
         rho = scene.refl.astype(np.float32)[np.maximum(ti, 0)]
         rho[ti < 0] = scene.ground_refl
@@ -405,15 +420,15 @@ def _finish(r: SensorRequest, dist: np.ndarray, tri: np.ndarray, obj: np.ndarray
         p_keep = 1.0 - cfg.dropoff_zero_intensity * (1.0 - intensity[low] / limit)
         keep[low] &= rng.random(low.size, dtype=np.float32) < p_keep
     if keep is not None:
-        idx, d, intensity = idx[keep], d[keep], intensity[keep]
+        idx, d, intensity, obj = idx[keep], d[keep], intensity[keep], obj[keep]
     noise = rng.standard_normal(idx.size, dtype=np.float32)
     np.clip(noise, -NOISE_CLIP_SIGMAS, NOISE_CLIP_SIGMAS, out=noise)
     noise *= np.float32(cfg.noise_stddev)
-    n = dist.size
+    n = r.skip_m.size
     ranges = np.full(n, np.nan, np.float32)
     ranges[idx] = np.maximum(d + noise, 0.0)
     oid = np.full(n, -1, np.int32)
-    oid[idx] = obj[idx]
+    oid[idx] = obj
     inten = np.full(n, np.nan, np.float32)
     inten[idx] = intensity
     return LidarScan(ranges.reshape(shape), oid.reshape(shape), inten.reshape(shape), scene.names)
