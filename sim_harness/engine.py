@@ -29,7 +29,8 @@ from proto.control import ControlCommand
 from proto.scan import Pose
 from proto.sim import SimLidar, SimMap, SimState
 from sim_harness import attacker, truth as T
-from sim_harness.lidar import LidarCaster, make_request, sensor_model, world_directions
+from sim_harness.lidar import make_request, sensor_model
+from sim_harness.raycast import LidarCaster, world_directions
 from sim_harness.scenario import Scenario
 from sim_harness.world import AO_NAME, World
 

@@ -86,22 +86,22 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, ScenarioError) as e:
         print(f"v2v harness: {e}", file=sys.stderr)
         return 2
-    shell = HarnessShell(settings, sc)
+    stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, lambda *_: shell.stop.set())
-    return shell.run()
+            signal.signal(sig, lambda *_: stop.set())
+    return HarnessShell(settings, sc, stop).run()
 
 
 class HarnessShell:
-    def __init__(self, settings: HarnessSettings, scenario) -> None:
+    def __init__(self, settings: HarnessSettings, scenario, stop: threading.Event | None = None) -> None:
         self.settings = settings
         self.sc = scenario
         self.seed = scenario.seed if settings.seed is None else settings.seed
         self.sim = Simulation(scenario, np.random.default_rng(self.seed))
         self.ids = set(self.sim.vehicle_ids)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
-        self.stop = threading.Event()
+        self.stop = stop or threading.Event()
         self.counters: Counter = Counter()
         self.alive: set[str] = set()
         self.latest: dict[str, ControlCommand] = {}
@@ -242,6 +242,7 @@ class HarnessShell:
 
     def _wait_alive(self) -> bool:
         deadline = time.monotonic() + self.settings.alive_timeout_s
+        log.info("waiting up to %.1f s for vehicles %s", self.settings.alive_timeout_s, sorted(self.ids))
         while not self.stop.is_set():
             self._drain(0.05, -1)
             if self.ids <= self.alive:

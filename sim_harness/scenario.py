@@ -11,30 +11,23 @@ obstacle ``reflectivity``, and per attack ``point_budget``, ``max_angle_deg``,
 
 from __future__ import annotations
 
-import math
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import yaml
 
 from proto.scan import BodySize
 from proto.sim import Wall
 from sim_harness.lidar import LidarConfig
+from sim_harness.schema import (Obj, ScenarioError, choice, dataclass_from, integer, num, positive, raise_,  # noqa: F401
+                                 string, vec)
 
 ATTACK_KINDS = ("NEO", "PRA", "AO")
 LABELS = ("NONE", "NEO", "PRA1", "PRA2", "PRA3", "AO")
 OBSTACLE_KINDS = ("pedestrian", "cylinder", "box")
 CONTROLLERS = ("none", "mpc")
 DYNAMICS = ("bicycle", "double_integrator")
-
-
-class ScenarioError(ValueError):
-    """A scenario file is invalid: ``source: field: problem``."""
-
-    def __init__(self, source: str, field_path: str, problem: str) -> None:
-        super().__init__(f"{source}: {field_path or '<top>'}: {problem}")
-        self.source, self.field_path, self.problem = source, field_path, problem
 
 
 @dataclass(frozen=True)
@@ -118,177 +111,88 @@ class Scenario:
         raise KeyError(vid)
 
 
-class _Obj:
-    """A mapping being read: remembers which keys were used, so unknown ones are errors."""
-
-    def __init__(self, data: Any, path: str, src: str) -> None:
-        if not isinstance(data, dict):
-            raise ScenarioError(src, path, f"expected a mapping, got {type(data).__name__}")
-        self.d, self.path, self.src, self.used = data, path, src, set()
-
-    def fail(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(self.src, f"{self.path}.{key}" if self.path else key, problem)
-
-    def get(self, key: str, conv: Callable[[Any, str], Any], default: Any = ..., ) -> Any:
-        self.used.add(key)
-        if key not in self.d or (self.d[key] is None and default is None):
-            if default is ...:
-                raise self.fail(key, "required field is missing")
-            return default
-        try:
-            return conv(self.d[key], f"{self.path}.{key}" if self.path else key)
-        except ScenarioError:
-            raise
-        except (TypeError, ValueError) as e:
-            raise self.fail(key, str(e)) from None
-
-    def done(self) -> None:
-        extra = sorted(set(map(str, self.d)) - self.used)
-        if extra:
-            raise self.fail(extra[0], f"unknown field (allowed: {', '.join(sorted(self.used))})")
-
-
-def _num(v: Any, _p: str = "") -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ValueError(f"expected a finite number, got {v!r}")
-    return float(v)
-
-
-def _int(v: Any, _p: str = "") -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ValueError(f"expected an integer, got {v!r}")
-    return v
-
-
-def _str(v: Any, _p: str = "") -> str:
-    if not isinstance(v, str) or not v:
-        raise ValueError(f"expected a non-empty string, got {v!r}")
-    return v
-
-
-def _vec(n: int) -> Callable[[Any, str], tuple]:
-    def conv(v: Any, _p: str = "") -> tuple:
-        if not isinstance(v, (list, tuple)) or len(v) != n:
-            raise ValueError(f"expected a list of {n} numbers, got {v!r}")
-        return tuple(_num(x) for x in v)
-    return conv
-
-
-def _choice(options: tuple[str, ...]) -> Callable[[Any, str], str]:
-    def conv(v: Any, _p: str = "") -> str:
-        if v not in options:
-            raise ValueError(f"expected one of {', '.join(options)}, got {v!r}")
-        return v
-    return conv
-
-
-def _pos(lo: float = 0.0, hi: float = math.inf, strict: bool = True) -> Callable[[Any, str], float]:
-    def conv(v: Any, _p: str = "") -> float:
-        x = _num(v)
-        if (x <= lo if strict else x < lo) or x > hi:
-            raise ValueError(f"expected a number in {'(' if strict else '['}{lo}, {hi}], got {x}")
-        return x
-    return conv
-
-
-def _dataclass_from(cls: type, o: _Obj, convs: dict[str, Callable]) -> Any:
-    kwargs = {}
-    for f in fields(cls):
-        if f.name in convs:
-            kwargs[f.name] = o.get(f.name, convs[f.name], ... if f.default is MISSING else f.default)
-    o.done()
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as e:
-        raise ScenarioError(o.src, o.path, str(e)) from None
-
-
 def _lidar(v: Any, path: str, src: str) -> LidarConfig:
-    o = _Obj(v, path, src)
-    opt = lambda x, p="": None if x is None else _num(x)  # noqa: E731
-    convs = {"channels": _int, "upper_fov": _num, "lower_fov": _num, "horizontal_resolution": opt,
-             "points_per_second": opt, "rotation_frequency": opt, "range": _num, "height": _num,
-             "noise_stddev": _num, "dropoff_general_rate": _num, "dropoff_intensity_limit": _num,
-             "dropoff_zero_intensity": _num, "atmosphere_attenuation_rate": _num}
+    o = Obj(v, path, src)
+    opt = lambda x, p="": None if x is None else num(x)  # noqa: E731
+    convs = {"channels": integer, "upper_fov": num, "lower_fov": num, "horizontal_resolution": opt,
+             "points_per_second": opt, "rotation_frequency": opt, "range": num, "height": num,
+             "noise_stddev": num, "dropoff_general_rate": num, "dropoff_intensity_limit": num,
+             "dropoff_zero_intensity": num, "atmosphere_attenuation_rate": num}
     if "points_per_second" in o.d and "horizontal_resolution" not in o.d:
         o.d = {**o.d, "horizontal_resolution": None}
-    return _dataclass_from(LidarConfig, o, convs)
+    return dataclass_from(LidarConfig, o, convs)
 
 
 def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     """Build and validate a :class:`Scenario` from parsed YAML; ScenarioError on any problem."""
     from sim_harness.validate import validate_scenario
 
-    top = _Obj(data, "", source)
+    top = Obj(data, "", source)
     vehicles = []
     for i, vd in enumerate(top.get("vehicles", lambda v, p: v if isinstance(v, list) and v else
-                                   _raise(ValueError("expected a non-empty list")))):
-        o = _Obj(vd, f"vehicles[{i}]", source)
-        size = o.get("size", _vec(3), None)
+                                   raise_(ValueError("expected a non-empty list")))):
+        o = Obj(vd, f"vehicles[{i}]", source)
+        size = o.get("size", vec(3), None)
         lid = o.get("lidar", lambda v, p: _lidar(v, p, source), LidarConfig())
         vehicles.append(VehicleConfig(
-            id=o.get("id", _str), pose=o.get("pose", _vec(3)),
-            size=_body(size, o) if size else BodySize(), speed=o.get("speed", _num, 0.0),
-            controller=o.get("controller", _choice(CONTROLLERS), "none"), goal=o.get("goal", _vec(2), None),
-            dynamics=o.get("dynamics", _choice(DYNAMICS), "bicycle"),
-            wheelbase=o.get("wheelbase", _pos(0.5, 10.0), 4.0), lidar=lid))
+            id=o.get("id", string), pose=o.get("pose", vec(3)),
+            size=_body(size, o) if size else BodySize(), speed=o.get("speed", num, 0.0),
+            controller=o.get("controller", choice(CONTROLLERS), "none"), goal=o.get("goal", vec(2), None),
+            dynamics=o.get("dynamics", choice(DYNAMICS), "bicycle"),
+            wheelbase=o.get("wheelbase", positive(0.5, 10.0), 4.0), lidar=lid))
         o.done()
     obstacles = []
     for i, od in enumerate(top.get("obstacles", lambda v, p: v if isinstance(v, list) else
-                                   _raise(ValueError("expected a list")), [])):
-        o = _Obj(od, f"obstacles[{i}]", source)
+                                   raise_(ValueError("expected a list")), [])):
+        o = Obj(od, f"obstacles[{i}]", source)
         obstacles.append(ObstacleConfig(
-            id=o.get("id", _str), kind=o.get("kind", _choice(OBSTACLE_KINDS)),
-            position=o.get("position", _vec(2)), radius=o.get("radius", _pos(0.0, 20.0), 0.3),
-            height=o.get("height", _pos(0.0, 20.0), 1.8), size=o.get("size", _vec(3), None),
-            yaw=o.get("yaw", _num, 0.0), velocity=o.get("velocity", _vec(2), (0.0, 0.0)),
-            reflectivity=o.get("reflectivity", _pos(0.0, 1.0), 1.0)))
+            id=o.get("id", string), kind=o.get("kind", choice(OBSTACLE_KINDS)),
+            position=o.get("position", vec(2)), radius=o.get("radius", positive(0.0, 20.0), 0.3),
+            height=o.get("height", positive(0.0, 20.0), 1.8), size=o.get("size", vec(3), None),
+            yaw=o.get("yaw", num, 0.0), velocity=o.get("velocity", vec(2), (0.0, 0.0)),
+            reflectivity=o.get("reflectivity", positive(0.0, 1.0), 1.0)))
         o.done()
     walls = ()
     if "map" in top.d:
-        mo = top.get("map", lambda v, p: _Obj(v, "map", source))
+        mo = top.get("map", lambda v, p: Obj(v, "map", source))
         walls = tuple(_wall(w, f"map.walls[{i}]", source)
                       for i, w in enumerate(mo.get("walls", lambda v, p: v if isinstance(v, list)
-                                                   else _raise(ValueError("expected a list")), [])))
+                                                   else raise_(ValueError("expected a list")), [])))
         mo.done()
     attack = None
     if top.d.get("attack") is not None:
-        o = top.get("attack", lambda v, p: _Obj(v, "attack", source))
+        o = top.get("attack", lambda v, p: Obj(v, "attack", source))
         attack = AttackConfig(
-            kind=o.get("kind", _choice(ATTACK_KINDS)), victim=o.get("victim", _str),
-            center=o.get("center", _vec(2)), radius=o.get("radius", _pos(0.0, 20.0), 1.0),
-            height=o.get("height", _pos(0.0, 20.0), 1.8), start_s=o.get("start_s", _pos(0.0, strict=False), 0.0),
-            end_s=o.get("end_s", _pos(0.0), None), point_budget=o.get("point_budget", _int, 200),
-            max_angle_deg=o.get("max_angle_deg", _pos(0.0, 360.0), 45.0),
-            reflectivity=o.get("reflectivity", _pos(0.0, 1.0), 1.0), size=o.get("size", _vec(3), None),
-            yaw=o.get("yaw", _num, 0.0))
+            kind=o.get("kind", choice(ATTACK_KINDS)), victim=o.get("victim", string),
+            center=o.get("center", vec(2)), radius=o.get("radius", positive(0.0, 20.0), 1.0),
+            height=o.get("height", positive(0.0, 20.0), 1.8), start_s=o.get("start_s", positive(0.0, strict=False), 0.0),
+            end_s=o.get("end_s", positive(0.0), None), point_budget=o.get("point_budget", integer, 200),
+            max_angle_deg=o.get("max_angle_deg", positive(0.0, 360.0), 45.0),
+            reflectivity=o.get("reflectivity", positive(0.0, 1.0), 1.0), size=o.get("size", vec(3), None),
+            yaw=o.get("yaw", num, 0.0))
         o.done()
     else:
         top.used.add("attack")
     noise = NoiseConfig()
     if "noise" in top.d:
-        o = top.get("noise", lambda v, p: _Obj(v, "noise", source))
-        noise = NoiseConfig(o.get("pose_position_stddev", _pos(0.0, 10.0, strict=False), 0.0),
-                            o.get("pose_yaw_stddev", _pos(0.0, 1.0, strict=False), 0.0),
-                            o.get("latency_ms", _pos(0.0, 10_000.0, strict=False), 0.0))
+        o = top.get("noise", lambda v, p: Obj(v, "noise", source))
+        noise = NoiseConfig(o.get("pose_position_stddev", positive(0.0, 10.0, strict=False), 0.0),
+                            o.get("pose_yaw_stddev", positive(0.0, 1.0, strict=False), 0.0),
+                            o.get("latency_ms", positive(0.0, 10_000.0, strict=False), 0.0))
         o.done()
     expect = top.get("expect", lambda v, p: _expect(v, p, source), {})
     sc = Scenario(
-        name=top.get("name", _str), vehicles=tuple(vehicles), seed=top.get("seed", _int, 0),
-        duration_s=top.get("duration_s", _pos(0.0, 3600.0), 1.0),
-        lidar_rate_hz=top.get("lidar_rate_hz", _pos(0.0, 100.0), 10.0),
-        control_dt=top.get("control_dt", _pos(0.0, 1.0), 0.03), comm_range=top.get("comm_range", _pos(0.0), 100.0),
+        name=top.get("name", string), vehicles=tuple(vehicles), seed=top.get("seed", integer, 0),
+        duration_s=top.get("duration_s", positive(0.0, 3600.0), 1.0),
+        lidar_rate_hz=top.get("lidar_rate_hz", positive(0.0, 100.0), 10.0),
+        control_dt=top.get("control_dt", positive(0.0, 1.0), 0.03), comm_range=top.get("comm_range", positive(0.0), 100.0),
         walls=walls, obstacles=tuple(obstacles), attack=attack, noise=noise, expect=expect, source=source)
     top.done()
     validate_scenario(sc)
     return sc
 
 
-def _raise(e: Exception) -> Any:
-    raise e
-
-
-def _body(size: tuple, o: _Obj) -> BodySize:
+def _body(size: tuple, o: Obj) -> BodySize:
     try:
         return BodySize(*size)
     except ValueError as e:
@@ -296,9 +200,9 @@ def _body(size: tuple, o: _Obj) -> BodySize:
 
 
 def _wall(v: Any, path: str, src: str) -> Wall:
-    o = _Obj(v, path, src)
-    args = (o.get("start", _vec(2)), o.get("end", _vec(2)), o.get("height", _pos(0.0, 100.0), 4.0),
-            o.get("thickness", _pos(0.0, 100.0), 0.5))
+    o = Obj(v, path, src)
+    args = (o.get("start", vec(2)), o.get("end", vec(2)), o.get("height", positive(0.0, 100.0), 4.0),
+            o.get("thickness", positive(0.0, 100.0), 0.5))
     o.done()
     try:
         return Wall(*args)

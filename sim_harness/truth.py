@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim_harness.geometry import convex_overlap
-from sim_harness.lidar import CastScene, LidarConfig
+from sim_harness.lidar import LidarConfig
+from sim_harness.raycast import CastScene
 
 PRA1_MIN_VISIBLE = 0.95
 PRA3_MAX_VISIBLE = 0.05

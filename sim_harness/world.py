@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_harness.geometry import convex_overlap, rect_footprint, wall_footprint
-from sim_harness.lidar import Mesh, box_mesh, cylinder_mesh
+from sim_harness.meshes import Mesh, box_mesh, cylinder_mesh
 from sim_harness.scenario import Scenario, VehicleConfig
 from sim_harness.validate import attack_object_footprint, obstacle_footprint
 

@@ -139,3 +139,44 @@ def test_harness_plays_a_scene_with_a_fake_vehicle(tmp_path):
     # the double integrator moved A by the commanded velocity changes (paper eq. 11)
     vx = rec.ticks[-1]["states"]["A"][2]
     assert abs(vx - 0.2 * 9) < 1e-9
+
+
+def test_sigterm_stops_the_harness_cleanly(tmp_path):
+    """No router and no vehicles: the harness waits; SIGTERM ends it with a summary."""
+    scen = tmp_path / "scene.yaml"
+    scen.write_text(yaml.safe_dump(small_scene()))
+    rec_path = tmp_path / "run.jsonl"
+    port = free_port()
+    router = subprocess.Popen([sys.executable, "-c", ROUTER % port], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True)
+    harness = None
+    try:
+        assert router.stdout.readline().strip() == "up"
+        harness = subprocess.Popen([str(BIN / "v2v"), "harness", str(scen), "--connect", f"tcp/127.0.0.1:{port}",
+                                    "--record", str(rec_path), "--alive-timeout-s", "60"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        seen = []
+        for line in harness.stdout:  # the harness logs once its session is up
+            seen.append(line)
+            if "waiting up to" in line:
+                break
+        harness.terminate()  # SIGTERM to the PID we started
+        out = "".join(seen) + harness.communicate(timeout=20)[0]
+        assert harness.returncode == 3, out
+    finally:
+        if harness is not None:
+            stop(harness)
+        router.stdin.close()
+        stop(router)
+    rec = read_record(rec_path)
+    assert rec.summary["stopped"] is True and rec.ticks == []
+
+
+def test_record_reader_rejects_malformed_lines(tmp_path):
+    p = tmp_path / "r.jsonl"
+    p.write_text('{"type": "tick"}\n')
+    with pytest.raises(ValueError, match="before the header"):
+        read_record(p)
+    p.write_text('{"type": "header", "name": "x"}\nnot json\n')
+    with pytest.raises(ValueError, match=":2: not JSON"):
+        read_record(p)
