@@ -156,7 +156,7 @@ class Topology:
         for link in reversed(self._created_links):
             if Path(f"/sys/class/net/{link}").exists():
                 cp = sh(["ip", "link", "del", link], check=False)
-                if cp.returncode != 0:
+                if cp.returncode != 0 and "Cannot find device" not in cp.stderr:
                     problems.append(f"link {link}: {cp.stderr.strip()}")
         self._created_ns.clear()
         self._created_links.clear()

@@ -26,6 +26,11 @@ from deploy.compose import HostPlan
 from deploy.netns import Host, Topology, run_in
 
 ROUTER_PORT = 7447
+ROUTER_LAUNCHER = ("import argparse, sys; from services import router as r; "
+                   "p = argparse.ArgumentParser(prog='v2v router'); r.add_arguments(p); "
+                   "sys.exit(r.run(p.parse_args(sys.argv[1:])))")
+"""Plays ``zenohd`` as ``v2v router`` without importing every other subcommand, so a router
+restart costs what zenohd's does (milliseconds), not the full CLI's start-up."""
 RESTART_BACKOFF_S = 0.1
 """Docker's first restart delay (it doubles, capped at 1 s here to keep runs short)."""
 
@@ -94,7 +99,11 @@ class Swarm:
         base = {k: v for k, v in os.environ.items() if k in ("PATH", "LANG", "LC_ALL", "HOME", "TERM")}
         base["PYTHONPATH"] = str(self.cwd)
         for p in self.plans:
-            argv = [sys.executable, "-m", "services.cli", *self.argv_overrides.get(p.hostname, p.argv)]
+            args = list(self.argv_overrides.get(p.hostname, p.argv))
+            if args[:1] == ["router"]:
+                argv = [sys.executable, "-c", ROUTER_LAUNCHER, *args[1:]]
+            else:
+                argv = [sys.executable, "-m", "services.cli", *args]
             env = {**base, **p.environment, **self.env_overrides.get(p.service, {}),
                    **self.env_overrides.get(p.hostname, {})}
             self.procs[p.hostname] = Proc(p, self.topo.host(p.hostname), argv, env,

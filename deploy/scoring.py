@@ -8,8 +8,10 @@ scene time and a grace of :data:`RECOVERY_S` after it:
   (counted unverified), a ``NONE`` while the truth is an attack is the worst case (a wrong
   "all clear", counted separately as well);
 - the victim's verdicts are correct again within ``RECOVERY_S`` after the fault ends:
-  ``recovery_s`` is the time from ``t1`` to the frame from which every later frame of the
-  victim is correct (None: never);
+  ``recovery_s`` is the time from ``t1`` to the first frame that starts a run of correct
+  verdicts lasting :data:`SETTLE_S` (or reaching the last reported frame); None: never.
+  A later fail-safe blip (UNVERIFIED or no report) is not a wrong verdict; it is counted in
+  ``unverified_frames``;
 - no collision in any tick.
 """
 
@@ -20,6 +22,11 @@ from typing import Any
 
 RECOVERY_S = 1.5
 FAIL_SAFE = "UNVERIFIED"
+SETTLE_S = 1.0
+"""A recovery counts once the victim stays correct this long."""
+MAX_TAIL_S = 2.0
+"""The victim's reports may end this long before the record does (they arrive late when a
+vehicle lags; the run ends before they are recorded); a longer silence is a stall."""
 
 
 @dataclass(frozen=True)
@@ -60,18 +67,32 @@ def frame_verdicts(ticks: list[dict[str, Any]], reports: list[dict[str, Any]],
     return out
 
 
-def recovery_time(frames: list[FrameVerdict], t1: float) -> float | None:
-    """Seconds after ``t1`` from which every frame is correct; None if the run ends wrong."""
+def recovery_time(frames: list[FrameVerdict], t1: float, settle_s: float = SETTLE_S) -> float | None:
+    """Seconds after ``t1`` until the verdicts are correct and stay so for ``settle_s``
+    (or until the last frame); None if that never happens."""
     later = sorted((f for f in frames if f.t_s >= t1), key=lambda f: f.t_s)
-    if not later:
-        return None
     start = None
     for f in later:
-        if f.correct:
-            start = f.t_s if start is None else start
-        else:
+        if not f.correct:
             start = None
+            continue
+        start = f.t_s if start is None else start
+        if f.t_s - start >= settle_s:
+            break
     return None if start is None else max(0.0, start - t1)
+
+
+def report_lag_s(ticks: list[dict[str, Any]], reports: list[dict[str, Any]], vehicle_id: str,
+                 control_dt: float) -> float:
+    """Longest delay [s] from a frame's tick to the harness receiving its report."""
+    tick_of = {}
+    for t in ticks:
+        vt = (t.get("truth") or {}).get("vehicles", {}).get(vehicle_id)
+        if vt is not None:
+            tick_of[vt["seq"]] = t["tick"]
+    lags = [(r["tick"] - tick_of[r["seq"]]) * control_dt for r in reports
+            if r["vehicle_id"] == vehicle_id and r["seq"] in tick_of]
+    return max(lags, default=0.0)
 
 
 def collisions(ticks: list[dict[str, Any]]) -> list[tuple[str, str]]:
@@ -95,6 +116,8 @@ class FaultScore:
     recovery_s: float | None
     collisions: int
     max_rss_mb: float
+    report_lag_s: float = 0.0
+    unreported_tail_s: float = 0.0
     crashes: tuple[str, ...] = ()
     hangs: tuple[str, ...] = ()
     problems: tuple[str, ...] = ()
@@ -108,6 +131,8 @@ class FaultScore:
                 "wrong_all_clear": self.wrong_all_clear, "unverified_frames": self.unverified_frames,
                 "recovery_s": None if self.recovery_s is None else round(self.recovery_s, 3),
                 "collisions": self.collisions, "max_rss_mb": round(self.max_rss_mb, 1),
+                "report_lag_s": round(self.report_lag_s, 2),
+                "unreported_tail_s": round(self.unreported_tail_s, 2),
                 "crashes": list(self.crashes), "hangs": list(self.hangs), "ok": self.ok,
                 "problems": list(self.problems)}
 
@@ -115,19 +140,30 @@ class FaultScore:
 def score(fault: str, frames: list[FrameVerdict], victim: str, window: tuple[float, float | None],
           n_collisions: int, max_rss_mb: float, rss_limit_mb: float,
           crashes: tuple[str, ...] = (), hangs: tuple[str, ...] = (),
-          run_end_s: float | None = None, expected_frames: int = 0) -> FaultScore:
-    """Apply the rules to one run; ``window[1]`` None means the fault lasts to the end."""
+          expected_frames: int = 0, lag_s: float = 0.0) -> FaultScore:
+    """Apply the rules to one run; ``window[1]`` None means the fault lasts to the end.
+
+    Frames of the victim after its last recorded report (the unreported tail) are left out
+    of the recovery time; the tail itself may be at most :data:`MAX_TAIL_S` long.
+    """
     problems: list[str] = []
     victim_frames = [f for f in frames if f.vehicle_id == victim]
+    reported = [f.t_s for f in victim_frames if f.verdict is not None]
+    end = max((f.t_s for f in victim_frames), default=0.0)
+    tail = end - max(reported, default=0.0)
+    judged = [f for f in victim_frames if reported and f.t_s <= max(reported)]
+    if tail > MAX_TAIL_S:
+        problems.append(f"victim {victim} stopped reporting at t={max(reported, default=0.0):.2f} s "
+                        f"({tail:.1f} s before the end of the record)")
     wrong = [f for f in frames if f.wrong]
     all_clear = [f for f in wrong if f.wrong_all_clear]
     unverified = [f for f in victim_frames if not f.correct and not f.wrong]
     t0, t1 = window
     recovery = None
     if t1 is not None:
-        recovery = recovery_time(victim_frames, t1)
+        recovery = recovery_time(judged, t1)
         if recovery is None or recovery > RECOVERY_S:
-            last = sorted(victim_frames, key=lambda f: f.t_s)[-3:]
+            last = sorted(judged, key=lambda f: f.t_s)[-3:]
             problems.append(f"victim {victim} not correct within {RECOVERY_S} s after the fault "
                             f"ended at t={t1:.2f} s (recovery {recovery}); last frames "
                             + ", ".join(f"t={f.t_s:.2f}:{f.verdict}/{f.truth}" for f in last))
@@ -147,4 +183,5 @@ def score(fault: str, frames: list[FrameVerdict], victim: str, window: tuple[flo
         problems.append(f"max RSS {max_rss_mb:.0f} MB > {rss_limit_mb:.0f} MB")
     problems += [f"crash: {c}" for c in crashes] + [f"hang: {h}" for h in hangs]
     return FaultScore(fault, len(victim_frames), len(wrong), len(all_clear), len(unverified),
-                      recovery, n_collisions, max_rss_mb, tuple(crashes), tuple(hangs), tuple(problems))
+                      recovery, n_collisions, max_rss_mb, lag_s, tail, tuple(crashes), tuple(hangs),
+                      tuple(problems))

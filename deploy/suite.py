@@ -24,7 +24,7 @@ from pathlib import Path
 from deploy import faults as F
 from deploy.compose import HostPlan
 from deploy.runner import ROUTER_PORT, Swarm
-from deploy.scoring import FaultScore, collisions, frame_verdicts, score
+from deploy.scoring import FaultScore, collisions, frame_verdicts, report_lag_s, score
 
 KINDS = ("none", "loss", "bandwidth", "partition", "sigkill", "sigstop", "router_restart", "link_down")
 
@@ -81,7 +81,13 @@ class SceneClock:
     def __init__(self, endpoint: str) -> None:
         import zenoh
 
+        from proto.envelope import decode
+        from proto.errors import WireError
         from proto.keys import SIM_CLOCK_KEY
+        from proto.sim import SimClock
+
+        self._decode = lambda b: decode(b, SimClock)
+        self._errors = (WireError, ValueError, TypeError)
 
         conf = zenoh.Config()
         for k, v in (("mode", '"client"'), ("scouting/multicast/enabled", "false"),
@@ -97,11 +103,9 @@ class SceneClock:
         self._session.declare_subscriber(SIM_CLOCK_KEY, self._on)
 
     def _on(self, sample) -> None:
-        from proto import SimClock, WireError, decode
-
         try:
-            c = decode(sample.payload.to_bytes(), SimClock)
-        except WireError:
+            c = self._decode(sample.payload.to_bytes())
+        except self._errors:
             return
         with self._lock:
             if self.origin_ns is None:
@@ -227,7 +231,8 @@ def run_case(case: FaultCase, cfg: SuiteConfig) -> FaultScore:
     expected = int(cfg.duration_s * float(rec.header.get("lidar_rate_hz", 10.0)))
     s = score(case.name, frames, cfg.victim, (window[0] or case.start_s, window[1]),
               len(collisions(rec.ticks)), rss, cfg.rss_limit_mb, crashes, tuple(hangs),
-              expected_frames=expected)
+              expected_frames=expected,
+              lag_s=report_lag_s(rec.ticks, rec.reports, cfg.victim, float(rec.header.get("control_dt", 0.03))))
     if problems:
         s = FaultScore(**{**s.__dict__, "problems": (*s.problems, *problems)})
     return s

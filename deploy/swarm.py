@@ -20,6 +20,7 @@ from pathlib import Path
 HELP = "play the docker-compose swarm on network namespaces and run the network-fault suite"
 DEFAULT_SCENE = "scenarios/faults/neo-swarm.yaml"
 COLUMNS = ("fault", "frames", "wrong_verdicts", "unverified_frames", "recovery_s", "collisions",
+           "report_lag_s",
            "max_rss_mb", "ok")
 
 

@@ -1,5 +1,6 @@
 # Fault-suite scene (v2v swarm --faults, tests/faults): the paper's NEO scene (section 5.A)
-# with a third vehicle C behind A, so A keeps a neighbour when one is killed or frozen.
+# with a third vehicle C beside A (left lane), so A keeps a neighbour when one is killed or
+# frozen.
 # 8 s at 10 Hz: faults run in [2, 5] s, recovery is checked until 6.5 s.
 name: faults-neo-swarm
 seed: 1
@@ -16,7 +17,7 @@ vehicles:
   - id: B
     pose: [-34.34, 137.05, 0.0]
   - id: C
-    pose: [-66.34, 137.05, 0.0]
+    pose: [-50.34, 140.3, 0.0]
 obstacles:
   - {id: ped1, kind: pedestrian, position: [-42.34, 137.05], radius: 0.3, height: 1.8}
 attack:

@@ -56,3 +56,21 @@ def test_suite_catalogue() -> None:
         select("nope")
     for c in SUITE:  # every window heals before the 8 s scene ends with room for recovery
         assert c.duration_s is None or c.start_s + c.duration_s + 1.5 <= 7.0
+
+
+def test_unreported_tail_is_not_judged_but_a_long_silence_is_a_stall() -> None:
+    lagging = _frames(["NEO"] * 20 + [None] * 10)  # reports 1 s behind when the run ends
+    s = score("x", lagging, "A", (0.5, 1.0), 0, 100.0, 1000.0)
+    assert s.ok and s.unreported_tail_s == pytest.approx(1.0) and s.recovery_s == 0.0
+    stalled = _frames(["NEO"] * 5 + [None] * 30)
+    s = score("x", stalled, "A", (0.2, 0.3), 0, 100.0, 1000.0)
+    assert not s.ok and any("stopped reporting" in p for p in s.problems)
+    never = _frames(["NEO"] * 5 + ["UNVERIFIED"] * 20 + [None] * 5)
+    assert score("x", never, "A", (0.2, 0.5), 0, 100.0, 1000.0).recovery_s is None
+
+
+def test_recovery_needs_a_settled_second_and_ignores_a_later_blip() -> None:
+    fv = _frames(["UNVERIFIED"] * 5 + ["NEO"] * 12 + ["UNVERIFIED"] + ["NEO"] * 3)
+    assert recovery_time(fv, 0.0) == pytest.approx(0.5)
+    flappy = _frames(["UNVERIFIED", "NEO"] * 10)
+    assert recovery_time(flappy, 0.0) == pytest.approx(1.9)  # only the last frame settles
