@@ -18,6 +18,8 @@ from pathlib import Path
 
 from services.procs import ProcessGroup, free_tcp_port, v2v_argv, wait_for_port
 
+LOCKSTEP_QUERY_DEADLINE_MS = 400.0
+
 HELP = "run a scenario as a local multi-process deployment (router + harness + vehicles)"
 
 
@@ -103,7 +105,7 @@ def run_scenario(scenario_path: str, mode: str, out: Path, port: int = 0, secure
     port = port or free_tcp_port()
     proto_ = "tls" if secure else "tcp"
     endpoint = f"{proto_}/127.0.0.1:{port}"
-    record = out / "record.msgpack"
+    record = out / "record.jsonl"
     sec_args: list[str] = []
     router_extra: list[str] = []
     tls = None
@@ -121,8 +123,12 @@ def run_scenario(scenario_path: str, mode: str, out: Path, port: int = 0, secure
         group.start("router", v2v_argv("router", "--listen", endpoint, *sec_args, *router_extra))
         if not wait_for_port(port, timeout_s=15):
             raise RuntimeError(f"router did not listen on {endpoint} (see {out / 'logs' / 'router.log'})")
+        # lockstep is the deterministic mode: a generous query deadline keeps a busy shared
+        # machine from turning late answers into UNVERIFIED; realtime keeps the 40 ms default
+        deadline = ["--query-deadline-ms", str(LOCKSTEP_QUERY_DEADLINE_MS)] if mode == "lockstep" else []
         for vid in ids:
-            group.start(f"vehicle-{vid}", v2v_argv("vehicle", "--id", vid, "--connect", endpoint, *sec_args))
+            group.start(f"vehicle-{vid}", v2v_argv("vehicle", "--id", vid, "--connect", endpoint,
+                                                   *deadline, *sec_args))
         harness = group.start("harness", v2v_argv("harness", scenario_path, "--connect", endpoint,
                                                   "--mode", mode, "--record", str(record),
                                                   *sec_args, *extra_harness_args))

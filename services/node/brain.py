@@ -129,6 +129,31 @@ class VehicleBrain:
         self._encode_kw = dict(encode_kw)
         self._verifier = verifier
 
+    def warm_up(self) -> float:
+        """Run the whole frame pipeline once on a synthetic scan (imports, caches, first-call
+        costs) so the first real frame meets the query deadline. Returns the time taken [s]."""
+        from proto.scan import BodySize, Pose, SensorModel
+
+        t0 = time.perf_counter()
+        columns = 1800
+        sensor = SensorModel(np.radians(np.linspace(10.0, -30.0, 32)), -math.pi, 2 * math.pi / columns, columns,
+                             50.0, 0.06)
+        el = sensor.elevation_rad[:, None]
+        ranges = np.where(el < 0, 1.8 / np.sin(-np.minimum(el, -1e-3)), np.nan) * np.ones((1, columns))
+        ranges = np.where(ranges > 50.0, np.nan, ranges).astype(np.float32)
+        ranges[20:32, 0:20] = 8.0  # something to detect ahead
+        me = VehicleBrain(VehicleConfig("warmup"), FdiiStage(self.fdii.config))
+        nb = VehicleBrain(VehicleConfig("warmup2"), FdiiStage(self.fdii.config))
+        m = encode(SimMap())
+        for b, x in ((me, 0.0), (nb, 15.0)):
+            b.on_map(m)
+            b._frame = b.on_lidar(encode(SimLidar(b.vehicle_id, 0, 0, Pose(x, 0, 1.8, 0), Pose(x, 0, 0, 0),
+                                                 BodySize(), sensor, ranges)))
+        params = me.plan_queries(me._frame, ["warmup2"])
+        replies = {n: nb.answer_query(p) for n, p in params}
+        me.on_neighbour_replies(me._frame, replies, [])
+        return time.perf_counter() - t0
+
     def _decode_v2v(self, data: bytes, expect: type):
         if self._verifier is not None:
             return self._verifier.decode(data, expect)
@@ -260,7 +285,7 @@ class VehicleBrain:
             u, degraded, reason, solve_ms = np.zeros(0), False, "", 0.0
         else:
             ctrl = self._get_controller(model)
-            polygons = self.fdii.unsafe_polygons(self.last_report, st)
+            polygons = self.fdii.unsafe_polygons(self.last_report, st, self.static_map)
             res = ctrl.step(st.x, polygons, st.goal_m)
             u, degraded, reason, solve_ms = res.u, res.degraded, res.reason, res.solve_ms
         cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, u, degraded, reason, solve_ms,

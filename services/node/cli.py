@@ -18,6 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="YAML file with VehicleConfig fields")
     p.add_argument("--vehicles", default=None,
                    help="comma-separated scenario vehicle ids (to map a replica hostname to an id)")
+    p.add_argument("--query-deadline-ms", type=float, default=None,
+                   help="neighbour answers later than this are ignored (default 40 ms; v2v up "
+                        "--mode lockstep relaxes it so the run is deterministic on a busy machine)")
     p.add_argument("--lease-ms", type=int, default=500)
     p.add_argument("--secure", action="store_true", help="mutual TLS + signed messages")
     p.add_argument("--certs", default="certs", help="certificate folder (secure mode)")
@@ -41,6 +44,8 @@ def _vehicle_config(args: argparse.Namespace, vehicle_id: str):
             raise ValueError(f"{args.config}: unknown fields {sorted(unknown)} (known: {sorted(known)})")
         fields.update(data)
     fields["vehicle_id"] = vehicle_id
+    if args.query_deadline_ms is not None:
+        fields["query_deadline_s"] = args.query_deadline_ms / 1e3
     return VehicleConfig(**fields)
 
 

@@ -82,14 +82,35 @@ class FdiiStage:
                                lidar.body, lidar.extra_points_m, 0, perception if reuse else None)
         return run_fdii(victim, views, self.config, static_map, lidar.seq, lidar.stamp_ns, tuple(sorted(set(missing))))
 
-    def unsafe_polygons(self, report: FdiiReport | None, state: SimState) -> list[np.ndarray]:
-        """The unsafe pieces nearest the ego (at most ``max_polygons``), as vertex arrays."""
-        if report is None:
-            return []
-        if state.model == "double_integrator":
-            ego = state.x[:2]
-        else:
-            ego = state.x[1:3]
-        polys = [u.vertices_m for u in report.unsafe_region if u.vertices_m.shape[0] >= 3]
-        polys.sort(key=lambda v: float(np.min(np.hypot(v[:, 0] - ego[0], v[:, 1] - ego[1]))))
+    def unsafe_polygons(self, report: FdiiReport | None, state: SimState,
+                        static_map: SimMap | None = None) -> list[np.ndarray]:
+        """What the controller must stay out of, nearest the ego first (at most
+        ``max_polygons``): the unsafe region of the latest FDII report and the default
+        map's walls (the admissible state set X of eq. 5)."""
+        ego = state.x[:2] if state.model == "double_integrator" else state.x[1:3]
+        polys = []
+        if report is not None:
+            polys += [u.vertices_m for u in report.unsafe_region if u.vertices_m.shape[0] >= 3]
+        if static_map is not None:
+            polys += [wall_polygon(w) for w in static_map.walls]
+        polys.sort(key=lambda v: _distance_to_polygon(ego, v))
         return polys[: self.max_polygons]
+
+
+def wall_polygon(w) -> np.ndarray:
+    """A wall's footprint: the rectangle around its centre line, CCW."""
+    s, e = np.asarray(w.start_m, float), np.asarray(w.end_m, float)
+    d = (e - s) / np.linalg.norm(e - s)
+    n = np.array([-d[1], d[0]]) * (0.5 * w.thickness_m)
+    return np.array([s - n, e - n, e + n, s + n])
+
+
+def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point p to a convex polygon's boundary segments (0 inside is not needed
+    for ordering: an ego inside a polygon is at distance <= its nearest edge)."""
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    q = a + t[:, None] * ab
+    return float(np.min(np.hypot(q[:, 0] - p[0], q[:, 1] - p[1])))

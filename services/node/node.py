@@ -13,7 +13,7 @@ import logging
 import queue
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 from proto import keys
@@ -35,8 +35,9 @@ class NodeSettings:
     """Wait this long for the harness's default map (sim/v1/map)."""
     inbox_size: int = 256
     poll_s: float = 0.05
-    query_wait_s: float = 0.030
-    """A neighbour asking for a frame we have not received yet waits at most this long."""
+    query_wait_fraction: float = 0.75
+    """A neighbour asking for a frame we have not received yet waits at most this share of
+    the query deadline for it to arrive."""
 
     def __post_init__(self) -> None:
         if not (0 < self.open_timeout_s <= 600 and 0 < self.map_timeout_s <= 600):
@@ -55,6 +56,7 @@ class VehicleNode:
         self.queries: queue.Queue = queue.Queue(maxsize=64)
         self.counters: Counter[str] = Counter()
         self.alive: set[str] = set()
+        self.reply_ms: deque[float] = deque(maxlen=1000)
         self._stop = threading.Event()
         self._encode_kw = {} if signer is None else {"signer": signer.name, "sign": signer.sign}
         self.brain.set_codec(encode_kw=self._encode_kw, verifier=verifier)
@@ -83,7 +85,9 @@ class VehicleNode:
             if q is None:
                 return
             try:
-                payload = self.brain.answer_query(str(q.parameters), wait_s=self.settings.query_wait_s)
+                payload = self.brain.answer_query(
+                    str(q.parameters),
+                    wait_s=self.settings.query_wait_fraction * self.brain.config.query_deadline_s)
                 q.reply(q.key_expr, payload)
                 self.counters["queries_answered"] += 1
             except QueryRefused as e:
@@ -119,6 +123,16 @@ class VehicleNode:
             time.sleep(0.2)
         return False
 
+    def status_json(self) -> str:
+        """The vehicle's status: counters per cause, neighbours alive, reply latency."""
+        import json
+
+        st = self.brain.status(self.counters, sorted(self.alive))
+        if self.reply_ms:
+            r = sorted(self.reply_ms)
+            st["reply_ms"] = {"p50": r[len(r) // 2], "max": r[-1], "n": len(r)}
+        return json.dumps(st)
+
     def stop(self) -> None:
         self._stop.set()
 
@@ -144,10 +158,11 @@ class VehicleNode:
             decls.append(session.declare_queryable(keys.vehicle_key(vid, "scan"), self._on_query))
             decls.append(session.declare_queryable(
                 keys.vehicle_key(vid, "status"),
-                lambda q: q.reply(q.key_expr, self.brain.status_bytes(self.counters, sorted(self.alive)))))
+                lambda q: q.reply(q.key_expr, self.status_json().encode())))
             decls.append(session.liveliness().declare_subscriber(
                 keys.ALIVE_WILDCARD, lambda s: self._enqueue(("alive", str(s.key_expr), str(s.kind))),
                 history=True))
+            log.info("%s: warm-up %.2f s", vid, self.brain.warm_up())
             worker.start()
             token = session.liveliness().declare_token(keys.alive_key(vid))
             decls.append(token)
@@ -164,6 +179,7 @@ class VehicleNode:
             return 0
         finally:
             self._stop.set()
+            log.warning("%s: final status %s", vid, self.status_json())
             self.queries.put(None)
             if worker.is_alive():
                 worker.join(timeout=1.0)
@@ -219,6 +235,7 @@ class VehicleNode:
             if nb not in pending:
                 continue
             pending.discard(nb)
+            self.reply_ms.append((time.perf_counter() - t0) * 1e3)
             if r.ok is not None:
                 got[nb] = r.ok.payload.to_bytes()
             else:
