@@ -10,7 +10,8 @@ and the SimClock, and collects ControlCommands (``v2v/v1/veh/*/cmd``) and FdiiRe
 - ``lockstep``: each tick waits for every vehicle's command for that tick, up to
   ``--deadline-ms``; a vehicle that misses it counts a miss and holds its input. With all
   commands on time a run is deterministic for the scenario seed.
-- ``realtime``: ticks on the wall clock every control_dt; each vehicle's newest command is used.
+- ``realtime``: ticks on the wall clock every control_dt; each vehicle's newest command is
+  applied once (a tick without a fresh one counts a miss and holds, as in lockstep).
 
 Zenoh callbacks only enqueue; the main thread decodes, steps and publishes. Bad messages are
 counted per cause, logged once and dropped. SIGTERM/SIGINT stop the run cleanly; the session
@@ -19,6 +20,8 @@ check), 2 bad scenario or arguments, 3 vehicles not alive in time or no router.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import argparse
 import logging
@@ -105,6 +108,7 @@ class HarnessShell:
         self.counters: Counter = Counter()
         self.alive: set[str] = set()
         self.latest: dict[str, ControlCommand] = {}
+        self.applied: dict[str, int] = {}
         self.writer = RecordWriter(settings.record) if settings.record else None
         self.map_bytes = encode(self.sim.sim_map)
 
@@ -225,7 +229,7 @@ class HarnessShell:
                 self.latest[cmd.vehicle_id] = cmd
                 if cmd.tick == tick:
                     got[cmd.vehicle_id] = cmd
-                elif cmd.tick < tick:
+                elif cmd.tick < tick and self.settings.mode == "lockstep":
                     self.counters["late_cmd"] += 1
             elif kind == "fdii":
                 rep = decode(payload, expect=FdiiReport)
@@ -266,7 +270,7 @@ class HarnessShell:
             for vid, msg in obs.lidar.items():
                 self.pubs[(vid, "lidar")].put(encode(msg))
             for vid, st in obs.states.items():
-                self.pubs[(vid, "state")].put(encode(st))
+                self.pubs[(vid, "state")].put(encode(dataclasses.replace(st, lockstep=True) if lockstep else st))
             self.clock.put(encode(SimClock(obs.tick, obs.stamp_ns, True)))
             tc = time.perf_counter()
             if lockstep:
@@ -279,7 +283,10 @@ class HarnessShell:
                 self._drain(max(0.0, t0 + (obs.tick + 1) * dt - time.monotonic()), obs.tick)
                 if time.monotonic() > t0 + (obs.tick + 1) * dt + dt:
                     self.counters["overrun"] += 1
-                cmds = dict(self.latest)
+                # each command is applied once: u is a per-step input (a velocity change for
+                # the double integrator), so a stale one must not be integrated again
+                cmds = {v: c for v, c in self.latest.items() if c.tick > self.applied.get(v, -1)}
+                self.applied.update({v: c.tick for v, c in cmds.items()})
             td = time.perf_counter()
             sim.step(cmds, require_tick=lockstep)
             te = time.perf_counter()

@@ -1,0 +1,149 @@
+"""DIR/summary.json and DIR/report.md: the four methods side by side."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+from sim_harness.evaluation.baselines import ATTACKS, METHODS
+from sim_harness.evaluation.metrics import aggregate
+
+
+def _clean(v):
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if hasattr(v, "item"):
+        return v.item()
+    return v
+
+
+def summarize(scenes: list[dict], methods: list[str], wall_s: float | None = None) -> dict:
+    """The summary.json object: top-level keys of issue 9 are the product's (``ours``)."""
+    open_loop = [s for s in scenes if not s.get("closed_loop")]
+    closed = [s for s in scenes if s.get("closed_loop")]
+    primary = "ours" if "ours" in methods else methods[0]
+    main = aggregate(open_loop, primary)
+    by_noise = defaultdict(list)
+    for s in open_loop:
+        by_noise[s.get("noise", "none")].append(s)
+    per_method = {m: aggregate(open_loop, m) for m in methods}
+    per_method_noise = {n: {m: aggregate(ss, m) for m in methods if any(m in s.get("methods", {}) for s in ss)}
+                        for n, ss in by_noise.items()}
+    cl = {}
+    for s in closed:
+        cl.setdefault(s["name"], {})[s.get("drive", "ours")] = {
+            k: s.get(k) for k in ("collision", "min_clearance_m", "goal_reached", "time_to_goal_s", "phantom_stop",
+                                  "collisions")} | {"coverage_min": s["methods"].get(s.get("drive", "ours"), {})
+                                                    .get("coverage_min") if "methods" in s else None}
+    out = {"scenes": [_scene_brief(s) for s in scenes], "confusion": main["confusion"], "tpr": main["tpr"],
+           "fpr": main["fpr"], "coverage_min": main["coverage_min"],
+           "collisions": sum(bool(s.get("collision")) for s in scenes if s.get("drive", "ours") == primary),
+           "frames": main["frames"],
+           "methods": per_method, "by_noise": per_method_noise, "closed_loop": cl,
+           "errors": [{"name": s["name"], "error": s["error"]} for s in scenes if "error" in s],
+           "failing": failing_scenes(open_loop), "wall_s": wall_s,
+           "scene_wall_s_mean": (sum(s.get("wall_s", 0) for s in scenes) / len(scenes)) if scenes else None}
+    return _clean(out)
+
+
+def _scene_brief(s: dict) -> dict:
+    keep = ("name", "source", "noise", "drive", "closed_loop", "n_vehicles", "scene_label", "frames", "truth", "pred",
+            "frame_accuracy", "coverage_min", "unsafe_area_ratio", "collision", "min_clearance_m", "goal_reached",
+            "time_to_goal_s", "phantom_stop", "detection_latency_frames", "failures", "collisions", "wall_s",
+            "error", "methods", "wrong_frames_evidence")
+    return {k: s[k] for k in keep if k in s}
+
+
+def failing_scenes(scenes: list[dict]) -> dict:
+    """Per truth class: the product's wrong scenes with the evidence of the wrong frames."""
+    out: dict = defaultdict(list)
+    for s in scenes:
+        if "error" in s or "ours" not in s.get("methods", {}):
+            continue
+        m = s["methods"]["ours"]
+        for vid, ls in s["truth"].items():
+            bad = [(i, t, p) for i, (t, p) in enumerate(zip(ls, m["pred"][vid])) if t != p]
+            if bad:
+                ev = [e for e in s.get("wrong_frames_evidence", []) if e["vehicle"] == vid][:1]
+                out[bad[0][1]].append({"scene": s["name"], "noise": s.get("noise"), "vehicle": vid,
+                                       "wrong_frames": len(bad), "of": len(ls),
+                                       "pred": sorted({p for _, _, p in bad}), "evidence": ev})
+        if m.get("coverage_min") is not None and m["coverage_min"] < 1.0 - 1e-9:
+            out["coverage<1"].append({"scene": s["name"], "noise": s.get("noise"), "misses": m.get("coverage_misses")})
+    return dict(out)
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.1f}"
+
+
+def _num(v, fmt="{:.2f}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def table(summary: dict, noise: str | None = None) -> str:
+    per = summary["methods"] if noise is None else summary["by_noise"].get(noise, {})
+    head = ("| method | " + " | ".join(f"{c} %" for c in ATTACKS)
+            + " | FPR % | coverage_min | collisions | unsafe area ratio (median) | ms/frame |")
+    lines = [head, "|" + "---|" * (len(ATTACKS) + 6)]
+    for m in METHODS:
+        if m not in per:
+            continue
+        a = per[m]
+        cl = [v.get(m) for v in summary.get("closed_loop", {}).values() if v.get(m)]
+        coll = sum(bool(c["collision"]) for c in cl) if cl else None
+        coll_s = f"{coll}/{len(cl)} closed-loop" if cl else "-"
+        lines.append(f"| {m} | " + " | ".join(_pct(a["tpr"][c]) for c in ATTACKS)
+                     + f" | {_pct(a['fpr'])} | {_num(a['coverage_min'], '{:.3f}')} | {coll_s} | "
+                     + f"{_num(a['unsafe_area_ratio'])} | {_num(a['ms_per_frame'], '{:.0f}')} |")
+    return "\n".join(lines)
+
+
+def write_report(scenes: list[dict], out_dir: str | Path, methods: list[str], wall_s: float | None = None,
+                 figures: list[Path] | None = None) -> dict:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    s = summarize(scenes, methods, wall_s)
+    (out / "summary.json").write_text(json.dumps(s, indent=1, allow_nan=False))
+    md = ["# v2v eval report", "",
+          f"{len([x for x in scenes if not x.get('closed_loop')])} open-loop scene runs, {s['frames']} vehicle frames"
+          + (f", wall time {wall_s:.0f} s" if wall_s else "") + ".", "",
+          "Per-class columns: true-positive rate (the method's own vocabulary: `paper` lumps PRA3/AO and counts "
+          "it for either; `free_space` names no type, so any declared attack counts as detected). FPR: attack "
+          "declared on attack-free vehicle frames. coverage_min: smallest share of a neighbour-seen real obstacle "
+          "inside the unsafe region (exact polygon clipping). collisions: MPC closed-loop scenes.", "",
+          table(s), ""]
+    for n in sorted(s["by_noise"]):
+        md += [f"## noise setting `{n}`", "", table(s, n), ""]
+    if s["closed_loop"]:
+        md += ["## closed loop (MPC)", "", "| scene | method | collision | min clearance m | goal reached | "
+               "time to goal s | phantom stop |", "|---|---|---|---|---|---|---|"]
+        for name, per in s["closed_loop"].items():
+            for m, r in per.items():
+                md.append(f"| {name} | {m} | {r['collision']} | {_num(r['min_clearance_m'])} | {r['goal_reached']} | "
+                          f"{_num(r['time_to_goal_s'])} | {r['phantom_stop']} |")
+        md.append("")
+    md += ["## confusion matrix (ours; rows truth, columns predicted)", ""]
+    conf = s["confusion"]
+    cols = list(next(iter(conf.values())).keys())
+    md += ["| truth \\ pred | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 1)]
+    md += [f"| {t} | " + " | ".join(str(conf[t][c]) for c in cols) + " |" for t in conf if sum(conf[t].values())]
+    md.append("")
+    if s["failing"]:
+        md += ["## failing scenes (ours)", ""]
+        for cls, rows in s["failing"].items():
+            md.append(f"- **{cls}**: {len(rows)} — " + ", ".join(r["scene"] for r in rows[:12])
+                      + (" ..." if len(rows) > 12 else ""))
+        md.append("")
+    if s["errors"]:
+        md += ["## errors", ""] + [f"- {e['name']}: {e['error']}" for e in s["errors"]] + [""]
+    if figures:
+        md += ["## figures", ""] + [f"![{p.name}]({p.name})" for p in figures] + [""]
+    (out / "report.md").write_text("\n".join(md))
+    return s
