@@ -148,6 +148,9 @@ class SimState:
     goal_m: np.ndarray
     lidar_seq: int = -1
     """Seq of the latest SimLidar sent before this tick (-1: none yet)."""
+    lockstep: bool = False
+    """The harness waits for this tick's command: compute it from frame ``lidar_seq``'s
+    FDII (deterministic), rather than from whatever region is newest (wall clock)."""
 
     def __post_init__(self) -> None:
         check_vehicle_id(self.vehicle_id)
@@ -159,7 +162,7 @@ class SimState:
     def to_body(self) -> dict[str, Any]:
         return {"vehicle_id": self.vehicle_id, "tick": self.tick, "stamp_ns": self.stamp_ns,
                 "model": self.model, "x": pack_array(self.x), "goal_m": pack_array(self.goal_m),
-                "lidar_seq": self.lidar_seq}
+                "lidar_seq": self.lidar_seq, "lockstep": self.lockstep}
 
     @classmethod
     def from_body(cls, r: Reader) -> "SimState":
@@ -167,7 +170,7 @@ class SimState:
                    r.str("model", CONTROL_MODELS),
                    r.array("x", np.float64, (None,), max_elements=16, lo=-MAX_COORD_M, hi=MAX_COORD_M),
                    r.array("goal_m", np.float64, (2,), finite=False),
-                   r.int("lidar_seq", -1, 2**63 - 1, default=-1))
+                   r.int("lidar_seq", -1, 2**63 - 1, default=-1), r.bool("lockstep", default=False))
 
 
 @message

@@ -275,11 +275,23 @@ class VehicleBrain:
         return Outgoing(report, encode(report, **self._encode_kw))
 
     # ---- control ------------------------------------------------------------------------
-    def on_state(self, data: bytes) -> Outgoing | None:
-        """One control tick: MPC-DCBF on the latest unsafe region (brake if it fails)."""
+    @property
+    def fdii_seq(self) -> int:
+        """Seq of the newest frame whose FDII is done (-1: none yet)."""
+        return self.last_report.seq if self.last_report is not None else -1
+
+    def peek_state(self, data: bytes) -> SimState:
         st: SimState = decode(data, SimState)
         if st.vehicle_id != self.vehicle_id:
             raise WireError(f"SimState for {st.vehicle_id} on {self.vehicle_id}'s key", "params")
+        return st
+
+    def on_state(self, data: bytes) -> Outgoing | None:
+        """One control tick: MPC-DCBF on the latest unsafe region (brake if it fails).
+
+        Runs in the node's control thread: it only reads ``last_report`` (replaced, never
+        mutated, by the perception thread)."""
+        st = self.peek_state(data)
         model = "none" if self.config.controller == "none" else st.model
         if model == "none":
             u, degraded, reason, solve_ms = np.zeros(0), False, "", 0.0

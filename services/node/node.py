@@ -35,6 +35,8 @@ class NodeSettings:
     """Wait this long for the harness's default map (sim/v1/map)."""
     inbox_size: int = 256
     poll_s: float = 0.05
+    sync_wait_s: float = 2.0
+    """Lockstep: how long the control thread waits for the named frame's FDII."""
     query_wait_fraction: float = 0.75
     """A neighbour asking for a frame we have not received yet waits at most this share of
     the query deadline for it to arrive."""
@@ -53,6 +55,8 @@ class VehicleNode:
         self.brain = brain
         self.settings = settings
         self.inbox: queue.Queue = queue.Queue(maxsize=settings.inbox_size)
+        self.states: queue.Queue = queue.Queue(maxsize=16)
+        self._fdii_done = threading.Condition()
         self.queries: queue.Queue = queue.Queue(maxsize=64)
         self.counters: Counter[str] = Counter()
         self.alive: set[str] = set()
@@ -67,6 +71,12 @@ class VehicleNode:
             self.inbox.put_nowait(item)
         except queue.Full:
             self.counters["inbox_overflow"] += 1
+
+    def _enqueue_state(self, data: bytes) -> None:
+        try:
+            self.states.put_nowait(data)
+        except queue.Full:
+            self.counters["state_overflow"] += 1
 
     def _on_query(self, query) -> None:
         try:
@@ -142,6 +152,7 @@ class VehicleNode:
         vid = self.brain.vehicle_id
         session = self._open()
         worker = threading.Thread(target=self._query_worker, name=f"query-{vid}", daemon=True)
+        control = None
         decls = []
         try:
             pub = {t: session.declare_publisher(keys.vehicle_key(vid, t),
@@ -151,7 +162,7 @@ class VehicleNode:
             decls.append(session.declare_subscriber(
                 keys.sim_vehicle_key(vid, "lidar"), lambda s: self._enqueue(("lidar", s.payload.to_bytes()))))
             decls.append(session.declare_subscriber(
-                keys.sim_vehicle_key(vid, "state"), lambda s: self._enqueue(("state", s.payload.to_bytes()))))
+                keys.sim_vehicle_key(vid, "state"), lambda s: self._enqueue_state(s.payload.to_bytes())))
             decls.append(session.declare_subscriber(
                 keys.all_vehicle_topic_wildcard("occupied"),
                 lambda s: self._enqueue(("occupied", s.payload.to_bytes()))))
@@ -170,12 +181,15 @@ class VehicleNode:
                 log.error("%s: no default map from the harness within %.0f s", vid, self.settings.map_timeout_s)
                 return 3
             log.info("%s: running", vid)
+            control = threading.Thread(target=self._control_loop, args=(pub,), name=f"control-{vid}", daemon=True)
+            control.start()
             while not self._stop.is_set():
                 try:
                     item = self.inbox.get(timeout=self.settings.poll_s)
                 except queue.Empty:
                     continue
-                self._dispatch(session, pub, item)
+                for it in self._coalesce(item):
+                    self._dispatch(session, pub, it)
             return 0
         finally:
             self._stop.set()
@@ -183,6 +197,8 @@ class VehicleNode:
             self.queries.put(None)
             if worker.is_alive():
                 worker.join(timeout=1.0)
+            if control is not None:
+                control.join(timeout=1.0)
             for d in reversed(decls):
                 try:
                     d.undeclare()
@@ -190,15 +206,58 @@ class VehicleNode:
                     pass
             session.close()
 
+    def _coalesce(self, first: tuple) -> list[tuple]:
+        """Everything queued, with only the newest LiDAR frame kept: a vehicle that fell
+        behind skips stale frames (counted) instead of answering them late."""
+        items = [first]
+        while True:
+            try:
+                items.append(self.inbox.get_nowait())
+            except queue.Empty:
+                break
+        lidar = [i for i, it in enumerate(items) if it[0] == "lidar"]
+        if len(lidar) > 1:
+            self.counters["lidar_skipped_behind"] += len(lidar) - 1
+            drop = set(lidar[:-1])
+            items = [it for i, it in enumerate(items) if i not in drop]
+        return items
+
+    # ---- the control thread -----------------------------------------------------------
+    def _control_loop(self, pub) -> None:
+        """Answer every SimState with a command from the latest unsafe region. In lockstep
+        the harness waits for this tick, so wait (bounded) for the FDII of the frame the
+        state names: the distributed run then equals the in-process run."""
+        while not self._stop.is_set():
+            try:
+                data = self.states.get(timeout=self.settings.poll_s)
+            except queue.Empty:
+                continue
+            while True:  # only the newest state matters
+                try:
+                    data = self.states.get_nowait()
+                    self.counters["state_skipped_behind"] += 1
+                except queue.Empty:
+                    break
+            try:
+                st = self.brain.peek_state(data)
+                if st.lockstep and st.lidar_seq >= 0:
+                    with self._fdii_done:
+                        ok = self._fdii_done.wait_for(
+                            lambda: self.brain.fdii_seq >= st.lidar_seq or self._stop.is_set(),
+                            timeout=self.settings.sync_wait_s)
+                    if not ok:
+                        self.counters["control_without_fresh_fdii"] += 1
+                cmd = self.brain.on_state(data)
+                if cmd is not None:
+                    pub["cmd"].put(cmd.data)
+            except WireError as e:
+                self.counters[f"bad_state_{e.cause}"] += 1
+
     def _dispatch(self, session, pub, item: tuple) -> None:
         kind = item[0]
         try:
             if kind == "lidar":
                 self._on_lidar(session, pub, item[1])
-            elif kind == "state":
-                cmd = self.brain.on_state(item[1])
-                if cmd is not None:
-                    pub["cmd"].put(cmd.data)
             elif kind == "occupied":
                 self.brain.on_neighbour_occupied(item[1])
             elif kind == "alive":
@@ -246,3 +305,5 @@ class VehicleNode:
             self.counters["neighbour_refused"] += 1
         report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
         pub["fdii"].put(report.data)
+        with self._fdii_done:
+            self._fdii_done.notify_all()
