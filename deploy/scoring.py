@@ -10,8 +10,10 @@ scene time and a grace of :data:`RECOVERY_S` after it:
 - the victim's verdicts are correct again within ``RECOVERY_S`` after the fault ends:
   ``recovery_s`` is the time from ``t1`` to the first frame that starts a run of correct
   verdicts lasting :data:`SETTLE_S` (or reaching the last reported frame); None: never.
-  A later fail-safe blip (UNVERIFIED or no report) is not a wrong verdict; it is counted in
-  ``unverified_frames``;
+  Frames the victim skipped (no report: a vehicle that fell behind drops stale frames)
+  neither break nor make a recovery, but its reports must flow: no gap over
+  :data:`MAX_TAIL_S` after the fault. A later fail-safe blip (UNVERIFIED) is not a wrong
+  verdict; it is counted in ``unverified_frames``;
 - no collision in any tick.
 """
 
@@ -70,7 +72,7 @@ def frame_verdicts(ticks: list[dict[str, Any]], reports: list[dict[str, Any]],
 def recovery_time(frames: list[FrameVerdict], t1: float, settle_s: float = SETTLE_S) -> float | None:
     """Seconds after ``t1`` until the verdicts are correct and stay so for ``settle_s``
     (or until the last frame); None if that never happens."""
-    later = sorted((f for f in frames if f.t_s >= t1), key=lambda f: f.t_s)
+    later = sorted((f for f in frames if f.t_s >= t1 and f.verdict is not None), key=lambda f: f.t_s)
     start = None
     for f in later:
         if not f.correct:
@@ -147,18 +149,22 @@ def score(fault: str, frames: list[FrameVerdict], victim: str, window: tuple[flo
     of the recovery time; the tail itself may be at most :data:`MAX_TAIL_S` long.
     """
     problems: list[str] = []
+    t1 = window[1]
     victim_frames = [f for f in frames if f.vehicle_id == victim]
     reported = [f.t_s for f in victim_frames if f.verdict is not None]
     end = max((f.t_s for f in victim_frames), default=0.0)
     tail = end - max(reported, default=0.0)
     judged = [f for f in victim_frames if reported and f.t_s <= max(reported)]
+    after = sorted([t1 if t1 is not None else end, *(t for t in reported if t1 is None or t >= t1)])
+    gap = max((b - a for a, b in zip(after, after[1:])), default=0.0)
+    if window[1] is not None and gap > MAX_TAIL_S:
+        problems.append(f"victim {victim} silent for {gap:.1f} s after the fault ended")
     if tail > MAX_TAIL_S:
         problems.append(f"victim {victim} stopped reporting at t={max(reported, default=0.0):.2f} s "
                         f"({tail:.1f} s before the end of the record)")
     wrong = [f for f in frames if f.wrong]
     all_clear = [f for f in wrong if f.wrong_all_clear]
     unverified = [f for f in victim_frames if not f.correct and not f.wrong]
-    t0, t1 = window
     recovery = None
     if t1 is not None:
         recovery = recovery_time(judged, t1)

@@ -74,3 +74,12 @@ def test_recovery_needs_a_settled_second_and_ignores_a_later_blip() -> None:
     assert recovery_time(fv, 0.0) == pytest.approx(0.5)
     flappy = _frames(["UNVERIFIED", "NEO"] * 10)
     assert recovery_time(flappy, 0.0) == pytest.approx(1.9)  # only the last frame settles
+
+
+def test_skipped_frames_are_neutral_but_a_silent_victim_fails() -> None:
+    skipping = _frames(["UNVERIFIED"] * 5 + ["NEO", None] * 10)  # every other frame skipped
+    assert recovery_time(skipping, 0.5) == pytest.approx(0.0)
+    assert score("x", skipping, "A", (0.0, 0.5), 0, 1.0, 9.0).ok
+    silent = _frames(["UNVERIFIED"] * 5 + [None] * 25 + ["NEO"] * 12)
+    s = score("x", silent, "A", (0.0, 0.5), 0, 1.0, 9.0)
+    assert any("silent for" in p for p in s.problems)
