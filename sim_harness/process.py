@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 
 import argparse
+import dataclasses
 import logging
 import queue
 import signal

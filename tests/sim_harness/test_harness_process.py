@@ -104,6 +104,7 @@ def test_harness_plays_a_scene_with_a_fake_vehicle(tmp_path):
                 continue
             if kind == "state":
                 st = decode(data, expect=SimState)
+                assert st.lockstep
                 u = np.array([0.2, 0.0]) if st.model == "double_integrator" else np.zeros(0)
                 pubs[(st.vehicle_id, "cmd")].put(encode(ControlCommand(st.vehicle_id, st.tick, st.stamp_ns,
                                                                        st.model, u, lidar_seq=st.lidar_seq)))
