@@ -83,7 +83,7 @@ class SceneClock:
 
         from proto.envelope import decode
         from proto.errors import WireError
-        from proto.keys import SIM_CLOCK_KEY
+        from proto.keys import SIM_CLOCK_KEY, all_vehicle_topic_wildcard
         from proto.sim import SimClock
 
         self._decode = lambda b: decode(b, SimClock)
@@ -99,8 +99,18 @@ class SceneClock:
         self.origin_ns: int | None = None
         self.offset_s: float | None = None
         self.ended = False
+        self.fdii_seen: dict[str, tuple[int, float]] = {}
+        """vehicle id -> (FdiiReports seen on the wire, scene time of the last one)."""
         self._session = zenoh.open(conf)
         self._session.declare_subscriber(SIM_CLOCK_KEY, self._on)
+        self._session.declare_subscriber(all_vehicle_topic_wildcard("fdii"), self._on_fdii)
+
+    def _on_fdii(self, sample) -> None:
+        vid = str(sample.key_expr).split("/")[3]
+        now = self.now_s()
+        with self._lock:
+            n, _ = self.fdii_seen.get(vid, (0, 0.0))
+            self.fdii_seen[vid] = (n + 1, now if now is not None else 0.0)
 
     def _on(self, sample) -> None:
         try:
@@ -233,6 +243,11 @@ def run_case(case: FaultCase, cfg: SuiteConfig) -> FaultScore:
               len(collisions(rec.ticks)), rss, cfg.rss_limit_mb, crashes, tuple(hangs),
               expected_frames=expected,
               lag_s=report_lag_s(rec.ticks, rec.reports, cfg.victim, float(rec.header.get("control_dt", 0.03))))
+    seen = clock.fdii_seen.get(cfg.victim)
+    recorded = sum(1 for r in rec.reports if r["vehicle_id"] == cfg.victim)
+    if seen is not None and not s.ok:
+        problems.append(f"observer on the router saw {seen[0]} FdiiReports of {cfg.victim} "
+                        f"(last at t={seen[1]:.2f} s), the record has {recorded}")
     if problems:
         s = FaultScore(**{**s.__dict__, "problems": (*s.problems, *problems)})
     return s
