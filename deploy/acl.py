@@ -14,6 +14,7 @@ Vehicle X (CN ``X``):
     ``sim/v1/veh/X/**``, ``sim/v1/map``, ``sim/v1/clock`` (it reads all V2V traffic but
     only its own sensor feed);
   * egress put / reply / liveliness_token on the same read keys (so it receives them), and
+    declare_subscriber there (so its declared publishers learn who listens), and
     egress query on its own keys (so neighbours' queries reach its queryable).
 Harness (CN ``harness``): ingress put / declare_queryable / reply / liveliness_token on
 ``sim/v1/**`` (the only publisher of the simulated world), reads ``v2v/v1/**`` and
@@ -41,7 +42,9 @@ from proto.keys import SIM_CLOCK_KEY, SIM_MAP_KEY, SIM_WILDCARD, V2V_WILDCARD, a
 
 WRITE_MSGS = ["put", "declare_queryable", "reply", "liveliness_token"]
 READ_MSGS = ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"]
-RECV_MSGS = ["put", "reply", "liveliness_token"]
+#: egress declare_subscriber: a declared publisher only sends where it knows a subscriber
+#: (write-side filtering), so subscriber declarations must reach it; they carry no data.
+RECV_MSGS = ["put", "reply", "liveliness_token", "declare_subscriber"]
 ALL_MSGS = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
             "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
 

@@ -75,7 +75,7 @@ def run_inprocess(scenario, record_path: str | Path | None = None, brains: dict[
                         continue
                     for other in ids:
                         if other != vid:
-                            brains[other].on_neighbour_occupied(f.occupied_bytes)
+                            brains[other].on_neighbour_occupied(f.occupied_bytes, sender=vid)
                 for vid, f in frames.items():
                     if f is None:
                         continue

@@ -84,10 +84,14 @@ def _watch_clock(endpoint: str, total: int, stop: threading.Event, quiet: bool, 
 def secure_material(out: Path, certs: str | None, vehicle_ids: list[str], endpoint_ip: str = "127.0.0.1"):
     """Certificates and the ACL for a secure run (created under OUT/certs when missing)."""
     from deploy.acl import write_acl
-    from deploy.certs import ensure_dev_pki
+    from deploy.certs import init_ca, issue
 
     certs_dir = Path(certs) if certs else out / "certs"
-    ensure_dev_pki(certs_dir, ["router", "harness", *vehicle_ids], ips=[endpoint_ip])
+    if not (certs_dir / "ca.crt").is_file():
+        init_ca(certs_dir)
+    for name in ("router", "harness", *vehicle_ids):
+        if not (certs_dir / name / "tls.crt").is_file():
+            issue(certs_dir, name, ips=(endpoint_ip,))
     acl = certs_dir / "acl.json5"
     write_acl(vehicle_ids, acl)
     return certs_dir, acl

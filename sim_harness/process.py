@@ -59,6 +59,8 @@ class HarnessSettings:
     deadline_ms: float = 1000.0
     alive_timeout_s: float = 30.0
     seed: int | None = None
+    certs: str | None = None
+    """Secure mode: certificate folder (mutual TLS as the party ``harness``)."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -79,13 +81,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--deadline-ms", type=float, default=1000.0, help="lockstep: wait per tick for commands")
     p.add_argument("--alive-timeout-s", type=float, default=30.0, help="wait for the vehicles' liveliness")
     p.add_argument("--seed", type=int, help="override the scenario seed")
+    p.add_argument("--secure", action="store_true", help="mutual TLS as the party 'harness'")
+    p.add_argument("--certs", default="certs", help="certificate folder (secure mode)")
 
 
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
         settings = HarnessSettings(args.scenario, tuple(args.connect), args.mode, args.record,
-                                   args.deadline_ms, args.alive_timeout_s, args.seed)
+                                   args.deadline_ms, args.alive_timeout_s, args.seed,
+                                   args.certs if args.secure else None)
         sc = load_scenario(settings.scenario)
     except (ValueError, ScenarioError) as e:
         print(f"v2v harness: {e}", file=sys.stderr)
@@ -118,7 +123,12 @@ class HarnessShell:
         import zenoh
         from services.zconfig import ZenohSettings, build_config
 
-        conf = build_config(ZenohSettings(mode="client", connect=self.settings.connect))
+        tls = None
+        if self.settings.certs is not None:
+            from deploy.certs import tls_files_for
+
+            tls = tls_files_for(self.settings.certs, "harness")
+        conf = build_config(ZenohSettings(mode="client", connect=self.settings.connect, tls=tls))
         deadline = time.monotonic() + self.settings.alive_timeout_s
         while True:
             try:

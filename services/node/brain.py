@@ -38,6 +38,10 @@ from services.node.frames import FrameRing, StoredFrame, column_window, crop
 from services.node.plausibility import Plausibility
 
 
+#: Secure mode: a neighbour's message more than this far from our clock is stale/future [s].
+FRESHNESS_WINDOW_S = 2.0
+
+
 class QueryRefused(Exception):
     """A neighbour's scan query we cannot answer; ``cause`` is counted, text is replied."""
 
@@ -122,12 +126,19 @@ class VehicleBrain:
         self._encode_kw: dict[str, Any] = {}
         self._verifier = None
         self._latest_lidar_seq = -1
+        self._latest_stamp_ns = -1
         self._body = None
+        self._guard = None
 
     def set_codec(self, encode_kw: dict[str, Any], verifier=None) -> None:
-        """Secure mode: sign what we send, verify what neighbours send (issue 8)."""
+        """Secure mode (issue 8): sign what we send; accept neighbours' messages only if
+        signed by the vehicle they claim to be from, and fresh (stamp window around our
+        own clock, per-sender ordering)."""
+        from proto.auth import FreshnessGuard
+
         self._encode_kw = dict(encode_kw)
         self._verifier = verifier
+        self._guard = FreshnessGuard(window_ns=int(FRESHNESS_WINDOW_S * 1e9)) if verifier is not None else None
 
     def warm_up(self) -> float:
         """Run the whole frame pipeline once on a synthetic scan (imports, caches, first-call
@@ -154,10 +165,18 @@ class VehicleBrain:
         me.on_neighbour_replies(me._frame, replies, [])
         return time.perf_counter() - t0
 
-    def _decode_v2v(self, data: bytes, expect: type):
-        if self._verifier is not None:
-            return self._verifier.decode(data, expect)
-        return decode(data, expect)
+    def _decode_v2v(self, data: bytes, expect: type, expect_vehicle: str | None = None, ordered: bool = True):
+        """Strict decode; in secure mode also signature, signer == sender, freshness."""
+        if self._verifier is None:
+            msg = decode(data, expect)
+            if expect_vehicle is not None and msg.vehicle_id != expect_vehicle:
+                raise WireError(f"{expect.KIND} from {msg.vehicle_id!r} on {expect_vehicle!r}'s key", "mismatch")
+            return msg
+        from proto.auth import decode_authenticated
+
+        now = self._latest_stamp_ns if self._latest_stamp_ns >= 0 else None
+        return decode_authenticated(data, expect, self._verifier, self._guard if now is not None else None,
+                                    now or 0, expect_vehicle=expect_vehicle, ordered=ordered)
 
     # ---- inputs from the harness ------------------------------------------------------
     def on_map(self, data: bytes) -> None:
@@ -177,6 +196,7 @@ class VehicleBrain:
         scan_bytes = encode(full, **self._encode_kw)
         self.ring.append(StoredFrame(lidar, full))
         self._latest_lidar_seq = lidar.seq
+        self._latest_stamp_ns = lidar.stamp_ns
         self._body = lidar.body
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
         roi = self._roi(lidar, perception)
@@ -196,9 +216,10 @@ class VehicleBrain:
         return (float(allp[:, 0].min() - m), float(allp[:, 1].min() - m),
                 float(allp[:, 0].max() + m), float(allp[:, 1].max() + m))
 
-    def on_neighbour_occupied(self, data: bytes) -> None:
-        """Track neighbours' positions from their published occupied areas."""
-        occ: OccupiedAreas = self._decode_v2v(data, OccupiedAreas)
+    def on_neighbour_occupied(self, data: bytes, sender: str | None = None) -> None:
+        """Track neighbours' positions from their published occupied areas (``sender``:
+        the vehicle whose key it arrived on; a message from anyone else is refused)."""
+        occ: OccupiedAreas = self._decode_v2v(data, OccupiedAreas, expect_vehicle=sender)
         if occ.vehicle_id == self.vehicle_id:
             return
         self.neighbour_poses[occ.vehicle_id] = (occ.stamp_ns, occ.pose.x_m, occ.pose.y_m)
@@ -262,7 +283,7 @@ class VehicleBrain:
         missing = list(missing)
         for nb, data in sorted(replies.items()):
             try:
-                sf: ScanFrame = self._decode_v2v(data, ScanFrame)
+                sf: ScanFrame = self._decode_v2v(data, ScanFrame, expect_vehicle=nb, ordered=False)
                 self.plausible.check_reply(sf, nb, frame.lidar, self.config.max_stamp_skew_s)
                 views.append(neighbour_view(sf))
             except WireError as e:

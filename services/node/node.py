@@ -61,6 +61,12 @@ class VehicleNode:
         self.counters: Counter[str] = Counter()
         self.alive: set[str] = set()
         self.reply_ms: deque[float] = deque(maxlen=1000)
+        self.frame_ms: deque[float] = deque(maxlen=1000)
+        from services.ratelimit import RateLimiter
+
+        # a neighbour publishes at the LiDAR rate (10 Hz) and asks once per frame: 5x slack
+        self.limit_occupied = RateLimiter(rate_hz=50.0, burst=50.0)
+        self.limit_queries = RateLimiter(rate_hz=50.0, burst=50.0)
         self._stop = threading.Event()
         self._encode_kw = {} if signer is None else {"signer": signer.name, "sign": signer.sign}
         self.brain.set_codec(encode_kw=self._encode_kw, verifier=verifier)
@@ -72,6 +78,20 @@ class VehicleNode:
         except queue.Full:
             self.counters["inbox_overflow"] += 1
 
+    def _on_occupied(self, sample) -> None:
+        """Neighbours' occupied areas: rate-limited per sender key before anything else."""
+        try:
+            sender = keys.parse_key(str(sample.key_expr)).vehicle_id
+        except WireError:
+            self.counters["bad_occupied_key"] += 1
+            return
+        if sender == self.brain.vehicle_id:
+            return
+        if not self.limit_occupied.allow(sender, time.monotonic_ns()):
+            self.counters["rate_limited_occupied"] += 1
+            return
+        self._enqueue(("occupied", sample.payload.to_bytes(), sender))
+
     def _enqueue_state(self, data: bytes) -> None:
         try:
             self.states.put_nowait(data)
@@ -79,6 +99,12 @@ class VehicleNode:
             self.counters["state_overflow"] += 1
 
     def _on_query(self, query) -> None:
+        att = query.attachment
+        who = att.to_bytes().decode("utf-8", "replace")[:32] if att is not None else "*"
+        if not self.limit_queries.allow(who, time.monotonic_ns()):
+            self.counters["rate_limited_query"] += 1
+            query.reply_err(b"rate limited")
+            return
         try:
             self.queries.put_nowait(query)
         except queue.Full:
@@ -138,9 +164,10 @@ class VehicleNode:
         import json
 
         st = self.brain.status(self.counters, sorted(self.alive))
-        if self.reply_ms:
-            r = sorted(self.reply_ms)
-            st["reply_ms"] = {"p50": r[len(r) // 2], "max": r[-1], "n": len(r)}
+        for name, values in (("reply_ms", self.reply_ms), ("frame_ms", self.frame_ms)):
+            if values:
+                r = sorted(values)
+                st[name] = {"p50": r[len(r) // 2], "p95": r[int(0.95 * (len(r) - 1))], "max": r[-1], "n": len(r)}
         return json.dumps(st)
 
     def stop(self) -> None:
@@ -164,8 +191,7 @@ class VehicleNode:
             decls.append(session.declare_subscriber(
                 keys.sim_vehicle_key(vid, "state"), lambda s: self._enqueue_state(s.payload.to_bytes())))
             decls.append(session.declare_subscriber(
-                keys.all_vehicle_topic_wildcard("occupied"),
-                lambda s: self._enqueue(("occupied", s.payload.to_bytes()))))
+                keys.all_vehicle_topic_wildcard("occupied"), self._on_occupied))
             decls.append(session.declare_queryable(keys.vehicle_key(vid, "scan"), self._on_query))
             decls.append(session.declare_queryable(
                 keys.vehicle_key(vid, "status"),
@@ -259,7 +285,7 @@ class VehicleNode:
             if kind == "lidar":
                 self._on_lidar(session, pub, item[1])
             elif kind == "occupied":
-                self.brain.on_neighbour_occupied(item[1])
+                self.brain.on_neighbour_occupied(item[1], sender=item[2])
             elif kind == "alive":
                 parsed = keys.parse_key(item[1])
                 if parsed.vehicle_id != self.brain.vehicle_id:
@@ -281,7 +307,7 @@ class VehicleNode:
         for nb, params in plans:
             session.get(f"{keys.vehicle_key(nb, 'scan')}?{params}",
                         handler=lambda r, nb=nb: replies.put((nb, r)),
-                        timeout=self.brain.config.query_deadline_s)
+                        timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode())
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
         deadline = t0 + self.brain.config.query_deadline_s
@@ -305,5 +331,6 @@ class VehicleNode:
             self.counters["neighbour_refused"] += 1
         report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
         pub["fdii"].put(report.data)
+        self.frame_ms.append((time.perf_counter() - frame.t_received) * 1e3)
         with self._fdii_done:
             self._fdii_done.notify_all()
