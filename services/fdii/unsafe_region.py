@@ -53,43 +53,118 @@ def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float) -> np.ndarray:
     return ok
 
 
-def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
-                  k_sigma: float, max_cells: int = 900) -> tuple[list[np.ndarray], bool]:
-    """The parts of a inside I_j (outside j's blind disc) where j's rays gave no evidence.
+@dataclass(frozen=True, eq=False)
+class AreaCells:
+    """The square cells (side ``step``) touching a victim area a: centres, grid shape, flat index."""
 
-    a is covered by square cells (side ``step``); a cell whose centre j did not see is
-    unseen, and each 8-connected group of unseen cells becomes one convex piece: the hull of
-    its cells' corners clipped to a. Returns (pieces, any_seen): ``any_seen`` is False when
-    j saw no cell of a at all (j has no view of a).
+    centres_m: np.ndarray
+    flat: np.ndarray
+    nx: int
+    ny: int
+    step: float
+
+
+def _row_candidates(poly: np.ndarray, lo: np.ndarray, step: float, nx: int, ny: int, tol_m: float) -> np.ndarray:
+    """Flat indices of grid cells whose centre may lie within ``tol_m`` of convex ``poly`` (a superset).
+
+    Each row's x-interval comes from the half-planes (O(rows x edges), not O(cells x edges)).
     """
+    a, b = halfplanes(poly)
+    y = lo[1] + (np.arange(ny) + 0.5) * step
+    rhs = tol_m + 1e-6 - b[None, :] - y[:, None] * a[None, :, 1]
+    ax = a[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = rhs / ax[None, :]
+    pos, neg = ax > 1e-9, ax < -1e-9
+    x_hi = np.where(pos[None, :], bound, np.inf).min(axis=1) + 1e-6
+    x_lo = np.where(neg[None, :], bound, -np.inf).max(axis=1) - 1e-6
+    flat_rhs = np.where((~pos & ~neg)[None, :], rhs + np.abs(ax)[None, :] * 1e4, 0.0)
+    ok = (flat_rhs >= 0).all(axis=1) & (x_hi >= x_lo)
+    i_lo = np.clip(np.ceil((x_lo - lo[0]) / step - 0.5), 0, nx).astype(np.int64)
+    i_hi = np.clip(np.floor((x_hi - lo[0]) / step - 0.5), -1, nx - 1).astype(np.int64)
+    n = np.where(ok, np.maximum(i_hi - i_lo + 1, 0), 0)
+    if n.sum() == 0:
+        return np.zeros(0, np.int64)
+    rows = np.repeat(np.arange(ny), n)
+    start = np.repeat(i_lo - np.concatenate([[0], np.cumsum(n)[:-1]]), n)
+    return rows * nx + start + np.arange(rows.size)
+
+
+def area_cells(area: Area, spacing_m: float, max_cells: int = 900) -> AreaCells:
+    """Cells covering a: side max(spacing, sqrt(|a| / max_cells)), kept if the centre lies within
+    half a cell diagonal of a (the same cells for every neighbour)."""
     p = area.polygon_m
     area_m2 = polygon_area(p)
     step = max(spacing_m, float(np.sqrt(area_m2 / max_cells))) if area_m2 > 0 else spacing_m
     lo, hi = p.min(axis=0) - 0.5 * step, p.max(axis=0) + 0.5 * step
     nx, ny = max(1, int(np.ceil((hi[0] - lo[0]) / step))), max(1, int(np.ceil((hi[1] - lo[1]) / step)))
-    gx, gy = np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * step, lo[1] + (np.arange(ny) + 0.5) * step)
-    c = np.column_stack([gx.ravel(), gy.ravel()])
-    # cells that touch a: centre within half a cell diagonal of the polygon
+    flat = _row_candidates(p, lo, step, nx, ny, 0.7072 * step)
+    c = np.column_stack([lo[0] + (flat % nx + 0.5) * step, lo[1] + (flat // nx + 0.5) * step])
     touch = points_in_convex(c, p, 0.7072 * step)
-    judged = touch & points_in_convex(c, i_j) & ~points_in_convex(c, blind_j)
+    return AreaCells(c[touch], flat[touch], nx, ny, step)
+
+
+def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """points_in_convex(c, poly) with a disc shortcut: points within the inradius about the centroid
+    are inside, points beyond the circumradius outside; only the annulus is tested edge by edge."""
+    centre = poly.mean(axis=0)
+    a, b = halfplanes(poly)
+    r_in = float(-(a @ centre + b).max())
+    r_out = float(np.hypot(*(poly - centre).T).max())
+    d = np.hypot(c[:, 0] - centre[0], c[:, 1] - centre[1])
+    out = d <= r_in - 1e-9
+    amb = np.nonzero(~out & (d <= r_out + 1e-9))[0]
+    if amb.size:
+        out[amb] = points_in_convex(c[amb], poly)
+    return out
+
+
+def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
+                  k_sigma: float, max_cells: int = 900, cells: AreaCells | None = None
+                  ) -> tuple[list[np.ndarray], bool]:
+    """The parts of a inside I_j (outside j's blind disc) where j's rays gave no evidence.
+
+    a is covered by square cells (side ``step``); a cell whose centre j did not see is
+    unseen, and each 8-connected group of unseen cells becomes one convex piece: the hull of
+    its cells' corners clipped to a. Returns (pieces, any_seen): ``any_seen`` is False when
+    j saw no cell of a at all (j has no view of a). ``cells`` may be given (area_cells).
+    """
+    from scipy import ndimage
+
+    p = area.polygon_m
+    cl = cells if cells is not None else area_cells(area, spacing_m, max_cells)
+    c = cl.centres_m
+    judged = _in_disc_polygon(c, i_j) & ~_in_disc_polygon(c, blind_j)
     seen = np.zeros(c.shape[0], dtype=bool)
     if judged.any():
         seen[judged] = _seen(c[judged], nb, k_sigma)
-    unseen = (judged & ~seen).reshape(ny, nx)
+    unseen = judged & ~seen
     if not unseen.any():
         return [], bool(seen.any())
-    from scipy import ndimage
-
-    labels, k = ndimage.label(unseen, structure=np.ones((3, 3), dtype=int))
-    half = 0.5 * step
+    grid = np.zeros(cl.ny * cl.nx, dtype=bool)
+    grid[cl.flat[unseen]] = True
+    labels, k = ndimage.label(grid.reshape(cl.ny, cl.nx), structure=np.ones((3, 3), dtype=int))
+    flat = cl.flat[unseen]
+    lab = labels.ravel()[flat]
+    # the hull of a group of cells is the hull of the first and last cell of each of its rows
+    order = np.lexsort((flat, lab))
+    flat, lab = flat[order], lab[order]
+    key = lab * cl.ny + flat // cl.nx
+    first = np.concatenate([[True], key[1:] != key[:-1]])
+    last = np.concatenate([key[1:] != key[:-1], [True]])
+    ends, end_lab = flat[first | last], lab[first | last]
+    ctr = c[unseen][order][first | last]
+    half = 0.5 * cl.step
     corners = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    bounds = np.searchsorted(end_lab, np.arange(1, k + 2))
     out = []
-    for lab in range(1, k + 1):
-        cc = c[(labels == lab).ravel()]
+    for i in range(k):
+        cc = ctr[bounds[i]:bounds[i + 1]]
         hull = convex_hull((cc[:, None, :] + corners[None, :, :]).reshape(-1, 2))
         piece = clip_convex(p, hull)
         if piece.shape[0] >= 3:
             out.append(piece)
+    del ends
     return out, bool(seen.any())
 
 
@@ -113,9 +188,10 @@ def region_for_area(area: Area, verdict: str, neighbours: list[NeighbourData], v
         return [Piece(area.polygon_m, "unverified" if verdict == "UNVERIFIED" else "disagree")], 0.0
     pieces: list[Piece] = []
     used = False
+    cells = area_cells(area, spacing_m)
     for nb in neighbours:
         i_j, blind_j = views[nb.vehicle_id]
-        unseen, any_seen = unseen_pieces(area, nb, i_j, blind_j, spacing_m, k_sigma)
+        unseen, any_seen = unseen_pieces(area, nb, i_j, blind_j, spacing_m, k_sigma, cells=cells)
         if not any_seen:
             continue  # j had no view of a: its silence is no evidence
         used = True

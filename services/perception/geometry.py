@@ -19,23 +19,50 @@ AREA_EPS_M2 = 1e-9
 
 
 def _monotone_chain(pts: np.ndarray) -> np.ndarray:
-    """Convex hull of a small point set (Andrew's monotone chain), CCW, no duplicates."""
-    p = np.unique(pts, axis=0)
+    """Convex hull of a small point set (Andrew's monotone chain), CCW, no duplicates.
+
+    Runs on Python floats (no numpy scalar overhead); points sorted by (x, y) as np.unique does.
+    """
+    p = np.asarray(pts, dtype=np.float64)
+    p = p[np.lexsort((p[:, 1], p[:, 0]))]
+    if p.shape[0] > 1:
+        p = p[np.concatenate([[True], (p[1:] != p[:-1]).any(axis=1)])]
     if p.shape[0] <= 2:
         return p
-    def cross(o, a, b):  # noqa: ANN001
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    lower: list[np.ndarray] = []
-    for q in p:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
+    q = p.tolist()
+    lower: list[list[float]] = []
+    for x, y in q:
+        while len(lower) >= 2 and ((lower[-1][0] - lower[-2][0]) * (y - lower[-2][1])
+                                   - (lower[-1][1] - lower[-2][1]) * (x - lower[-2][0])) <= 0:
             lower.pop()
-        lower.append(q)
-    upper: list[np.ndarray] = []
-    for q in p[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
+        lower.append([x, y])
+    upper: list[list[float]] = []
+    for x, y in reversed(q):
+        while len(upper) >= 2 and ((upper[-1][0] - upper[-2][0]) * (y - upper[-2][1])
+                                   - (upper[-1][1] - upper[-2][1]) * (x - upper[-2][0])) <= 0:
             upper.pop()
-        upper.append(q)
+        upper.append([x, y])
     return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
+
+
+_AT_DIRS = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [-1.0, 1.0], [-1.0, 0.0], [-1.0, -1.0], [0.0, -1.0],
+                     [1.0, -1.0]])
+
+
+def _hull_candidates(pts: np.ndarray) -> np.ndarray:
+    """Akl-Toussaint filter: drop points strictly inside the polygon of the 8 directional extremes.
+
+    Every hull vertex survives (a point strictly inside a polygon of input points is never one).
+    """
+    proj = pts @ _AT_DIRS.T
+    ext = pts[np.unique(proj.argmax(axis=0))]  # CCW by construction (directions are CCW)
+    if ext.shape[0] < 3:
+        return pts
+    e = np.roll(ext, -1, axis=0) - ext
+    keep = np.zeros(pts.shape[0], dtype=bool)
+    for k in range(ext.shape[0]):  # <= 8 edges
+        keep |= e[k, 0] * (pts[:, 1] - ext[k, 1]) - e[k, 1] * (pts[:, 0] - ext[k, 0]) <= 1e-9
+    return pts[keep]
 
 
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:
@@ -43,7 +70,9 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
     if pts.shape[0] == 0:
         return EMPTY
-    if pts.shape[0] <= 32:
+    if pts.shape[0] > 64:
+        pts = _hull_candidates(pts)
+    if pts.shape[0] <= 64:
         return _monotone_chain(pts)
     try:
         hull = ConvexHull(pts)
@@ -59,6 +88,34 @@ def _octagon(radius_m: float) -> np.ndarray:
     return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
 
 
+def _edge_angles(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(polygon rotated to start after the wrap of its edge angles, its non-decreasing edge angles)."""
+    e = np.roll(poly, -1, axis=0) - poly
+    ang = np.arctan2(e[:, 1], e[:, 0]) % (2 * math.pi)
+    k = int(np.argmax(np.roll(ang, 1) - ang))  # the wrap from ~2 pi back to ~0
+    # collinear runs may wobble by an ulp: keep the angles non-decreasing so the merge keeps order
+    return np.roll(poly, -k, axis=0), np.maximum.accumulate(np.roll(ang, -k))
+
+
+def minkowski_sum(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """P (+) Q of two strictly convex CCW polygons by merging their edges by angle (O(n + m)).
+
+    Vertices are P[i] + Q[j] (no accumulated rounding); collinear vertices are dropped.
+    """
+    p, ap = _edge_angles(p)
+    q, aq = _edge_angles(q)
+    order = np.argsort(np.concatenate([ap, aq]), kind="stable")
+    from_p = np.concatenate([np.ones(ap.size, np.int64), np.zeros(aq.size, np.int64)])[order]
+    ip = np.concatenate([[0], np.cumsum(from_p)[:-1]])
+    iq = np.arange(order.size) - ip
+    v = p[ip % p.shape[0]] + q[iq % q.shape[0]]
+    e_in = v - np.roll(v, 1, axis=0)
+    e_out = np.roll(v, -1, axis=0) - v
+    cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+    keep = cross > 1e-12 * np.hypot(*e_in.T) * np.hypot(*e_out.T)
+    return v[keep] if keep.sum() >= 3 else convex_hull(v)
+
+
 def inflate(poly: np.ndarray, radius_m: float) -> np.ndarray:
     """Minkowski sum of a convex polygon with a circumscribed octagon of ``radius_m``.
 
@@ -69,6 +126,8 @@ def inflate(poly: np.ndarray, radius_m: float) -> np.ndarray:
     poly = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
     if poly.shape[0] == 0 or radius_m <= 0:
         return poly
+    if poly.shape[0] >= 3:
+        return minkowski_sum(poly, _octagon(radius_m))
     return convex_hull((poly[:, None, :] + _octagon(radius_m)[None, :, :]).reshape(-1, 2))
 
 
@@ -110,7 +169,7 @@ def points_in_convex(points_xy: np.ndarray, poly: np.ndarray, tol_m: float = 0.0
 
 
 def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
-    """Part of convex ``poly`` with a . s + b <= 0 (one Sutherland-Hodgman step)."""
+    """Part of convex ``poly`` with a . s + b <= 0 (one Sutherland-Hodgman step, vectorised)."""
     if poly.shape[0] == 0:
         return EMPTY
     d = poly @ a + b
@@ -119,29 +178,34 @@ def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
         return poly
     if not inside.any():
         return EMPTY
-    nxt = np.roll(np.arange(poly.shape[0]), -1)
-    out: list[np.ndarray] = []
-    for i in range(poly.shape[0]):
-        j = nxt[i]
-        if inside[i]:
-            out.append(poly[i])
-        if inside[i] != inside[j]:
-            t = d[i] / (d[i] - d[j])
-            out.append(poly[i] + t * (poly[j] - poly[i]))
-    return np.array(out, dtype=np.float64) if out else EMPTY
+    nxt = np.roll(poly, -1, axis=0)
+    dn = np.roll(d, -1)
+    cross = inside != (dn <= 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cross, d / (d - dn), 0.0)
+    inter = poly + t[:, None] * (nxt - poly)
+    # per vertex i: the vertex if inside, then the crossing on edge (i, i+1) if any
+    out = np.stack([poly, inter], axis=1).reshape(-1, 2)[np.stack([inside, cross], axis=1).reshape(-1)]
+    return out if out.shape[0] else EMPTY
+
+
+#: Half-planes that leave every vertex of the subject this far inside cannot cut it [m].
+_NO_CUT_M = 1e-9
 
 
 def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
     """Exact intersection of two convex polygons (Sutherland-Hodgman); EMPTY if none.
 
     This is the exact U_Ak cap U_jm of Theorem 1 (the paper approximates it by the hull of
-    the scan points inside it).
+    the scan points inside it). Edges of ``clip`` that keep all of ``subject`` inside are
+    skipped (the clipped polygon only shrinks, so they never cut it).
     """
     s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
     if s.shape[0] < 3 or clip.shape[0] < 3 or not bbox_overlap(s, clip):
         return EMPTY
     a, b = halfplanes(clip)
-    for l in range(a.shape[0]):
+    cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
+    for l in cuts:
         s = clip_halfplane(s, a[l], b[l])
         if s.shape[0] == 0:
             return EMPTY
@@ -152,7 +216,8 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
     """Convex pieces covering ``subject`` minus convex ``hole`` (one piece per hole edge).
 
     Piece l is subject cap {outside edge l} cap {inside edges 0..l-1}; their union is exactly
-    subject \\ hole (up to the shared boundaries).
+    subject \\ hole (up to the shared boundaries). Edges with all of ``subject`` inside give
+    no piece and leave the rest as it is, so they are skipped.
     """
     s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
     if s.shape[0] < 3:
@@ -162,7 +227,7 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
     a, b = halfplanes(hole)
     pieces: list[np.ndarray] = []
     rest = s
-    for l in range(a.shape[0]):
+    for l in np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]:
         out = clip_halfplane(rest, -a[l], -b[l])
         if out.shape[0] >= 3 and polygon_area(out) > AREA_EPS_M2:
             pieces.append(out)
