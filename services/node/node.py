@@ -62,6 +62,7 @@ class VehicleNode:
         self.alive: set[str] = set()
         self.reply_ms: deque[float] = deque(maxlen=1000)
         self.frame_ms: deque[float] = deque(maxlen=1000)
+        self.bytes_sent: Counter[str] = Counter()
         from services.ratelimit import RateLimiter
 
         # a neighbour publishes at the LiDAR rate (10 Hz) and asks once per frame: 5x slack
@@ -126,6 +127,7 @@ class VehicleNode:
                     wait_s=self.settings.query_wait_fraction * self.brain.config.query_deadline_s)
                 q.reply(q.key_expr, payload)
                 self.counters["queries_answered"] += 1
+                self.bytes_sent["scan_reply"] += len(payload)
             except QueryRefused as e:
                 self.counters[f"query_refused_{e.cause}"] += 1
                 q.reply_err(str(e).encode())
@@ -164,6 +166,7 @@ class VehicleNode:
         import json
 
         st = self.brain.status(self.counters, sorted(self.alive))
+        st["bytes_sent"] = dict(self.bytes_sent)
         for name, values in (("reply_ms", self.reply_ms), ("frame_ms", self.frame_ms)):
             if values:
                 r = sorted(values)
@@ -232,6 +235,10 @@ class VehicleNode:
                     pass
             session.close()
 
+    def _put(self, pub, topic: str, data: bytes) -> None:
+        pub[topic].put(data)
+        self.bytes_sent[topic] += len(data)
+
     def _coalesce(self, first: tuple) -> list[tuple]:
         """Everything queued, with only the newest LiDAR frame kept: a vehicle that fell
         behind skips stale frames (counted) instead of answering them late."""
@@ -275,7 +282,7 @@ class VehicleNode:
                         self.counters["control_without_fresh_fdii"] += 1
                 cmd = self.brain.on_state(data)
                 if cmd is not None:
-                    pub["cmd"].put(cmd.data)
+                    self._put(pub, "cmd", cmd.data)
             except WireError as e:
                 self.counters[f"bad_state_{e.cause}"] += 1
 
@@ -299,8 +306,8 @@ class VehicleNode:
         frame = self.brain.on_lidar(data)
         if frame is None:
             return
-        pub["scan"].put(frame.scan_bytes)
-        pub["occupied"].put(frame.occupied_bytes)
+        self._put(pub, "scan", frame.scan_bytes)
+        self._put(pub, "occupied", frame.occupied_bytes)
         replies: queue.Queue = queue.Queue()
         plans = self.brain.plan_queries(frame, sorted(self.alive))
         t0 = time.perf_counter()
@@ -330,7 +337,8 @@ class VehicleNode:
         for nb in errors:
             self.counters["neighbour_refused"] += 1
         report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
-        pub["fdii"].put(report.data)
+        self._put(pub, "fdii", report.data)
         self.frame_ms.append((time.perf_counter() - frame.t_received) * 1e3)
+        self.counters["frames_processed"] += 1
         with self._fdii_done:
             self._fdii_done.notify_all()
