@@ -18,6 +18,17 @@ EMPTY = np.zeros((0, 2), dtype=np.float64)
 AREA_EPS_M2 = 1e-9
 
 
+def _nxt(x: np.ndarray) -> np.ndarray:
+    """x shifted by one (element i is x[i + 1], cyclic); cheaper than np.roll."""
+    return np.concatenate((x[1:], x[:1]))
+
+
+def _prv(x: np.ndarray) -> np.ndarray:
+    """x shifted back by one (element i is x[i - 1], cyclic)."""
+    return np.concatenate((x[-1:], x[:-1]))
+
+
+
 def _monotone_chain(pts: np.ndarray) -> np.ndarray:
     """Convex hull of a small point set (Andrew's monotone chain), CCW, no duplicates.
 
@@ -58,7 +69,7 @@ def _hull_candidates(pts: np.ndarray) -> np.ndarray:
     ext = pts[np.unique(proj.argmax(axis=0))]  # CCW by construction (directions are CCW)
     if ext.shape[0] < 3:
         return pts
-    e = np.roll(ext, -1, axis=0) - ext
+    e = _nxt(ext) - ext
     keep = np.zeros(pts.shape[0], dtype=bool)
     for k in range(ext.shape[0]):  # <= 8 edges
         keep |= e[k, 0] * (pts[:, 1] - ext[k, 1]) - e[k, 1] * (pts[:, 0] - ext[k, 0]) <= 1e-9
@@ -90,11 +101,11 @@ def _octagon(radius_m: float) -> np.ndarray:
 
 def _edge_angles(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(polygon rotated to start after the wrap of its edge angles, its non-decreasing edge angles)."""
-    e = np.roll(poly, -1, axis=0) - poly
+    e = _nxt(poly) - poly
     ang = np.arctan2(e[:, 1], e[:, 0]) % (2 * math.pi)
-    k = int(np.argmax(np.roll(ang, 1) - ang))  # the wrap from ~2 pi back to ~0
+    k = int(np.argmax(_prv(ang) - ang))  # the wrap from ~2 pi back to ~0
     # collinear runs may wobble by an ulp: keep the angles non-decreasing so the merge keeps order
-    return np.roll(poly, -k, axis=0), np.maximum.accumulate(np.roll(ang, -k))
+    return np.concatenate((poly[k:], poly[:k])), np.maximum.accumulate(np.concatenate((ang[k:], ang[:k])))
 
 
 def minkowski_sum(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -109,8 +120,8 @@ def minkowski_sum(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     ip = np.concatenate([[0], np.cumsum(from_p)[:-1]])
     iq = np.arange(order.size) - ip
     v = p[ip % p.shape[0]] + q[iq % q.shape[0]]
-    e_in = v - np.roll(v, 1, axis=0)
-    e_out = np.roll(v, -1, axis=0) - v
+    e_in = v - _prv(v)
+    e_out = _nxt(v) - v
     cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
     keep = cross > 1e-12 * np.hypot(*e_in.T) * np.hypot(*e_out.T)
     return v[keep] if keep.sum() >= 3 else convex_hull(v)
@@ -137,7 +148,7 @@ def polygon_area(poly: np.ndarray) -> float:
     if p.shape[0] < 3:
         return 0.0
     x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    return 0.5 * float(abs(np.dot(x, _nxt(y)) - np.dot(y, _nxt(x))))
 
 
 def halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -145,7 +156,7 @@ def halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
     if p.shape[0] < 3:
         return np.zeros((0, 2)), np.zeros(0)
-    e = np.roll(p, -1, axis=0) - p
+    e = _nxt(p) - p
     n = np.stack([e[:, 1], -e[:, 0]], axis=1)
     norm = np.linalg.norm(n, axis=1)
     keep = norm > 1e-12
@@ -178,8 +189,8 @@ def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
         return poly
     if not inside.any():
         return EMPTY
-    nxt = np.roll(poly, -1, axis=0)
-    dn = np.roll(d, -1)
+    nxt = _nxt(poly)
+    dn = _nxt(d)
     cross = inside != (dn <= 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(cross, d / (d - dn), 0.0)

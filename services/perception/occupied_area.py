@@ -9,6 +9,10 @@ import numpy as np
 from proto.scan import SensorModel
 from services.perception.geometry import EMPTY, convex_hull, halfplanes, inflate
 from services.perception.oblique_projection import oblique_projection, vertical_projection
+from services.perception.simplify import simplify_outer
+
+#: Outer simplification tolerance of the hull before inflation [m] (superset, at most this much larger).
+SIMPLIFY_M = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,16 +68,18 @@ def zeta_h(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_
 def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, source_vehicle: str,
                   tag: str, index: int, k_sigma: float, with_pose: bool = True,
                   extra_inflation_m: float = 0.0) -> Area:
-    """U_jk: convex hull of P(O^b_k) cup O^p_k, inflated by zeta_h (Lemma 1 contains the footprint)."""
+    """U_jk: convex hull of P(O^b_k) cup O^p_k, inflated by zeta_h (Lemma 1 contains the footprint).
+
+    The hull is first replaced by a conservative outer approximation within SIMPLIFY_M of it
+    (a superset, so Lemma 1 still holds; far fewer half-planes for the scan match and clips).
+    """
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     if p.shape[0] == 0:
         return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
     s = np.asarray(sensor_xyz, dtype=np.float64)
     pv = vertical_projection(p)
     po = oblique_projection(p, s, sensor.max_range_m)
-    hull_v = convex_hull(pv)
-    hull_o = convex_hull(po)
-    hull = convex_hull(np.concatenate([hull_v, hull_o]))
+    hull = simplify_outer(convex_hull(np.concatenate([pv, po])), SIMPLIFY_M)
     z = zeta_h(p, s, sensor, k_sigma, with_pose) + extra_inflation_m
     poly = inflate(hull, max(z, 1e-3))
     a, b = halfplanes(poly)
