@@ -49,6 +49,13 @@ class MpcConfig:
     defaults in :data:`DEFAULT_U` / :data:`DEFAULT_X`. ``prebuild`` builds the QP for every
     polygon count 0..max_polygons at start-up (no build hitch in the loop); False builds
     each count on first use (tests, tools).
+
+    ``reference_planner`` (on by default): when :meth:`SafeController.step` gets a goal
+    position (not a full state) and the straight segment to the goal crosses an inflated
+    polygon, the MPC reference becomes the first waypoint of the visibility-graph shortest
+    path around the polygons (:mod:`services.control.reference`), placed a further
+    ``waypoint_clearance_m`` outside the inflated faces; it moves to the next waypoint
+    within ``waypoint_switch_m``. Liveness only: the DCBF constraints keep safety.
     """
 
     model: str = "double_integrator"
@@ -70,6 +77,9 @@ class MpcConfig:
     solver: str = "daqp"
     feasibility_tol: float = 1e-6
     prebuild: bool = True
+    reference_planner: bool = True
+    waypoint_clearance_m: float = 0.15
+    waypoint_switch_m: float = 0.5
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -88,6 +98,12 @@ class MpcConfig:
             value = float(getattr(self, name))
             if not (value > 0.0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be positive and finite, got {value!r}")
+        for name in ("waypoint_clearance_m", "waypoint_switch_m"):
+            value = float(getattr(self, name))
+            if not (value >= 0.0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
+        if not isinstance(self.reference_planner, bool):
+            raise ValueError(f"reference_planner must be a bool, got {self.reference_planner!r}")
         if not (float(self.ego_radius_m) >= 0.0 and math.isfinite(self.ego_radius_m)):
             raise ValueError(f"ego_radius_m must be >= 0 and finite, got {self.ego_radius_m!r}")
         nx = NX[self.model]

@@ -48,6 +48,13 @@ class DoubleIntegrator:
     def f_sym(self, x, u):
         return ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)
 
+    def max_step_m(self, x: np.ndarray, u_lim: np.ndarray, x_lo, x_hi) -> float:
+        """Upper bound on |s[t+1] - s[t]| over the horizon: dt |v| + b |u| with |v| the larger
+        of the current speed and the speed bound of X (inf if X leaves the speed unbounded)."""
+        vb = float(np.hypot(max(abs(x_lo[2]), abs(x_hi[2])), max(abs(x_lo[3]), abs(x_hi[3]))))
+        v = max(vb, float(np.hypot(x[2], x[3])))
+        return self.dt * v + float(self.B[0, 0]) * float(np.hypot(*u_lim))
+
     def brake(self, x: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
         """Drive the velocity to zero as fast as the input bounds allow."""
         return np.clip(-np.asarray(x, dtype=float)[2:4], u_min, u_max)
@@ -83,6 +90,10 @@ class Bicycle:
         return ca.vertcat(x[0] + dt * u[0] / l * ca.sin(u[1]),
                           x[1] + dt * u[0] * ca.cos(x[0] + u[1]),
                           x[2] + dt * u[0] * ca.sin(x[0] + u[1]))
+
+    def max_step_m(self, x: np.ndarray, u_lim: np.ndarray, x_lo, x_hi) -> float:
+        """Upper bound on |s[t+1] - s[t]|: dt max |v| (the Euler step moves the point by dt v)."""
+        return self.dt * float(u_lim[0])
 
     def brake(self, x: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
         """Stop: v = 0 (the kinematic model has no momentum), wheels straight."""

@@ -7,6 +7,16 @@ per polygon count 0..max_polygons (at construction) and warm-started from the sh
 picks the active face per polygon and step. A failed or unsafe solve never raises: the
 result is a braking command with ``degraded=True`` and the reason, and the warm start is
 reset so the next frame retries from scratch.
+
+Inside an inflated polygon's margin (hbar(x[0]) < 0 but hbar(x[0]) >= -ego_radius, i.e.
+the raw polygon is not entered; FDII's polygons jitter by mm-cm between LiDAR frames) the
+controller solves normally: the DCBF hbar(x[1]) >= (1 - gamma) hbar(x[0]) of eq. 5 then
+demands a recovery of gamma |hbar(x[0])| per step, the applied step is checked against it
+exactly, and the result says ``recovering: ...`` with ``degraded=False``. Only a reference
+point inside the raw polygon, bad input or a failed solve brake.
+
+With a goal position as reference, :mod:`services.control.reference` may replace it by a
+waypoint of the shortest path around the inflated polygons (``MpcConfig.reference_planner``).
 """
 
 from __future__ import annotations
@@ -19,13 +29,15 @@ import numpy as np
 from . import polygons as poly
 from .config import MpcConfig
 from .qp import build, model_of
+from .reference import VisibilityPlanner
 
 
 @dataclass(frozen=True, eq=False)
 class ControlResult:
     """u: input to apply; predicted_states: (T+1, nx) (braking rollout when degraded);
     min_hbar: min over polygons of the inflated hbar at the current state (+inf if none,
-    >= 0 means the ego footprint is outside every unsafe polygon)."""
+    >= 0 means the ego footprint is outside every unsafe polygon); reference_point: the
+    position the MPC tracked this step (the goal or a detour waypoint; None if braking)."""
 
     u: np.ndarray
     degraded: bool
@@ -33,6 +45,7 @@ class ControlResult:
     solve_ms: float
     predicted_states: np.ndarray
     min_hbar: float
+    reference_point: np.ndarray | None = None
 
 
 class _Compiled:
@@ -65,10 +78,13 @@ class SafeController:
             self._compiled[n] = self._compile(n)
         self.build_ms = (time.perf_counter() - t0) * 1e3
         self._u_lo, self._u_hi = (np.asarray(v, dtype=float) for v in config.input_bounds)
+        self._u_lim = np.maximum(np.abs(self._u_lo), np.abs(self._u_hi))
+        self._x_lo, self._x_hi = config.state_bounds
         q, _, f = config.weights()
         self._q, self._f = np.asarray(q), np.asarray(f)
         self._pos = list(self.model.pos)
         self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
         self.reset()
 
     def _compile(self, n: int) -> _Compiled:
@@ -81,8 +97,8 @@ class SafeController:
         self._X: np.ndarray | None = None
 
     # --- polygons -------------------------------------------------------------------------
-    def _faces(self, polygons, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Inflated half-planes (n, F, 2), (n, F). More than max_polygons polygons: the
+    def _faces(self, polygons, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inflated half-planes (n, F, 2), (n, F) and face counts (n,). More than max_polygons polygons: the
         nearest P-1 are kept and the rest merged into their convex hull (a superset)."""
         cfg = self.config
         P, F = cfg.max_polygons, cfg.max_faces
@@ -104,11 +120,12 @@ class SafeController:
             a, b = poly.half_planes(poly.convex_hull(rest), F)
             planes = [planes[i] for i in order[:P - 1]] + [(a, poly.inflate(b, cfg.ego_radius_m))]
         A, B = np.empty((len(planes), F, 2)), np.empty((len(planes), F))
+        counts = np.array([len(b) for _, b in planes], dtype=int)
         for k, (a, b) in enumerate(planes):
             n = len(b)
             A[k, :n], B[k, :n] = a, b
             A[k, n:], B[k, n:] = a[0], b[0]      # repeat a face: harmless padding
-        return A, B
+        return A, B, counts
 
     # --- the controller -------------------------------------------------------------------
     def step(self, x, polygons, reference) -> ControlResult:
@@ -122,18 +139,46 @@ class SafeController:
             return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
         s0 = x[self._pos]
         try:
-            A, B = self._faces(polygons, s0)
-            xr, wq, wf = self._reference(reference)
+            A, B, counts = self._faces(polygons, s0)
+            h0 = A @ s0 + B                                       # h_l(s0)  (n, F)
+            hbar0 = h0.max(axis=1)
+            reference, detour = self._plan(reference, s0, A, B, counts, h0)
+            xr, wq, wf = self._reference(reference, detour)
         except (ValueError, TypeError) as exc:
             return self._brake(x, t0, f"bad input: {exc}", np.nan)
-        n, g1 = len(B), 1.0 - self.config.gamma
-        h0 = A @ s0 + B                                           # h_l(s0)  (n, F)
-        hbar0 = h0.max(axis=1)
-        min_hbar = float(hbar0.min()) if n else np.inf
-        if n and min_hbar < 0.0:
+        g1, r_ego = 1.0 - self.config.gamma, self.config.ego_radius_m
+        min_hbar = float(hbar0.min()) if len(B) else np.inf
+        reason = ""
+        if len(B) and min_hbar < 0.0:
             k = int(np.argmin(hbar0))
-            return self._brake(x, t0, f"inside inflated unsafe polygon {k} "
-                               f"(hbar={min_hbar:.3f} m)", min_hbar)
+            if min_hbar < -r_ego:
+                return self._brake(x, t0, f"inside unsafe polygon {k} (raw polygon entered, "
+                                   f"hbar={min_hbar:.3f} m)", min_hbar)
+            reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
+        U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B, h0, hbar0)
+        if fail and len(B) and -r_ego <= min_hbar < 0.0:
+            # exact recovery infeasible from here (e.g. the double integrator at rest cannot
+            # gain gamma |hbar| in one step): re-base the margin at the current depth, i.e.
+            # the DCBF of eq. 5 on the polygon inflated by r + hbar(x0) (still >= the raw
+            # polygon): the depth may not grow, the raw polygon is never entered
+            shift = np.minimum(hbar0, 0.0)
+            U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B - shift[:, None],
+                                             h0 - shift[:, None], hbar0 - shift)
+            reason += " (exact recovery infeasible, margin re-based: depth held)"
+        if fail:
+            return self._brake(x, t0, fail, min_hbar)
+        self._U, self._X = U_new, X_new
+        return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=reason,
+                             solve_ms=(time.perf_counter() - t0) * 1e3,
+                             predicted_states=X_new, min_hbar=min_hbar,
+                             reference_point=xr[self._pos].copy())
+
+    def _solve(self, x, xr, wq, wf, A_all, B_all, h0_all, hbar0_all):
+        """Solve the QP on the reachable polygons; (U, X, "") or (None, None, failure reason).
+        The applied step is checked against the DCBF of eq. 5 on every polygon."""
+        nx, g1 = self.model.nx, 1.0 - self.config.gamma
+        A, B, h0, hbar0 = self._reachable(x, A_all, B_all, h0_all, hbar0_all)
+        n = len(B)
         U, Xbar = self._warm_start(x)
         c = self._compiled.get(n) or self._compiled.setdefault(n, self._compile(n))
         p, lay = c.p, c.lay
@@ -144,25 +189,47 @@ class SafeController:
         try:
             c.eval()
         except RuntimeError as exc:                               # a plugin that throws
-            return self._brake(x, t0, f"{self.config.solver} failed: "
-                               + str(exc).splitlines()[0], min_hbar)
+            return None, None, f"{self.config.solver} failed: " + str(exc).splitlines()[0]
         U_new, X_new, viol = c.U.copy(), c.X.reshape(-1, nx).copy(), float(c.viol[0])
         if not (np.isfinite(U_new).all() and np.isfinite(X_new).all()):
-            return self._brake(x, t0, f"{self.config.solver} returned non-finite values", min_hbar)
+            return None, None, f"{self.config.solver} returned non-finite values"
         if viol > self.config.feasibility_tol:
-            return self._brake(x, t0, f"QP infeasible or failed ({self.config.solver}, "
-                               f"constraint violation {viol:.2e})", min_hbar)
-        if n:
-            short = float((g1 * hbar0 - (A @ X_new[1, self._pos] + B).max(axis=1)).max())
+            return None, None, (f"QP infeasible or failed ({self.config.solver}, "
+                                f"constraint violation {viol:.2e})")
+        if len(B_all):
+            hb1 = (A_all @ X_new[1, self._pos] + B_all).max(axis=1)
+            short = float((g1 * hbar0_all - hb1).max())
             if short > self.config.feasibility_tol:
-                return self._brake(x, t0, f"applied step misses the DCBF by {short:.2e} m "
-                                   "(linearisation error)", min_hbar)
-        self._U, self._X = U_new, X_new
-        return ControlResult(u=U_new[:nu].copy(), degraded=False, reason="",
-                             solve_ms=(time.perf_counter() - t0) * 1e3,
-                             predicted_states=X_new, min_hbar=min_hbar)
+                return None, None, (f"applied step misses the DCBF by {short:.2e} m "
+                                    "(linearisation error)")
+        return U_new, X_new, ""
 
-    def _reference(self, reference) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _plan(self, reference, s0, A, B, counts, h0):
+        """A goal position (2,) -> (the detour waypoint while the straight line is blocked,
+        True), else (reference, False)."""
+        r = np.asarray(reference, dtype=float).reshape(-1)
+        if not self.config.reference_planner or len(B) == 0 or r.shape != (2,) \
+                or not np.isfinite(r).all():
+            return reference, False
+        return self._planner.reference(s0, r, A, B, counts, h0)
+
+    def _reachable(self, x, A, B, h0, hbar0):
+        """Drop the polygons the car cannot affect within the horizon (exact, not a heuristic):
+        if hbar(x[0]) >= (T + 1/gamma) d with d the largest step |s[t+1] - s[t]|, then for the
+        face attaining hbar(x[0]), h_l(x[t]) >= hbar(x[0]) - t d >= d / gamma, so h_l(x[t+1]) >=
+        h_l(x[t]) - d >= (1 - gamma) h_l(x[t]) and h_l >= 0 on every step: eq. 5 holds
+        whatever the inputs, and the constraints would be inactive."""
+        if not len(B):
+            return A, B, h0, hbar0
+        d = self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
+        keep = hbar0 < (self.config.horizon + 1.0 / self.config.gamma + 1.0) * d
+        if keep.all():
+            return A, B, h0, hbar0
+        return A[keep], B[keep], h0[keep], hbar0[keep]
+
+    def _reference(self, reference, detour: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_r, Q diag, F diag). A detour waypoint is passed through, not stopped at: the
+        double integrator's velocity weights are 0 there."""
         r = np.asarray(reference, dtype=float).reshape(-1)
         nx = self.model.nx
         if not np.isfinite(r).all():
@@ -173,10 +240,13 @@ class SafeController:
             raise ValueError(f"reference must have {nx} or 2 entries, got {r.shape}")
         xr = np.zeros(nx)
         xr[self._pos] = r
-        if self.model.linear:
+        if self.model.linear and not detour:
             return xr, self._q, self._f
         wq, wf = self._q.copy(), self._f.copy()
-        wq[0] = wf[0] = 0.0                                      # bicycle heading is free
+        if self.model.linear:
+            wq[2:] = wf[2:] = 0.0                                # pass through the waypoint
+        else:
+            wq[0] = wf[0] = 0.0                                  # bicycle heading is free
         return xr, wq, wf
 
     def _warm_start(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -194,12 +264,15 @@ class SafeController:
     def _select_faces(self, A, B, h0, s_bar) -> tuple[np.ndarray, np.ndarray]:
         """Face l_t per polygon and step: the face that best separates the predicted segment
         [xbar[t], xbar[t+1]] from the polygon, max_l min(h_l(xbar[t]), h_l(xbar[t+1]));
-        at t = 0 only faces with h_l(x[0]) >= 0 qualify (segment safety of the applied step)
-        and among them the largest h_l(xbar[1]) wins."""
+        at t = 0 only faces with h_l(x[0]) >= min(hbar(x[0]), 0) qualify (segment safety of
+        the applied step: outside, the segment stays in h_l >= 0; inside the inflated margin
+        only the face attaining hbar qualifies, and the segment stays in h_l >= hbar(x[0])
+        >= -ego_radius, outside the raw polygon) and among them the largest h_l(xbar[1]) wins."""
         h = np.einsum("pfk,tk->ptf", A, s_bar) + B[:, None, :]   # (n, T+1, F)
         h[:, 0, :] = h0
         score = np.minimum(h[:, :-1, :], h[:, 1:, :])
-        score[:, 0, :] = np.where(h0 >= 0.0, h[:, 1, :], -np.inf)
+        floor = np.minimum(h0.max(axis=1), 0.0)[:, None]
+        score[:, 0, :] = np.where(h0 >= floor, h[:, 1, :], -np.inf)
         l_sel = score.argmax(axis=2)                              # (n, T)
         rows = np.arange(len(B))[:, None]
         return A[rows, l_sel], B[rows, l_sel]

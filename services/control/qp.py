@@ -11,14 +11,17 @@ one face l_t (outside this module, from the shifted previous solution) and impos
 
   t = 0:      h_{l_0}(x[1]) >= (1 - gamma) hbar(x[0])          (R1, x[0] known)
   t >= 1:     h_{l_t}(x[t+1]) >= (1 - gamma) h_{l_t}(x[t])      (R1)
-              h_{l_t}(x[t]) >= 0                                (R2)
+              h_{l_t}(x[t]) >= (1 - gamma)^t min(hbar(x[0]), 0)  (R2)
 
 Since hbar(x[1]) >= h_{l_0}(x[1]), every feasible applied step satisfies the paper's DCBF
 hbar(x[1]) - hbar(x[0]) >= -gamma hbar(x[0]) exactly, not a smoothed surrogate; and with
 h_{l_0}(x[0]) >= 0 (the face is chosen so) the whole segment [x[0], x[1]] stays in the
 half-plane h_{l_0} >= 0, i.e. outside the polygon between samples too. The predicted
 steps t >= 1 use the DCBF of the chosen face (a convex inner approximation of the safe
-set along each predicted segment). One function is built per polygon count (see :func:`build`).
+set along each predicted segment). R2 is h_{l_t}(x[t]) >= 0 whenever x[0] is outside the
+inflated polygon; inside its margin (hbar(x[0]) < 0, raw polygon not entered) it is the
+lower bound the DCBF chain itself implies, so the horizon recovers geometrically toward
+hbar = 0 instead of being infeasible. One function is built per polygon count (see :func:`build`).
 
 Parameter vector (``layout``): x0, x_r, Q diag, F diag, ubar, a (P*T*2), b (P*T),
 hbar0 (P), for P = the number of polygons of this frame.
@@ -137,7 +140,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
                 rows.append(hn_row - g1 * h_row)
                 lba.append(g1 * h_c - hn_c)
                 rows.append(h_row)
-                lba.append(-h_c)
+                lba.append(g1 ** t * ca.fmin(hbar0[pp], 0.0) - h_c)
             uba += [ca.inf] * (1 if t == 0 else 2)
     A = ca.vertcat(*rows) if rows else ca.SX(0, nU)
     lba_v = ca.vertcat(*lba) if lba else ca.SX(0, 1)
