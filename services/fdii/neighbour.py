@@ -12,10 +12,10 @@ from services.perception.bodies import KnownBody, body_point_mask
 from services.perception.cluster import grid_components, split_labels
 from services.perception.config import PerceptionConfig
 from services.perception.geometry import points_in_convex
-from services.perception.observation import observe
+from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_area, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
-from services.perception.prune import ground_mask, map_mask
+from services.perception.prune import map_mask
 from services.fdii.visibility import FreeSpace, angular_columns, free_space
 
 
@@ -80,14 +80,11 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     cols_full = angular_columns(s, sensor_xyz, pose.yaw_rad, roi_polygons)
     win_cols = (nb.column_start + np.arange(r.shape[1] if r.ndim == 2 else 0)) % s.columns
     win_mask = cols_full[win_cols] if r.ndim == 2 else np.zeros(0, bool)
-    r_roi = np.where(win_mask[None, :], r, np.nan) if r.ndim == 2 else r
-    obs = observe(r_roi, nb.extra_points_m, s, pose, nb.column_start)
+    obs = observe_above(r, nb.extra_points_m, s, pose, config.zeta_z_m, nb.column_start, win_mask)
     fs = free_space(r, s, sensor_xyz, pose.yaw_rad, config.zeta_z_m, config.min_obstacle_height_m,
                     nb.column_start, win_mask)
     pts = obs.points_m
-    keep = np.nonzero(~ground_mask(pts, config.zeta_z_m))[0]
-    keep = keep[~map_mask(pts[keep], static_map, config.map_margin_m + s.noise_bound_m)]
-    pts = pts[keep]
+    pts = pts[~map_mask(pts, static_map, config.map_margin_m + s.noise_bound_m)]
     free = np.ones(pts.shape[0], dtype=bool)
     body_areas: list[Area] = []
     for i, kb in enumerate(known_bodies):
@@ -103,22 +100,37 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     rest = pts[free]
     labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)
     clusters = split_labels(labels, k)
-    owner: dict[int, list[int]] = {}
+    owner = match_clusters(rest[:, :2], clusters, victim, s, sensor_xyz, config)
     claimed = np.zeros(len(clusters), dtype=bool)
-    for bi, box in enumerate(victim.boxes):
-        d = float(np.hypot(*(box.center_m[:2] - sensor_xyz[:2])))
-        tol = (config.cluster_cell_m + s.noise_bound_m + victim.sensor.noise_bound_m
-               + zeta_pose(d, s, config.k_sigma) + zeta_pose(d, victim.sensor, config.k_sigma))
-        lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
-        for ci, c in enumerate(clusters):
-            q = rest[c, :2]
-            if (q[:, 0].max() < lo[0] or q[:, 0].min() > hi[0] or q[:, 1].max() < lo[1] or q[:, 1].min() > hi[1]):
-                continue
-            if points_in_convex(q, box.footprint_m, tol).any():
-                owner.setdefault(bi, []).append(ci)
-                claimed[ci] = True
+    for cis in owner.values():
+        claimed[cis] = True
     box_areas = {bi: occupied_area(rest[np.concatenate([clusters[c] for c in cis])], sensor_xyz, s, nb.vehicle_id,
                                    "obstacle", bi, config.k_sigma) for bi, cis in owner.items()}
     residual_areas = [occupied_area(rest[c], sensor_xyz, s, nb.vehicle_id, "residual", ci, config.k_sigma)
                       for ci, c in enumerate(clusters) if not claimed[ci]]
     return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]))
+
+
+def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perception, sensor: SensorModel,
+                   sensor_xyz: np.ndarray, config: PerceptionConfig) -> dict[int, list[int]]:
+    """O^b_k(x_A, S_j): j's clusters touching the victim's box B_k (within the pose/noise bounds
+    and one grid cell), as {box index: cluster indices}. Bounding boxes are compared for all
+    pairs at once; only overlapping pairs are tested point by point."""
+    owner: dict[int, list[int]] = {}
+    if not clusters or not victim.boxes:
+        return owner
+    lab = np.concatenate(clusters)
+    starts = np.concatenate([[0], np.cumsum([c.size for c in clusters])[:-1]])
+    q = xy[lab]
+    c_lo = np.minimum.reduceat(q, starts, axis=0)
+    c_hi = np.maximum.reduceat(q, starts, axis=0)
+    for bi, box in enumerate(victim.boxes):
+        d = float(np.hypot(*(box.center_m[:2] - sensor_xyz[:2])))
+        tol = (config.cluster_cell_m + sensor.noise_bound_m + victim.sensor.noise_bound_m
+               + zeta_pose(d, sensor, config.k_sigma) + zeta_pose(d, victim.sensor, config.k_sigma))
+        lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
+        near = np.nonzero((c_hi[:, 0] >= lo[0]) & (c_lo[:, 0] <= hi[0]) & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
+        for ci in near:
+            if points_in_convex(xy[clusters[ci]], box.footprint_m, tol).any():
+                owner.setdefault(bi, []).append(int(ci))
+    return owner

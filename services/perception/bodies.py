@@ -59,8 +59,11 @@ def body_point_mask(points_m: np.ndarray, body: KnownBody, tol_m: float) -> np.n
     """Points of O(x, S) explained by a reported body: inside its footprint + tol, below its top + tol."""
     if points_m.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    m = points_m[:, 2] <= body.size.height_m + tol_m
+    fp = body.footprint_m
+    lo, hi = fp.min(axis=0) - tol_m - 1e-6, fp.max(axis=0) + tol_m + 1e-6  # cheap pre-test, a superset
+    m = ((points_m[:, 2] <= body.size.height_m + tol_m) & (points_m[:, 0] >= lo[0]) & (points_m[:, 0] <= hi[0])
+         & (points_m[:, 1] >= lo[1]) & (points_m[:, 1] <= hi[1]))
     if m.any():
         idx = np.nonzero(m)[0]
-        m[idx] = points_in_convex(points_m[idx, :2], body.footprint_m, tol_m)
+        m[idx] = points_in_convex(points_m[idx, :2], fp, tol_m)
     return m

@@ -34,14 +34,7 @@ def _check_pose(pose: Pose) -> None:
         raise ValueError(f"pose must be finite, got {pose}")
 
 
-def observe(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
-            column_start: int = 0) -> Observation:
-    """O(x, S): Cartesian points of scan S (ranges, NaN = no return) measured at pose x.
-
-    Column c of ``ranges_m`` is full-scan column ``column_start + c`` (wrapping). Extra
-    (off-grid) points are given in the sensor frame and transformed alike. Raises
-    ValueError on a malformed scan or a non-finite pose: bad input never becomes "empty".
-    """
+def _checked_ranges(ranges_m: np.ndarray, sensor: SensorModel, pose: Pose, column_start: int) -> np.ndarray:
     _check_pose(pose)
     r = np.asarray(ranges_m, dtype=np.float32)
     if r.ndim != 2 or r.shape[0] != sensor.channels or not (1 <= r.shape[1] <= sensor.columns):
@@ -51,16 +44,31 @@ def observe(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Sen
         raise ValueError(f"column_start {column_start} outside [0, {sensor.columns})")
     if np.isinf(r).any() or (r < 0).any():
         raise ValueError("ranges_m must be finite and non-negative (NaN = no return)")
+    return r
+
+
+def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose, column_start: int,
+            column_mask: np.ndarray | None, min_z_m: float | None) -> Observation:
+    """World points of the beams (and extra points), optionally only in ``column_mask`` / above ``min_z_m``.
+
+    Trigonometry per channel and per column (tables), not per point: the same values.
+    """
     valid = np.isfinite(r) & (r > 0) & (r <= sensor.max_range_m)
+    if column_mask is not None:
+        valid &= column_mask[None, :]
     ch, col = np.nonzero(valid)
     rv = r[ch, col].astype(np.float64)
-    el = sensor.elevation_rad[ch]
-    az = sensor.azimuth_rad(column_start, r.shape[1])[col] + pose.yaw_rad
-    ce = np.cos(el) * rv
+    el = sensor.elevation_rad
+    z = pose.z_m + rv * np.sin(el)[ch]
+    if min_z_m is not None:
+        up = z > min_z_m
+        ch, col, rv, z = ch[up], col[up], rv[up], z[up]
+    az = sensor.azimuth_rad(column_start, r.shape[1]) + pose.yaw_rad
+    ce = np.cos(el)[ch] * rv
     pts = np.empty((rv.size, 3), dtype=np.float64)
-    pts[:, 0] = pose.x_m + ce * np.cos(az)
-    pts[:, 1] = pose.y_m + ce * np.sin(az)
-    pts[:, 2] = pose.z_m + rv * np.sin(el)
+    pts[:, 0] = pose.x_m + ce * np.cos(az)[col]
+    pts[:, 1] = pose.y_m + ce * np.sin(az)[col]
+    pts[:, 2] = z
     full_col = (column_start + col) % sensor.columns
     e = np.zeros((0, 3)) if extra_points_m is None else np.asarray(extra_points_m, dtype=np.float64).reshape(-1, 3)
     if e.shape[0]:
@@ -71,8 +79,36 @@ def observe(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Sen
         ew[:, 0] = pose.x_m + c * e[:, 0] - s * e[:, 1]
         ew[:, 1] = pose.y_m + s * e[:, 0] + c * e[:, 1]
         ew[:, 2] = pose.z_m + e[:, 2]
+        if min_z_m is not None:
+            ew = ew[ew[:, 2] > min_z_m]
         pts = np.concatenate([pts, ew])
-        ch = np.concatenate([ch, np.full(e.shape[0], -1)])
-        full_col = np.concatenate([full_col, np.full(e.shape[0], -1)])
+        ch = np.concatenate([ch, np.full(ew.shape[0], -1)])
+        full_col = np.concatenate([full_col, np.full(ew.shape[0], -1)])
     return Observation(pts, ch.astype(np.int32), full_col.astype(np.int32),
                        np.array([pose.x_m, pose.y_m, pose.z_m]), float(pose.yaw_rad), r, int(column_start))
+
+
+def observe(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
+            column_start: int = 0) -> Observation:
+    """O(x, S): Cartesian points of scan S (ranges, NaN = no return) measured at pose x.
+
+    Column c of ``ranges_m`` is full-scan column ``column_start + c`` (wrapping). Extra
+    (off-grid) points are given in the sensor frame and transformed alike. Raises
+    ValueError on a malformed scan or a non-finite pose: bad input never becomes "empty".
+    """
+    r = _checked_ranges(ranges_m, sensor, pose, column_start)
+    return _points(r, extra_points_m, sensor, pose, column_start, None, None)
+
+
+def observe_above(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
+                  zeta_z_m: float, column_start: int = 0, column_mask: np.ndarray | None = None) -> Observation:
+    """O(x, S) without its ground (o^z <= zeta^z), only from the columns in ``column_mask``.
+
+    The same points, in the same order, as observe() followed by ground removal, but ground
+    and cropped beams are never turned into x-y points (``column_mask`` is over the columns
+    of ``ranges_m``; extra points are kept if above the ground).
+    """
+    r = _checked_ranges(ranges_m, sensor, pose, column_start)
+    if column_mask is not None and column_mask.shape != (r.shape[1],):
+        raise ValueError(f"column_mask shape {column_mask.shape} does not fit {r.shape[1]} columns")
+    return _points(r, extra_points_m, sensor, pose, column_start, column_mask, float(zeta_z_m))
