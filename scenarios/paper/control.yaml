@@ -4,7 +4,7 @@
 # neighbour that shares its scan.
 name: paper-control
 seed: 1
-duration_s: 6.0
+duration_s: 14.0
 lidar_rate_hz: 10
 control_dt: 0.03
 map:

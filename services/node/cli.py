@@ -15,6 +15,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="vehicle id (default: $V2V_VEHICLE_ID, else derived from the hostname)")
     p.add_argument("--connect", action="append", default=None,
                    help="router endpoint (repeatable; default $V2V_CONNECT or tcp/127.0.0.1:7447)")
+    p.add_argument("--sim-connect", action="append", default=None,
+                   help="sensor-bus router for the harness's LiDAR/state/commands (default: "
+                        "$V2V_SIM_CONNECT, else the V2V --connect session). In a real car the "
+                        "sensor is on board; a separate bus keeps V2V network faults off it")
     p.add_argument("--config", default=None, help="YAML file with VehicleConfig fields")
     p.add_argument("--vehicles", default=None,
                    help="comma-separated scenario vehicle ids (to map a replica hostname to an id)")
@@ -86,7 +90,12 @@ def run(args: argparse.Namespace) -> int:
             tls = tls_files_for(args.certs, vid)
             signer = load_signer(args.certs, vid)
             verifier = load_verifier(args.certs)
-        settings = NodeSettings(ZenohSettings(mode="client", connect=connect, lease_ms=args.lease_ms, tls=tls))
+        sim_ep = args.sim_connect or [e for e in os.environ.get("V2V_SIM_CONNECT", "").split(",") if e]
+        sim = None
+        if sim_ep and tuple(sim_ep) != connect:
+            sim = ZenohSettings(mode="client", connect=tuple(sim_ep), lease_ms=args.lease_ms, tls=tls)
+        settings = NodeSettings(ZenohSettings(mode="client", connect=connect, lease_ms=args.lease_ms, tls=tls),
+                                sim_zenoh=sim)
     except (ValueError, OSError) as e:
         print(f"v2v vehicle: {e}", file=sys.stderr)
         return 2

@@ -29,6 +29,8 @@ class NodeSettings:
     """Run-time settings of the shell (the brain has its own VehicleConfig)."""
 
     zenoh: ZenohSettings
+    sim_zenoh: ZenohSettings | None = None
+    """The sensor bus to the harness (LiDAR, state, commands); None: the V2V session."""
     open_timeout_s: float = 30.0
     """Give up if no router answers for this long at start-up."""
     map_timeout_s: float = 30.0
@@ -135,14 +137,14 @@ class VehicleNode:
                 del q
 
     # ---- the loop -----------------------------------------------------------------------
-    def _open(self):
+    def _open(self, settings: ZenohSettings):
         import zenoh
 
         deadline = time.monotonic() + self.settings.open_timeout_s
         conf_err = None
         while not self._stop.is_set() and time.monotonic() < deadline:
             try:
-                return zenoh.open(build_config(self.settings.zenoh))
+                return zenoh.open(build_config(settings))
             except zenoh.ZError as e:  # router not up yet: retry
                 conf_err = e
                 time.sleep(0.2)
@@ -180,33 +182,40 @@ class VehicleNode:
         import zenoh
 
         vid = self.brain.vehicle_id
-        session = self._open()
+        session = self._open(self.settings.zenoh)
+        # the sensor bus: the harness's world, on-board in a real car (same session if unset)
+        sim = session if self.settings.sim_zenoh is None else self._open(self.settings.sim_zenoh)
+        buses = [session] if sim is session else [session, sim]
         worker = threading.Thread(target=self._query_worker, name=f"query-{vid}", daemon=True)
         control = None
         decls = []
         try:
-            pub = {t: session.declare_publisher(keys.vehicle_key(vid, t),
-                                                congestion_control=zenoh.CongestionControl.DROP)
-                   for t in ("scan", "occupied", "fdii", "cmd", "status")}
-            decls += list(pub.values())
-            decls.append(session.declare_subscriber(
+            def publishers(topic: str, on: list) -> list:
+                return [z.declare_publisher(keys.vehicle_key(vid, topic),
+                                            congestion_control=zenoh.CongestionControl.DROP) for z in on]
+
+            # V2V on the V2V bus; the command (actuators) on the sensor bus; FDII reports on
+            # both (neighbours and observers; the harness's recorder)
+            pub = {"scan": publishers("scan", [session]), "occupied": publishers("occupied", [session]),
+                   "cmd": publishers("cmd", [sim]), "fdii": publishers("fdii", buses)}
+            decls += [p for ps in pub.values() for p in ps]
+            decls.append(sim.declare_subscriber(
                 keys.sim_vehicle_key(vid, "lidar"), lambda s: self._enqueue(("lidar", s.payload.to_bytes()))))
-            decls.append(session.declare_subscriber(
+            decls.append(sim.declare_subscriber(
                 keys.sim_vehicle_key(vid, "state"), lambda s: self._enqueue_state(s.payload.to_bytes())))
             decls.append(session.declare_subscriber(
                 keys.all_vehicle_topic_wildcard("occupied"), self._on_occupied))
             decls.append(session.declare_queryable(keys.vehicle_key(vid, "scan"), self._on_query))
-            decls.append(session.declare_queryable(
-                keys.vehicle_key(vid, "status"),
-                lambda q: q.reply(q.key_expr, self.status_json().encode())))
+            for z in buses:
+                decls.append(z.declare_queryable(
+                    keys.vehicle_key(vid, "status"), lambda q: q.reply(q.key_expr, self.status_json().encode())))
             decls.append(session.liveliness().declare_subscriber(
                 keys.ALIVE_WILDCARD, lambda s: self._enqueue(("alive", str(s.key_expr), str(s.kind))),
                 history=True))
             log.info("%s: warm-up %.2f s", vid, self.brain.warm_up())
             worker.start()
-            token = session.liveliness().declare_token(keys.alive_key(vid))
-            decls.append(token)
-            if not self._fetch_map(session):
+            decls += [z.liveliness().declare_token(keys.alive_key(vid)) for z in buses]
+            if not self._fetch_map(sim):
                 log.error("%s: no default map from the harness within %.0f s", vid, self.settings.map_timeout_s)
                 return 3
             log.info("%s: running", vid)
@@ -233,10 +242,12 @@ class VehicleNode:
                     d.undeclare()
                 except zenoh.ZError:
                     pass
-            session.close()
+            for z in reversed(buses):
+                z.close()
 
     def _put(self, pub, topic: str, data: bytes) -> None:
-        pub[topic].put(data)
+        for p in pub[topic]:
+            p.put(data)
         self.bytes_sent[topic] += len(data)
 
     def _coalesce(self, first: tuple) -> list[tuple]:
