@@ -28,11 +28,12 @@ def summarize(scenes: list[dict], methods: list[str], wall_s: float | None = Non
     open_loop = [s for s in scenes if not s.get("closed_loop")]
     closed = [s for s in scenes if s.get("closed_loop")]
     primary = "ours" if "ours" in methods else methods[0]
-    main = aggregate(open_loop, primary)
     by_noise = defaultdict(list)
     for s in open_loop:
         by_noise[s.get("noise", "none")].append(s)
-    per_method = {m: aggregate(open_loop, m) for m in methods}
+    base = by_noise.get("none") or open_loop  # the headline numbers: the noise-free runs
+    main = aggregate(base, primary)
+    per_method = {m: aggregate(base, m) for m in methods}
     per_method_noise = {n: {m: aggregate(ss, m) for m in methods if any(m in s.get("methods", {}) for s in ss)}
                         for n, ss in by_noise.items()}
     cl = {}
@@ -144,6 +145,8 @@ def write_report(scenes: list[dict], out_dir: str | Path, methods: list[str], wa
     if s["errors"]:
         md += ["## errors", ""] + [f"- {e['name']}: {e['error']}" for e in s["errors"]] + [""]
     if figures:
-        md += ["## figures", ""] + [f"![{p.name}]({p.name})" for p in figures] + [""]
+        import os
+
+        md += ["## figures", ""] + [f"![{Path(p).name}]({os.path.relpath(p, out)})" for p in figures] + [""]
     (out / "report.md").write_text("\n".join(md))
     return s
