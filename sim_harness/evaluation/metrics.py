@@ -185,6 +185,10 @@ def scene_metrics(sc, truth: list[dict], preds: dict, rois: dict, reports: dict,
     cov = {m: {"nb": [], "self": [], "any": []} for m in methods}
     ratios = {m: [] for m in methods}
     cov_miss: dict = {m: [] for m in methods}
+    cov_miss_self: dict = {m: [] for m in methods}
+    cov_victim: dict = {m: [] for m in methods}
+    n_full = {m: [0, 0] for m in methods}  # [fully covered, counted] (vehicle frame, nb-seen obstacle) pairs
+    victim_id = sc.attack.victim if sc.attack is not None else None
     ms = {m: [] for m in methods}
     counted_obstacles = 0
     wrong_evidence = []
@@ -218,11 +222,20 @@ def scene_metrics(sc, truth: list[dict], preds: dict, rois: dict, reports: dict,
                 if seen_nb:
                     worst = min(seen_nb, key=lambda n: c[n])
                     cov[m]["nb"].append(c[worst])
+                    n_full[m][0] += sum(c[n] >= 1.0 - 1e-9 for n in seen_nb)
+                    n_full[m][1] += len(seen_nb)
+                    if vid == victim_id:
+                        cov_victim[m].append(c[worst])
                     if c[worst] < 1.0 - 1e-9 and len(cov_miss[m]) < 6:
                         cov_miss[m].append({"vehicle": vid, "frame": fi, "obstacle": worst,
                                             "covered": round(c[worst], 4), "truth": vt["label"], "pred": mf.cls})
                 if seen_self:
-                    cov[m]["self"].append(min(c[n] for n in seen_self))
+                    ws = min(seen_self, key=lambda n: c[n])
+                    cov[m]["self"].append(c[ws])
+                    if c[ws] < 1.0 - 1e-9 and len(cov_miss_self[m]) < 6:
+                        cov_miss_self[m].append({"vehicle": vid, "frame": fi, "obstacle": ws, "covered": round(c[ws], 4),
+                                                 "returns": vt["returns"].get(ws, 0), "truth": vt["label"],
+                                                 "pred": mf.cls})
                 if c:
                     cov[m]["any"].append(min(c.values()))
                 ua = sum(polygon_area(convex_hull(np.asarray(p, float))) for p in mf.unsafe
@@ -252,7 +265,9 @@ def scene_metrics(sc, truth: list[dict], preds: dict, rois: dict, reports: dict,
                 n_ok += correct(m, t, p)
         per[m] = {"pred": pred_cls[m], "frame_accuracy": n_ok / n if n else None,
                   "coverage_min": min(cov[m]["nb"]) if cov[m]["nb"] else None,
-                  "coverage_misses": cov_miss[m],
+                  "coverage_misses": cov_miss[m], "coverage_misses_self_seen": cov_miss_self[m],
+                  "coverage_min_attack_victim": min(cov_victim[m]) if cov_victim[m] else None,
+                  "coverage_full_pairs": n_full[m],
                   "coverage_min_self_seen": min(cov[m]["self"]) if cov[m]["self"] else None,
                   "coverage_min_any": min(cov[m]["any"]) if cov[m]["any"] else None,
                   "unsafe_area_ratio": float(np.mean(ratios[m])) if ratios[m] else None,
@@ -339,6 +354,7 @@ def aggregate(scenes: list[dict], method: str = "ours") -> dict:
     """Confusion (truth -> pred -> count), per-class TPR, FPR, coverage_min, collisions, frames."""
     conf = {t: Counter() for t in CLASSES}
     cov, cov_self, ratios, ms, lat = [], [], [], [], []
+    cov_vic, full = [], [0, 0]
     collisions = frames = 0
     for s in scenes:
         if "error" in s or method not in s.get("methods", {}):
@@ -350,6 +366,11 @@ def aggregate(scenes: list[dict], method: str = "ours") -> dict:
                 frames += 1
         if m["coverage_min"] is not None:
             cov.append(m["coverage_min"])
+        if m.get("coverage_min_attack_victim") is not None:
+            cov_vic.append(m["coverage_min_attack_victim"])
+        if m.get("coverage_full_pairs"):
+            full[0] += m["coverage_full_pairs"][0]
+            full[1] += m["coverage_full_pairs"][1]
         if m["coverage_min_self_seen"] is not None:
             cov_self.append(m["coverage_min_self_seen"])
         if m["unsafe_area_ratio"] is not None:
@@ -376,6 +397,9 @@ def aggregate(scenes: list[dict], method: str = "ours") -> dict:
             "unverified_rate_on_none": (conf["NONE"].get("UNVERIFIED", 0) / n_none) if n_none else None,
             "coverage_min": min(cov) if cov else None,
             "coverage_min_self_seen": min(cov_self) if cov_self else None,
+            "coverage_min_attack_victim": min(cov_vic) if cov_vic else None,
+            "coverage_full_share": (full[0] / full[1]) if full[1] else None,
+            "coverage_pairs_counted": full[1],
             "scenes_coverage_below_1": sum(1 for c in cov if c < 1.0 - 1e-9),
             "collisions": collisions, "frames": frames,
             "unsafe_area_ratio": float(np.median(ratios)) if ratios else None,

@@ -106,6 +106,20 @@ def table(summary: dict, noise: str | None = None) -> str:
     return "\n".join(lines)
 
 
+def coverage_table(summary: dict) -> str:
+    lines = ["| method | coverage_min (nb-seen) | attack victim only | self-seen | share of obstacle-frames fully covered "
+             "| obstacle-frames | scenes with coverage < 1 | UNVERIFIED on NONE % |", "|---|---|---|---|---|---|---|---|"]
+    for m in METHODS:
+        a = summary["methods"].get(m)
+        if a is None:
+            continue
+        lines.append(f"| {m} | {_num(a['coverage_min'], '{:.3f}')} | {_num(a.get('coverage_min_attack_victim'), '{:.3f}')}"
+                     f" | {_num(a['coverage_min_self_seen'], '{:.3f}')} | {_pct(a.get('coverage_full_share'))} % "
+                     f"| {a.get('coverage_pairs_counted')} | {a['scenes_coverage_below_1']} "
+                     f"| {_pct(a.get('unverified_rate_on_none'))} |")
+    return "\n".join(lines)
+
+
 def write_report(scenes: list[dict], out_dir: str | Path, methods: list[str], wall_s: float | None = None,
                  figures: list[Path] | None = None) -> dict:
     out = Path(out_dir)
@@ -119,7 +133,7 @@ def write_report(scenes: list[dict], out_dir: str | Path, methods: list[str], wa
           "it for either; `free_space` names no type, so any declared attack counts as detected). FPR: attack "
           "declared on attack-free vehicle frames. coverage_min: smallest share of a neighbour-seen real obstacle "
           "inside the unsafe region (exact polygon clipping). collisions: MPC closed-loop scenes.", "",
-          table(s), ""]
+          table(s), "", coverage_table(s), ""]
     for n in sorted(s["by_noise"]):
         md += [f"## noise setting `{n}`", "", table(s, n), ""]
     if s["closed_loop"]:
