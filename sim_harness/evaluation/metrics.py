@@ -115,13 +115,20 @@ def _truth_lite_inprocess(ft) -> dict:
 
 
 def _verdict_rows(verdicts) -> list[dict]:
+    """Verdicts with their evidence numbers, and where the subject is (centroid, area of its polygon)."""
     out = []
     for v in verdicts:
         if isinstance(v, dict):
-            out.append({k: v[k] for k in ("subject", "index", "verdict", "attack_class", "neighbours", "evidence")})
+            row = {k: v[k] for k in ("subject", "index", "verdict", "attack_class", "neighbours", "evidence")}
+            poly = np.asarray(v.get("polygon_m") or np.zeros((0, 2)), float).reshape(-1, 2)
         else:
-            out.append({"subject": v.subject, "index": v.index, "verdict": v.verdict, "attack_class": v.attack_class,
-                        "neighbours": list(v.neighbours), "evidence": dict(v.evidence)})
+            row = {"subject": v.subject, "index": v.index, "verdict": v.verdict, "attack_class": v.attack_class,
+                   "neighbours": list(v.neighbours), "evidence": dict(v.evidence)}
+            poly = np.asarray(v.polygon_m, float).reshape(-1, 2)
+        if poly.shape[0]:
+            row["centroid_m"] = [round(float(x), 2) for x in poly.mean(axis=0)]
+            row["area_m2"] = round(polygon_area(convex_hull(poly)), 2) if poly.shape[0] >= 3 else 0.0
+        out.append(row)
     return out
 
 
