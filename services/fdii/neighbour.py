@@ -83,8 +83,8 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     obs = observe_above(r, nb.extra_points_m, s, pose, config.zeta_z_m, nb.column_start, win_mask)
     fs = free_space(r, s, sensor_xyz, pose.yaw_rad, config.zeta_z_m, config.min_obstacle_height_m,
                     nb.column_start, win_mask)
-    pts = obs.points_m
-    pts = pts[~map_mask(pts, static_map, config.map_margin_m + s.noise_bound_m)]
+    on_map = map_mask(obs.points_m, static_map, config.map_margin_m + s.noise_bound_m)
+    pts, col = obs.points_m[~on_map], obs.column[~on_map]
     free = np.ones(pts.shape[0], dtype=bool)
     body_areas: list[Area] = []
     for i, kb in enumerate(known_bodies):
@@ -96,18 +96,22 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
         m = body_point_mask(pts[cand], kb, body_tolerance_m(pts, kb, s, sensor_xyz, config))
         if m.any():
             free[cand[m]] = False
-            body_areas.append(occupied_area(pts[cand[m]], sensor_xyz, s, nb.vehicle_id, "body", i, config.k_sigma))
-    rest = pts[free]
+            body_areas.append(occupied_area(pts[cand[m]], sensor_xyz, s, nb.vehicle_id, "body", i, config.k_sigma,
+                                            columns=col[cand[m]]))
+    rest, rest_col = pts[free], col[free]
     labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)
     clusters = split_labels(labels, k)
     owner = match_clusters(rest[:, :2], clusters, victim, s, sensor_xyz, config)
     claimed = np.zeros(len(clusters), dtype=bool)
     for cis in owner.values():
         claimed[cis] = True
-    box_areas = {bi: occupied_area(rest[np.concatenate([clusters[c] for c in cis])], sensor_xyz, s, nb.vehicle_id,
-                                   "obstacle", bi, config.k_sigma) for bi, cis in owner.items()}
-    residual_areas = [occupied_area(rest[c], sensor_xyz, s, nb.vehicle_id, "residual", ci, config.k_sigma)
-                      for ci, c in enumerate(clusters) if not claimed[ci]]
+    box_areas = {}
+    for bi, cis in owner.items():
+        ix = np.concatenate([clusters[c] for c in cis])
+        box_areas[bi] = occupied_area(rest[ix], sensor_xyz, s, nb.vehicle_id, "obstacle", bi, config.k_sigma,
+                                      columns=rest_col[ix])
+    residual_areas = [occupied_area(rest[c], sensor_xyz, s, nb.vehicle_id, "residual", ci, config.k_sigma,
+                                    columns=rest_col[c]) for ci, c in enumerate(clusters) if not claimed[ci]]
     return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]))
 
 

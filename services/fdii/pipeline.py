@@ -36,8 +36,10 @@ class VictimAreas:
 def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float) -> VictimAreas:
     """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported footprints."""
     s, xyz = p.sensor, p.sensor_xyz
-    boxes = [occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma) for i, b in enumerate(p.boxes)]
-    res = [occupied_area(p.points_m[c], xyz, s, vehicle_id, "residual", i, k_sigma)
+    boxes = [occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma,
+                           columns=p.column[b.indices] if b.indices.size == b.points_m.shape[0] else None)
+             for i, b in enumerate(p.boxes)]
+    res = [occupied_area(p.points_m[c], xyz, s, vehicle_id, "residual", i, k_sigma, columns=p.column[c])
            for i, c in enumerate(p.residual_clusters)]
     by_id = {kb.vehicle_id: kb for kb in known}
     bodies = []

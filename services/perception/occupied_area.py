@@ -65,13 +65,38 @@ def zeta_h(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_
     return z
 
 
+def radial_extremes(pv: np.ndarray, po: np.ndarray, sensor_xyz: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """The points of P(O) cup O^p that can be hull vertices, using each point's beam column.
+
+    The points of one column lie on one ray from the sensor, each point's vertical and
+    oblique projections bounding a segment of it; the union of those segments is the segment
+    from the nearest vertical to the farthest oblique projection, so only those two count.
+    Off-grid points (column -1) are all kept.
+    """
+    on = columns >= 0
+    idx = np.nonzero(on)[0]
+    if idx.size < 16:
+        return np.concatenate([pv, po])
+    col = columns[idx]
+    d = np.hypot(pv[idx, 0] - sensor_xyz[0], pv[idx, 1] - sensor_xyz[1])
+    reach = np.hypot(po[idx, 0] - sensor_xyz[0], po[idx, 1] - sensor_xyz[1])
+    near = np.lexsort((d, col))
+    far = np.lexsort((-reach, col))
+    cs = col[near]
+    first = np.concatenate([[True], cs[1:] != cs[:-1]])
+    off = np.nonzero(~on)[0]
+    return np.concatenate([pv[idx[near[first]]], po[idx[far[first]]], pv[off], po[off]])
+
+
 def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, source_vehicle: str,
                   tag: str, index: int, k_sigma: float, with_pose: bool = True,
-                  extra_inflation_m: float = 0.0) -> Area:
+                  extra_inflation_m: float = 0.0, columns: np.ndarray | None = None) -> Area:
     """U_jk: convex hull of P(O^b_k) cup O^p_k, inflated by zeta_h (Lemma 1 contains the footprint).
 
     The hull is first replaced by a conservative outer approximation within SIMPLIFY_M of it
     (a superset, so Lemma 1 still holds; far fewer half-planes for the scan match and clips).
+    ``columns`` (each point's full-scan column, -1 off-grid) lets the hull skip the points
+    that lie between others on their beam's ray (radial_extremes).
     """
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     if p.shape[0] == 0:
@@ -79,7 +104,8 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
     s = np.asarray(sensor_xyz, dtype=np.float64)
     pv = vertical_projection(p)
     po = oblique_projection(p, s, sensor.max_range_m)
-    hull = simplify_outer(convex_hull(np.concatenate([pv, po])), SIMPLIFY_M)
+    cand = np.concatenate([pv, po]) if columns is None else radial_extremes(pv, po, s, np.asarray(columns))
+    hull = simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6)
     z = zeta_h(p, s, sensor, k_sigma, with_pose) + extra_inflation_m
     poly = inflate(hull, max(z, 1e-3))
     a, b = halfplanes(poly)

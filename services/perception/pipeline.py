@@ -66,7 +66,8 @@ def body_tolerance_m(points_m: np.ndarray, body: KnownBody, sensor: SensorModel,
 
 
 def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[np.ndarray], sensor: SensorModel,
-                     sensor_xyz: np.ndarray, config: PerceptionConfig) -> list[np.ndarray]:
+                     sensor_xyz: np.ndarray, config: PerceptionConfig, columns: np.ndarray | None = None
+                     ) -> list[np.ndarray]:
     """Merge residual fragments lying in a box's own occupied area U_Ak into that box (in place).
 
     Far objects are sampled more sparsely than the grid cell, so a car's far roof edge can
@@ -76,6 +77,8 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
     """
     if not box_idx or not res_idx:
         return res_idx
+    if columns is None:
+        columns = np.full(pts.shape[0], -1, np.int32)
     areas: dict[int, np.ndarray] = {}
     left: list[np.ndarray] = []
     for c in res_idx:
@@ -87,7 +90,7 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
                 continue
             if k not in areas:
                 areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k,
-                                         config.k_sigma).polygon_m
+                                         config.k_sigma, columns=columns[bi]).polygon_m
             if points_in_convex(q[:, :2], areas[k], config.cluster_cell_m).all():
                 box_idx[k] = np.concatenate([box_idx[k], c])
                 break
@@ -137,7 +140,7 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     det = detector or geometric_detector
     box_cl, res_cl = det(pts[rest], ch[rest], col[rest], sensor, obs.sensor_xyz, obs.yaw_rad, config)
     box_idx = [rest[c] for c in box_cl]
-    res_idx = absorb_fragments(pts, box_idx, [rest[c] for c in res_cl], sensor, obs.sensor_xyz, config)
+    res_idx = absorb_fragments(pts, box_idx, [rest[c] for c in res_cl], sensor, obs.sensor_xyz, config, col)
     boxes = [fit_box(pts[i], i) for i in box_idx]
     res_cl = res_idx
     residual = [c for c in res_cl if c.size >= config.min_residual_points]
