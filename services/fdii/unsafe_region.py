@@ -20,7 +20,7 @@ from proto.fdii import UnsafePolygon
 from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
-from services.perception.geometry import (clip_convex, convex_hull, halfplanes, inflate, points_in_convex,
+from services.perception.geometry import (EMPTY, bbox_overlap, clip_convex, convex_hull, halfplanes, inflate, points_in_convex,
                                           polygon_area, regular_polygon, sample_polygon, subtract_convex)
 from services.perception.occupied_area import Area
 
@@ -168,10 +168,22 @@ def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.nd
     return out, bool(seen.any())
 
 
+def intersect_areas(a: Area, u: Area) -> np.ndarray:
+    """Exact a cap U_jm: the smaller polygon (by bounding box) is clipped by the larger one's
+    half-planes (already in the Area), so a small U_jm inside a large a needs no clip step."""
+    pa, pu = a.polygon_m, u.polygon_m
+    if not bbox_overlap(pa, pu):
+        return EMPTY
+    ea, eu = np.ptp(pa, axis=0), np.ptp(pu, axis=0)
+    if ea[0] * ea[1] <= eu[0] * eu[1]:
+        return clip_convex(pa, pu, (u.a_l, u.b_l))
+    return clip_convex(pu, pa, (a.a_l, a.b_l))
+
+
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray) -> list[Piece]:
     """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j."""
     out = [Piece(p, "verified") for u in nb.areas if not u.empty
-           for p in [clip_convex(area.polygon_m, u.polygon_m)] if p.shape[0] >= 3]
+           for p in [intersect_areas(area, u)] if p.shape[0] >= 3]
     out += [Piece(p, "unverified") for p in subtract_convex(area.polygon_m, i_j)]
     nb_blind = clip_convex(area.polygon_m, blind_j)
     if nb_blind.shape[0] >= 3:

@@ -204,17 +204,21 @@ def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
 _NO_CUT_M = 1e-9
 
 
-def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> np.ndarray:
     """Exact intersection of two convex polygons (Sutherland-Hodgman); EMPTY if none.
 
     This is the exact U_Ak cap U_jm of Theorem 1 (the paper approximates it by the hull of
     the scan points inside it). Edges of ``clip`` that keep all of ``subject`` inside are
-    skipped (the clipped polygon only shrinks, so they never cut it).
+    skipped (the clipped polygon only shrinks, so they never cut it). ``clip_halfplanes``:
+    the (a_l, b_l) of ``clip`` if already known.
     """
     s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
     if s.shape[0] < 3 or clip.shape[0] < 3 or not bbox_overlap(s, clip):
         return EMPTY
-    a, b = halfplanes(clip)
+    a, b = halfplanes(clip) if clip_halfplanes is None else clip_halfplanes
+    if a.shape[0] == 0:
+        return EMPTY
     cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
     for l in cuts:
         s = clip_halfplane(s, a[l], b[l])
