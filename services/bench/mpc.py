@@ -7,6 +7,15 @@ one process, each in its own closed loop. min_hbar is the clearance of the conti
 segment between steps from the raw polygon minus the ego radius (>= 0: the car stays out).
 do-mpc (IPOPT) gets the DCBF with the exact non-smooth hbar = max_l h_l, as in the paper.
 A second table runs our bicycle (eq. 3) at T = 20 with five polygons.
+
+Every step is timed twice: wall clock (``median_ms``, ``p95_ms``, ``p99_ms``, ``max_ms``) and
+the thread's CPU time (``cpu_*``, which excludes the time the OS ran other processes), and
+``preempted`` counts the steps during which the process was switched out involuntarily
+(getrusage ru_nivcsw): on a shared 2-core machine under load one preemption adds a whole
+scheduler slice (~4 ms) to that step's wall time. Goal tolerance: 0.05 m for the double
+integrator, ``GOAL_TOL_M["bicycle"]`` for the bicycle, which cannot move sideways
+(nonholonomic) and with the identity weights of eq. 5 keeps a few cm of lateral error;
+``closest_m`` is the smallest distance to the goal reached.
 """
 
 from __future__ import annotations
@@ -15,6 +24,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import time
 
 import numpy as np
@@ -29,6 +39,7 @@ START, GOAL = np.array([-14.34, 137.05]), np.array([-5.00, 135.25])
 #: a vertex (not a face) points at the start: a face orthogonal to the start-goal line
 #: is a stable deadlock of any goal-reference MPC-CBF (ours and do-mpc alike)
 POLYGON = poly.regular_polygon((-9.5, 136.2), 1.0, 14, np.deg2rad(13.79))
+GOAL_TOL_M = {"double_integrator": 0.05, "bicycle": 0.10}
 
 
 def bicycle_polygons() -> list[np.ndarray]:
@@ -107,29 +118,39 @@ class _DoMpc:
 
 def _closed_loop(methods: dict, model, x0, polygons, ego_r, steps: int) -> list[dict]:
     """Interleave the methods step by step; each has its own state."""
-    st = {k: {"x": x0.copy(), "ms": [], "hmin": np.inf, "done": False} for k in methods}
-    pos = list(model.pos)
+    st = {k: {"x": x0.copy(), "ms": [], "cpu": [], "pre": 0, "hmin": np.inf, "done": False,
+              "closest": np.inf} for k in methods}
+    pos, tol = list(model.pos), GOAL_TOL_M[model.name]
     for _ in range(steps):
         for name, fn in methods.items():
             s = st[name]
             if s["done"]:
                 continue
-            t0 = time.perf_counter()
+            n0 = resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw
+            c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
             u = fn(s["x"], polygons, GOAL)
-            s["ms"].append((time.perf_counter() - t0) * 1e3)
+            t1, c1 = time.perf_counter_ns(), time.thread_time_ns()
+            s["pre"] += resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw > n0
+            s["ms"].append((t1 - t0) * 1e-6)
+            s["cpu"].append((c1 - c0) * 1e-6)
             xn = model.f(s["x"], u)
             clear = min(poly.segment_distance(s["x"][pos], xn[pos], v) for v in polygons) - ego_r
             s["hmin"], s["x"] = min(s["hmin"], clear), xn
-            s["done"] = bool(np.linalg.norm(xn[pos] - GOAL) < 0.05)
+            dist = float(np.linalg.norm(xn[pos] - GOAL))
+            s["closest"], s["done"] = min(s["closest"], dist), dist < tol
         if all(s["done"] for s in st.values()):
             break
     rows = []
     for name, s in st.items():
-        ms = np.asarray(s["ms"])
+        ms, cpu = np.asarray(s["ms"]), np.asarray(s["cpu"])
         rows.append({"method": name, "median_ms": float(np.median(ms)),
-                     "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
-                     "steps": int(len(ms)), "reached": s["done"], "min_hbar": float(s["hmin"]),
-                     "build_ms": float(methods[name].build_ms)})
+                     "p95_ms": float(np.percentile(ms, 95)), "p99_ms": float(np.percentile(ms, 99)),
+                     "max_ms": float(ms.max()), "cpu_median_ms": float(np.median(cpu)),
+                     "cpu_p95_ms": float(np.percentile(cpu, 95)),
+                     "cpu_p99_ms": float(np.percentile(cpu, 99)), "cpu_max_ms": float(cpu.max()),
+                     "preempted": int(s["pre"]), "steps": int(len(ms)), "reached": s["done"],
+                     "goal_tol_m": tol, "closest_m": float(s["closest"]),
+                     "min_hbar": float(s["hmin"]), "build_ms": float(methods[name].build_ms)})
     return rows
 
 
@@ -140,7 +161,8 @@ def machine() -> dict:
             cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), cpu)
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version()}
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "loadavg": list(os.getloadavg())}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -171,11 +193,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     m = out["machine"]
     print(f"cpu: {m['cpu']}  cores: {m['cores']}  python {m['python']}")
-    hdr = f"{'model':18} {'method':8} {'T':>3} {'median':>8} {'p95':>8} {'max':>8} {'steps':>6} " \
-          f"{'reached':>7} {'min_hbar':>9} {'build':>8} {'x slower':>8}"
+    print(f"load average (1, 5, 15 min): {m['loadavg']}")
+    hdr = f"{'model':18} {'method':8} {'T':>3} {'median':>8} {'p95':>8} {'p99':>8} {'max':>8} " \
+          f"{'cpu p95':>8} {'preempt':>7} {'steps':>6} {'reached':>7} {'min_hbar':>9} " \
+          f"{'build':>8} {'x slower':>8}"
     print(hdr)
     for r in rows + bicycle_rows:
         print(f"{r['model']:18} {r['method']:8} {r['T']:>3} {r['median_ms']:8.3f} {r['p95_ms']:8.3f} "
-              f"{r['max_ms']:8.3f} {r['steps']:>6} {str(r['reached']):>7} {r['min_hbar']:9.4f} "
+              f"{r['p99_ms']:8.3f} {r['max_ms']:8.3f} {r['cpu_p95_ms']:8.3f} {r['preempted']:>7} "
+              f"{r['steps']:>6} {str(r['reached']):>7} {r['min_hbar']:9.4f} "
               f"{r['build_ms']:8.0f} {r.get('speedup_vs_ours', 1.0):8.1f}")
     return 0

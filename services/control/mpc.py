@@ -3,10 +3,19 @@
 Each ``step`` takes the current state, the unsafe polygons from FDII (world frame, not yet
 inflated) and the reference, and returns the first input of the optimal sequence. The QP
 (see :mod:`services.control.qp` for the exact treatment of hbar = max_l h_l) is built once
-per polygon count 0..max_polygons (at construction) and warm-started from the shifted previous solution, which also
-picks the active face per polygon and step. A failed or unsafe solve never raises: the
-result is a braking command with ``degraded=True`` and the reason, and the warm start is
-reset so the next frame retries from scratch.
+per polygon count 0..max_polygons (at construction) and warm-started from the shifted
+previous solution, which also picks the active face per polygon and step. A failed or
+unsafe solve never raises: the result is a braking command with ``degraded=True`` and the
+reason, and the warm start is reset so the next frame retries from scratch.
+
+The applied step is checked against the DCBF of eq. 5 on the exact model. For the nonlinear
+bicycle (eq. 3) the SQP's linearisation error can miss it by ~1e-3 m: then the first
+speed v is scaled toward 0 (v = 0 keeps the car where it is, which meets eq. 5 from
+outside) to the largest scale that meets it exactly, re-simulated with the exact step,
+and the shifted warm start is kept, so the next SQP starts from a nearby solution instead
+of the cold [1, 0] guess and the same miss does not repeat forever. The linearisation
+point of the bicycle keeps |v| >= 1 m/s (the paper's guess): at v = 0 the Euler step of
+eq. 3 has no derivative in the steering psi, and the SQP would stay parked at v = 0.
 
 Inside an inflated polygon's margin (hbar(x[0]) < 0 but hbar(x[0]) >= -ego_radius, i.e.
 the raw polygon is not entered; FDII's polygons jitter by mm-cm between LiDAR frames) the
@@ -26,8 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import polygons as poly
 from .config import MpcConfig
+from .faces import FaceCache, largest_safe_scale, select_faces, step_shortfall
+from .models import rollout
 from .qp import build, model_of
 from .reference import VisibilityPlanner
 
@@ -83,7 +93,11 @@ class SafeController:
         q, _, f = config.weights()
         self._q, self._f = np.asarray(q), np.asarray(f)
         self._pos = list(self.model.pos)
-        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._g1 = 1.0 - float(config.gamma)
+        self._faces = FaceCache(config.max_polygons, config.max_faces, config.ego_radius_m)
+        self._xr = np.zeros(self.model.nx)
+        self._guess = np.zeros(self.model.nu) if self.model.linear else np.clip(
+            np.array([1.0, 0.0]), self._u_lo, self._u_hi)        # paper: initial guess [1, 0]
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
         self.reset()
 
@@ -95,37 +109,6 @@ class SafeController:
         """Forget the warm start (the next step starts from the initial guess)."""
         self._U: np.ndarray | None = None
         self._X: np.ndarray | None = None
-
-    # --- polygons -------------------------------------------------------------------------
-    def _faces(self, polygons, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Inflated half-planes (n, F, 2), (n, F) and face counts (n,). More than max_polygons polygons: the
-        nearest P-1 are kept and the rest merged into their convex hull (a superset)."""
-        cfg = self.config
-        P, F = cfg.max_polygons, cfg.max_faces
-        polys = [np.asarray(v, dtype=float) for v in polygons]
-        cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-        planes = []
-        for v in polys:
-            key = v.tobytes() + str(v.shape).encode()
-            ab = self._cache.get(key)
-            if ab is None:
-                a, b = poly.half_planes(v, F)
-                ab = (a, poly.inflate(b, cfg.ego_radius_m))
-            cache[key] = ab
-            planes.append(ab)
-        self._cache = cache
-        if len(planes) > P:
-            order = np.argsort([poly.hbar(a, b, s0) for a, b in planes])
-            rest = np.vstack([polys[i] for i in order[P - 1:]])
-            a, b = poly.half_planes(poly.convex_hull(rest), F)
-            planes = [planes[i] for i in order[:P - 1]] + [(a, poly.inflate(b, cfg.ego_radius_m))]
-        A, B = np.empty((len(planes), F, 2)), np.empty((len(planes), F))
-        counts = np.array([len(b) for _, b in planes], dtype=int)
-        for k, (a, b) in enumerate(planes):
-            n = len(b)
-            A[k, :n], B[k, :n] = a, b
-            A[k, n:], B[k, n:] = a[0], b[0]      # repeat a face: harmless padding
-        return A, B, counts
 
     # --- the controller -------------------------------------------------------------------
     def step(self, x, polygons, reference) -> ControlResult:
@@ -184,7 +167,7 @@ class SafeController:
         p, lay = c.p, c.lay
         p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]], p[lay["ubar"]] = x, xr, wq, wf, U
         if n:
-            a_sel, b_sel = self._select_faces(A, B, h0, Xbar[:, self._pos])
+            a_sel, b_sel = select_faces(A, B, h0, Xbar[:, self._pos])
             p[lay["a"]], p[lay["b"]], p[lay["hbar0"]] = a_sel.reshape(-1), b_sel.reshape(-1), hbar0
         try:
             c.eval()
@@ -197,12 +180,33 @@ class SafeController:
             return None, None, (f"QP infeasible or failed ({self.config.solver}, "
                                 f"constraint violation {viol:.2e})")
         if len(B_all):
-            hb1 = (A_all @ X_new[1, self._pos] + B_all).max(axis=1)
-            short = float((g1 * hbar0_all - hb1).max())
+            short = step_shortfall(A_all, B_all, h0_all, hbar0_all, X_new[1, self._pos], g1)
             if short > self.config.feasibility_tol:
-                return None, None, (f"applied step misses the DCBF by {short:.2e} m "
-                                    "(linearisation error)")
+                if self.model.linear:
+                    return None, None, f"applied step misses the DCBF by {short:.2e} m"
+                return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short)
         return U_new, X_new, ""
+
+    def _shorten(self, x, U, X, A, B, h0, hbar0, short):
+        """Nonlinear model (eq. 3): scale the first speed v by the largest s in [0, 1] whose
+        exact step meets eq. 5 (closed form, then re-simulated and re-checked; halving if
+        rounding disagrees, v = 0 last). (U, X, "") with the re-simulated prediction, or a
+        failure reason (inside the margin v = 0 does not recover, so no s may qualify)."""
+        nu, pos, tol = self.model.nu, self._pos, self.config.feasibility_tol
+        s = largest_safe_scale(A, B, h0, hbar0, X[1, pos] - x[pos], self._g1)
+        for k in range(12):
+            if s < 0.0:
+                break
+            trial = s * 0.5 ** k if k < 11 else 0.0
+            u0 = U[:nu].copy()
+            u0[0] *= trial
+            x1 = self.model.f(x, u0)
+            if step_shortfall(A, B, h0, hbar0, x1[pos], self._g1) <= tol:
+                U = U.copy()
+                U[:nu] = u0
+                return U, rollout(self.model, x, U.reshape(-1, nu)), ""
+        return None, None, (f"applied step misses the DCBF by {short:.2e} m "
+                            "(linearisation error) and no shorter step meets it")
 
     def _plan(self, reference, s0, A, B, counts, h0):
         """A goal position (2,) -> (the detour waypoint while the straight line is blocked,
@@ -253,29 +257,14 @@ class SafeController:
         """Shifted previous solution (U, X), or the initial guess after a reset."""
         nu, T = self.model.nu, self.config.horizon
         if self._U is None:
-            guess = np.zeros(nu) if self.model.linear else np.clip(
-                np.array([1.0, 0.0]), self._u_lo, self._u_hi)     # paper: initial guess [1, 0]
-            return np.tile(guess, T), np.tile(x, (T + 1, 1))
+            return np.tile(self._guess, T), np.tile(x, (T + 1, 1))
         U = np.concatenate([self._U[nu:], self._U[-nu:]])
+        if not self.model.linear:
+            v = U[0::nu]
+            U[0::nu] = np.where(np.abs(v) < 1.0, np.where(v < 0.0, -1.0, 1.0), v)
         X = np.concatenate([self._X[1:], self._X[-1:]])
         X[0] = x
         return U, X
-
-    def _select_faces(self, A, B, h0, s_bar) -> tuple[np.ndarray, np.ndarray]:
-        """Face l_t per polygon and step: the face that best separates the predicted segment
-        [xbar[t], xbar[t+1]] from the polygon, max_l min(h_l(xbar[t]), h_l(xbar[t+1]));
-        at t = 0 only faces with h_l(x[0]) >= min(hbar(x[0]), 0) qualify (segment safety of
-        the applied step: outside, the segment stays in h_l >= 0; inside the inflated margin
-        only the face attaining hbar qualifies, and the segment stays in h_l >= hbar(x[0])
-        >= -ego_radius, outside the raw polygon) and among them the largest h_l(xbar[1]) wins."""
-        h = np.einsum("pfk,tk->ptf", A, s_bar) + B[:, None, :]   # (n, T+1, F)
-        h[:, 0, :] = h0
-        score = np.minimum(h[:, :-1, :], h[:, 1:, :])
-        floor = np.minimum(h0.max(axis=1), 0.0)[:, None]
-        score[:, 0, :] = np.where(h0 >= floor, h[:, 1, :], -np.inf)
-        l_sel = score.argmax(axis=2)                              # (n, T)
-        rows = np.arange(len(B))[:, None]
-        return A[rows, l_sel], B[rows, l_sel]
 
     def _brake(self, x: np.ndarray, t0: float, reason: str, min_hbar: float) -> ControlResult:
         """Degraded braking command (model.brake) and its rollout; resets the warm start."""

@@ -11,12 +11,13 @@ h_l(s) = a_l . s + b_l moved out by a further ``clearance``), plus the goal. An 
 joins two nodes when the segment between them does not meet the interior
 {s : h_l(s) < 0 for all l} of any ego-inflated polygon (Cyrus-Beck clipping, vectorised
 over edges x polygons x faces after a bounding-box pre-filter). Dijkstra from the goal
-gives the cost-to-go of every node; it is cached until the polygons change. Each step only
-the edges from the ego are tested: if the straight segment to the goal is free, the
-reference is the goal; otherwise it is the visible node minimising |s0 - v| + D(v), or
-its successor once the ego is within ``switch_m`` of it (no stop at a corner). A previous
-choice is kept while its cost is within ``hysteresis_m`` of the best (no flip-flop
-between two nearly equal detours while FDII's polygons jitter).
+gives the cost-to-go of every node; it is built only while the straight segment to the
+goal is blocked and cached until the polygons change. Each step only the edges from the
+ego are tested, the one to the goal first: if it is free, the reference is the goal;
+otherwise it is the visible node minimising |s0 - v| + D(v), or its successor once the
+ego is within ``switch_m`` of it (no stop at a corner). A previous choice is kept while
+its cost is within ``hysteresis_m`` of the best (no flip-flop between two nearly equal
+detours while FDII's polygons jitter).
 """
 
 from __future__ import annotations
@@ -106,6 +107,18 @@ class VisibilityPlanner:
             out[e[hit]] = True
         return out
 
+    @staticmethod
+    def _visible(V: np.ndarray, s0: np.ndarray, A: np.ndarray, num: np.ndarray) -> np.ndarray:
+        """(N,) bool: the segment s0 -> V[n] stays out of every polygon shrunk by the margin
+        (Cyrus-Beck on num + t den < 0, t in [0, 1], num = h_l(s0) - margin + tol)."""
+        den = np.einsum("pfk,nk->npf", A, V - s0)                             # (N, P, F)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = -num / den
+        t_lo = np.maximum(np.where(den < 0.0, ratio, -np.inf).max(axis=2), 0.0)
+        t_hi = np.minimum(np.where(den > 0.0, ratio, np.inf).min(axis=2), 1.0)
+        par = ((den == 0.0) & (num >= 0.0)).any(axis=2)
+        return ~((t_lo < t_hi) & ~par).any(axis=1)
+
     # --- per step -------------------------------------------------------------------------
     def reference(self, s0: np.ndarray, goal: np.ndarray, A: np.ndarray, B: np.ndarray,
                   counts: np.ndarray, h0: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -115,23 +128,17 @@ class VisibilityPlanner:
         The ego's own segments must keep ``clearance_m / 2`` from every inflated polygon (no
         grazing at hbar ~ 0 where the DCBF only lets the car creep), or the ego's current
         hbar if it is already closer (inside a margin it is not blocked by that layer)."""
-        key = A.tobytes() + B.tobytes() + goal.tobytes()
+        margin = np.minimum(h0.max(axis=1), 0.5 * self.clearance_m)            # (P,)
+        num = (h0 - margin[:, None])[None] + _TOL                             # (1, P, F)
+        if self._visible(goal[None], s0, A, num)[0]:            # the goal first: most steps
+            self._prev = None
+            return goal, False
+        key = A.tobytes() + B.tobytes() + goal.tobytes()        # graph only when blocked
         if key != self._key:
             self._key = key
             self._build(A, B, counts, goal)
         V, D = self._V, self._D
-        margin = np.minimum(h0.max(axis=1), 0.5 * self.clearance_m)            # (P,)
-        num = (h0 - margin[:, None])[None] + _TOL                             # (1, P, F)
-        den = np.einsum("pfk,nk->npf", A, V - s0)                             # (N, P, F)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = -num / den
-        t_lo = np.maximum(np.where(den < 0.0, ratio, -np.inf).max(axis=2), 0.0)
-        t_hi = np.minimum(np.where(den > 0.0, ratio, np.inf).min(axis=2), 1.0)
-        par = ((den == 0.0) & (num >= 0.0)).any(axis=2)
-        free = ~((t_lo < t_hi) & ~par).any(axis=1)                            # (N,)
-        if free[-1]:
-            self._prev = None
-            return goal, False
+        free = self._visible(V, s0, A, num)
         cost = np.where(free, np.hypot(*(V - s0).T) + D, np.inf)
         j = int(np.argmin(cost))
         if not np.isfinite(cost[j]):

@@ -3,8 +3,6 @@ visibility-graph reference (a face square to the start-goal line), paper eq. 5."
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from services.control import MpcConfig, SafeController, double_integrator
@@ -94,8 +92,7 @@ def test_visibility_planner_waypoint():
 def test_paper_control_scene_closed_loop_reaches_goal():
     """The in-process paper control scene (FDII polygons, sensor noise): goal within 0.05 m,
     no collision, and the footprint outside every polygon FDII sent on the continuous segments.
-    The scene's 6 s are too short for the identity weights of eq. 5 (exponential final
-    approach), so it runs 13 s."""
+    The scene file runs 14 s (the identity weights of eq. 5 approach exponentially)."""
     from services.control import mpc as mpc_mod
     from services.inprocess import run_inprocess
     from sim_harness.scenario import load_scenario
@@ -111,7 +108,7 @@ def test_paper_control_scene_closed_loop_reaches_goal():
 
     mpc_mod.SafeController.step = spy
     try:
-        scn = dataclasses.replace(load_scenario("scenarios/paper/control.yaml"), duration_s=13.0)
+        scn = load_scenario("scenarios/paper/control.yaml")
         r = run_inprocess(scn)
     finally:
         mpc_mod.SafeController.step = orig

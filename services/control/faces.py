@@ -1,0 +1,110 @@
+"""Per-frame face bookkeeping of the MPC-DCBF (paper eq. 4-5): the inflated half-planes of
+the unsafe polygons (cached while FDII sends the same polygons), the active face per polygon
+and step, and the exact check of the applied step against the DCBF of eq. 5.
+
+Notation as in :mod:`services.control.polygons`: h_l(s) = a_l . s + b_l (<= 0 inside),
+hbar = max_l h_l, the DCBF of eq. 5 on the applied step hbar(x[1]) >= (1 - gamma) hbar(x[0]).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import polygons as poly
+
+
+class FaceCache:
+    """Inflated half-planes (A (n, F, 2), B (n, F), counts (n,)) of this frame's polygons.
+
+    FDII publishes a new polygon list every LiDAR frame (10 Hz) while the controller steps
+    every 30 ms: the contents (bytes and shapes) are compared with the previous call and the
+    arrays are rebuilt only when they differ. ``version`` increases on every rebuild, so
+    downstream caches (the visibility graph) can key on it. More than ``max_polygons``
+    polygons: the nearest P-1 are kept and the rest merged into their convex hull (a
+    superset); that choice depends on the ego position and is not cached.
+    """
+
+    def __init__(self, max_polygons: int, max_faces: int, ego_radius_m: float) -> None:
+        self.P, self.F, self.r = max_polygons, max_faces, float(ego_radius_m)
+        self._key: bytes | None = None
+        self._planes: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.version = 0
+
+    def __call__(self, polygons, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        polys = [np.asarray(v, dtype=float) for v in polygons]
+        parts = [str([v.shape for v in polys]).encode()] + [v.tobytes() for v in polys]
+        key = b"".join(parts)
+        if key == self._key and len(polys) <= self.P:
+            return self._out
+        planes = []
+        cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        for v, k in zip(polys, parts[1:]):
+            k = k + str(v.shape).encode()
+            ab = self._planes.get(k)
+            if ab is None:
+                a, b = poly.half_planes(v, self.F)
+                ab = (a, poly.inflate(b, self.r))
+            cache[k] = ab
+            planes.append(ab)
+        self._planes = cache
+        if len(planes) > self.P:
+            order = np.argsort([poly.hbar(a, b, s0) for a, b in planes])
+            rest = np.vstack([polys[i] for i in order[self.P - 1:]])
+            a, b = poly.half_planes(poly.convex_hull(rest), self.F)
+            planes = [planes[i] for i in order[:self.P - 1]] + [(a, poly.inflate(b, self.r))]
+        A, B = np.empty((len(planes), self.F, 2)), np.empty((len(planes), self.F))
+        counts = np.array([len(b) for _, b in planes], dtype=int)
+        for k, (a, b) in enumerate(planes):
+            n = len(b)
+            A[k, :n], B[k, :n] = a, b
+            A[k, n:], B[k, n:] = a[0], b[0]      # repeat a face: harmless padding
+        for arr in (A, B, counts):
+            arr.setflags(write=False)
+        self._key, self._out = key, (A, B, counts)
+        self.version += 1
+        return self._out
+
+
+def select_faces(A, B, h0, s_bar) -> tuple[np.ndarray, np.ndarray]:
+    """Face l_t per polygon and step: the face that best separates the predicted segment
+    [xbar[t], xbar[t+1]] from the polygon, max_l min(h_l(xbar[t]), h_l(xbar[t+1]));
+    at t = 0 only faces with h_l(x[0]) >= min(hbar(x[0]), 0) qualify (segment safety of
+    the applied step: outside, the segment stays in h_l >= 0; inside the inflated margin
+    only the face attaining hbar qualifies, and the segment stays in h_l >= hbar(x[0])
+    >= -ego_radius, outside the raw polygon) and among them the largest h_l(xbar[1]) wins."""
+    h = np.einsum("pfk,tk->ptf", A, s_bar) + B[:, None, :]   # (n, T+1, F)
+    h[:, 0, :] = h0
+    score = np.minimum(h[:, :-1, :], h[:, 1:, :])
+    floor = np.minimum(h0.max(axis=1), 0.0)[:, None]
+    score[:, 0, :] = np.where(h0 >= floor, h[:, 1, :], -np.inf)
+    l_sel = score.argmax(axis=2)                              # (n, T)
+    return np.take_along_axis(A, l_sel[..., None], axis=1), np.take_along_axis(B, l_sel, axis=1)
+
+
+def step_shortfall(A, B, h0, hbar0, s1, g1: float) -> float:
+    """How far (m) the applied step x[0] -> x[1] misses eq. 5 with segment safety, <= 0 if met.
+
+    Per polygon the step needs a face l with h_l(x[0]) >= min(hbar(x[0]), 0) and
+    h_l(x[1]) >= (1 - gamma) hbar(x[0]). That implies the paper's DCBF hbar(x[1]) >=
+    (1 - gamma) hbar(x[0]) and, the segment being straight, keeps it in the half-plane
+    h_l >= min(h_l(x[0]), h_l(x[1])) (outside the polygon when hbar(x[0]) >= 0)."""
+    ok = h0 >= np.minimum(hbar0, 0.0)[:, None]
+    best = np.where(ok, A @ s1 + B, -np.inf).max(axis=1)
+    return float((g1 * hbar0 - best).max())
+
+
+def largest_safe_scale(A, B, h0, hbar0, ds: np.ndarray, g1: float) -> float:
+    """Largest s in [0, 1] such that the straight step s0 -> s0 + s ds meets
+    :func:`step_shortfall` <= 0 (exact, closed form: h_l is affine along the step); -1 if no
+    s qualifies. The kinematic bicycle's Euler step (eq. 3) moves the point by dt v along
+    the direction phi + psi, so scaling v by s scales its displacement ds by s."""
+    ok = h0 >= np.minimum(hbar0, 0.0)[:, None]
+    w = A @ ds                                                 # dh_l / ds  (n, F)
+    need = (g1 * hbar0)[:, None] - h0                          # h0 + s w >= g1 hbar0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        cand = np.where(ok & (w != 0.0), need / w, np.nan).ravel()
+    cand = np.concatenate([[0.0, 1.0], cand[(cand >= 0.0) & (cand <= 1.0)]])
+    margin = h0[None] + cand[:, None, None] * w[None] - (g1 * hbar0)[None, :, None]
+    feas = np.where(ok[None], margin >= -1e-12, False).any(axis=2).all(axis=1)
+    return float(cand[feas].max()) if feas.any() else -1.0
