@@ -8,7 +8,10 @@ machine. Two kinds of service are understood:
 
 - ``build:`` services (our image, ``ENTRYPOINT ["v2v"]``): the command runs as ``v2v ...``;
 - ``image: eclipse/zenoh:*`` routers (``zenohd -c FILE``): played by ``v2v router --config
-  FILE`` with the same json5 file, found through the service's volume mounts.
+  FILE`` with the same json5 file, found through the service's volume mounts; a file with
+  TLS (secure mode) by ``v2v router --secure --certs DIR --acl FILE`` (:func:`zenohd_config_argv`).
+
+Each service's ``networks:`` are kept in order (a host gets one interface per network).
 
 Container paths in arguments and ``-c`` files are mapped back through the volumes.
 """
@@ -83,6 +86,8 @@ class ServiceSpec:
     profiles: tuple[str, ...]
     ports: tuple[str, ...]
     healthcheck: dict | None
+    networks: tuple[str, ...] = ("default",)
+    """The networks it joins, in order (compose: ``default`` when none is named)."""
 
     @property
     def is_zenoh_router(self) -> bool:
@@ -159,7 +164,17 @@ def _service(name: str, raw: Any, directory: Path) -> ServiceSpec:
         hostname=raw.get("hostname"), mounts=_mounts(raw.get("volumes"), directory, f"{w}.volumes"),
         depends_on=tuple(dep if isinstance(dep, list) else dep.keys()),
         restart=restart, profiles=_str_tuple(raw.get("profiles"), f"{w}.profiles"),
-        ports=_str_tuple(raw.get("ports"), f"{w}.ports"), healthcheck=raw.get("healthcheck"))
+        ports=_str_tuple(raw.get("ports"), f"{w}.ports"), healthcheck=raw.get("healthcheck"),
+        networks=_networks(raw.get("networks"), f"{w}.networks"))
+
+
+def _networks(v: Any, where: str) -> tuple[str, ...]:
+    if v is None:
+        return ("default",)
+    names = tuple(v) if isinstance(v, (list, dict)) else None
+    if not names or not all(isinstance(n, str) for n in names):
+        raise ComposeError(f"{where}: expected a non-empty list (or mapping) of network names")
+    return names
 
 
 def _read_yaml(path: Path) -> dict:
@@ -194,21 +209,24 @@ def load_compose(path: str | Path, env: dict[str, str] | None = None,
     """Parse and validate a compose file (plus override files, as ``-f a -f b`` does),
     interpolating variables from ``env``."""
     path = Path(path).resolve()
-    raw = _read_yaml(path)
+    env = dict(env or {})
+    raw = _interp_tree(_read_yaml(path), env)  # each file is interpolated, then merged
     for o in overrides:
-        extra = _read_yaml(Path(o).resolve())
+        extra = _interp_tree(_read_yaml(Path(o).resolve()), env)
         for name, svc in extra["services"].items():
             raw["services"][name] = merge_service(raw["services"].get(name) or {}, svc or {})
-    raw = _interp_tree(raw, dict(env or {}))
     services = {n: _service(n, s, path.parent) for n, s in raw["services"].items()}
     ours = {s.image for s in services.values() if s.built and s.image}
     services = {n: replace(s, built=s.built or s.image in ours) for n, s in services.items()}
+    declared = tuple(raw.get("networks") or ())
     for s in services.values():
         for d in s.depends_on:
             if d not in services:
                 raise ComposeError(f"services.{s.name}.depends_on: unknown service {d!r}")
-    return ComposeProject(str(raw.get("name") or path.parent.name), path.parent, services,
-                          tuple(raw.get("networks") or ()))
+        unknown = [n for n in s.networks if n != "default" and n not in declared]
+        if unknown:
+            raise ComposeError(f"services.{s.name}.networks: {unknown} not declared under networks:")
+    return ComposeProject(str(raw.get("name") or path.parent.name), path.parent, services, declared)
 
 
 @dataclass(frozen=True)
@@ -223,6 +241,7 @@ class HostPlan:
     """Command after the ``v2v`` program (e.g. ``("router", "--config", "...")``)."""
     environment: dict[str, str] = field(default_factory=dict)
     restart: str = "no"
+    networks: tuple[str, ...] = ("default",)
 
 
 def v2v_argv(spec: ServiceSpec) -> tuple[str, ...]:
@@ -237,7 +256,7 @@ def v2v_argv(spec: ServiceSpec) -> tuple[str, ...]:
                 hp = spec.host_path(cfg)
                 if hp is None:
                     raise ComposeError(f"services.{spec.name}: config {cfg} is not under a volume mount")
-                out += ["--config", str(hp)]
+                out += zenohd_config_argv(spec, hp)
             elif a in ("-l", "--listen", "-e", "--connect") and args:
                 out += ["--listen" if a in ("-l", "--listen") else "--connect", args.pop(0)]
             else:
@@ -248,6 +267,23 @@ def v2v_argv(spec: ServiceSpec) -> tuple[str, ...]:
     if spec.entrypoint not in (None, ("v2v",)):
         raise ComposeError(f"services.{spec.name}: entrypoint {spec.entrypoint} is not v2v")
     return tuple(str(spec.host_path(a) or a) for a in spec.command)
+
+
+def zenohd_config_argv(spec: ServiceSpec, config: Path) -> list[str]:
+    """``v2v router`` arguments for a zenohd json5 file: ``--config FILE``, or for a TLS
+    file ``--secure --certs DIR --acl FILE`` (see :func:`deploy.secure_setup.router_argv`)."""
+    import json5
+
+    from deploy.secure_setup import router_argv
+
+    try:
+        cfg = json5.loads(config.read_text())
+    except (OSError, ValueError) as e:
+        raise ComposeError(f"services.{spec.name}: zenohd config {config}: {e}") from e
+    try:
+        return router_argv(cfg, config, spec.host_path)
+    except ValueError as e:
+        raise ComposeError(f"services.{spec.name}: {config}: {e}") from e
 
 
 def plan_hosts(project: ComposeProject, scale: dict[str, int],
@@ -276,5 +312,5 @@ def plan_hosts(project: ComposeProject, scale: dict[str, int],
             container = f"{project.name}-{n}-{i}"
             hostname = s.hostname if (s.hostname and count == 1) else container
             plans.append(HostPlan(n, i, hostname, tuple(sorted({n, container} - {hostname})),
-                                  v2v_argv(s), dict(s.environment), s.restart))
+                                  v2v_argv(s), dict(s.environment), s.restart, s.networks))
     return plans

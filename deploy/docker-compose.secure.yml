@@ -1,32 +1,40 @@
-# Secure variant (mutual TLS + access control + signed messages), an override of the base file:
-#   v2v certs init --out out/certs
-#   v2v certs issue router harness A B C --out out/certs --dns router
-#   python -c "from deploy.acl import write_acl; write_acl(['A','B','C'], 'out/certs/acl.json5')"
-#   docker compose -f deploy/docker-compose.yml -f deploy/docker-compose.secure.yml up --scale vehicle=3
-# The router is played by our image here: `v2v router --secure` reads the generated ACL file
-# (zenohd would need it inlined in its json5). Namespace runner: v2v swarm ... --secure.
+# Secure variant (mutual TLS on both buses + access control + signed messages), an override
+# of the base file:
+#   python -m deploy.secure_setup --certs out/certs --vehicles A,B,C
+#   V2V_VEHICLES=A,B,C docker compose -f deploy/docker-compose.yml \
+#     -f deploy/docker-compose.secure.yml up --scale vehicle=3
+# Both routers run zenohd with the generated CERTS/router-secure.json5 (TLS + inlined ACL);
+# the namespace runner plays them as `v2v router --secure --certs --acl` with that file:
+#   v2v swarm deploy/docker-compose.yml --secure [--faults partition-3s]
+# V2V_CERTS moves the certificate folder (default out/certs, beside deploy/).
 services:
   router:
-    image: v2v-defence:latest
-    entrypoint: ["v2v"]
-    command: ["router", "--secure", "--certs", "/certs", "--acl", "/certs/acl.json5",
-              "--listen", "tls/0.0.0.0:7447"]
+    command: ["-c", "/certs/router-secure.json5"]
     volumes:
-      - ../out/certs:/certs:ro
-    healthcheck:
-      test: ["CMD", "python", "-c", "import socket; socket.create_connection(('127.0.0.1', 7447), 2).close()"]
+      - ${V2V_CERTS:-../out/certs}:/certs:ro
+
+  sensor-router:
+    command: ["-c", "/certs/router-secure.json5"]
+    volumes:
+      - ${V2V_CERTS:-../out/certs}:/certs:ro
+
+  router-b:                          # bridged to router over TLS (its client certificate: CN router)
+    command: ["-c", "/certs/router-secure.json5", "-e", "tls/router:7447"]
+    volumes:
+      - ${V2V_CERTS:-../out/certs}:/certs:ro
 
   harness:
-    command: ["harness", "${V2V_SCENARIO:-scenarios/paper/neo.yaml}", "--connect", "tls/router:7447",
+    command: ["harness", "${V2V_SCENARIO:-scenarios/paper/neo.yaml}", "--connect", "tls/sensor-router:7447",
               "--mode", "realtime", "--record", "/data/run.jsonl", "--secure", "--certs", "/certs"]
     environment:
-      V2V_CONNECT: tls/router:7447
+      V2V_CONNECT: tls/sensor-router:7447
     volumes:
-      - ../out/certs:/certs:ro
+      - ${V2V_CERTS:-../out/certs}:/certs:ro
 
   vehicle:
-    command: ["vehicle", "--connect", "tls/router:7447", "--secure", "--certs", "/certs"]
+    command: ["vehicle", "--secure", "--certs", "/certs"]
     environment:
       V2V_CONNECT: tls/router:7447
+      V2V_SIM_CONNECT: tls/sensor-router:7447
     volumes:
-      - ../out/certs:/certs:ro
+      - ${V2V_CERTS:-../out/certs}:/certs:ro

@@ -78,10 +78,12 @@ class Loss(Fault):
 
 @dataclass
 class Partition(Fault):
-    """Drop every packet between namespace ``ns`` and each address in ``peers``."""
+    """Drop every packet between namespace ``ns`` and each address in ``peers`` (only on
+    interface ``dev`` when given: the V2V link, while the sensor-bus link keeps working)."""
 
     ns: str
     peers: tuple[str, ...]
+    dev: str | None = None
 
     def __post_init__(self) -> None:
         if not self.peers:
@@ -89,8 +91,10 @@ class Partition(Fault):
 
     def _rules(self) -> list[list[str]]:
         rules = []
+        i_dev = ["-i", self.dev] if self.dev else []
+        o_dev = ["-o", self.dev] if self.dev else []
         for addr in self.peers:
-            rules += [["INPUT", "-s", addr, "-j", "DROP"], ["OUTPUT", "-d", addr, "-j", "DROP"]]
+            rules += [["INPUT", *i_dev, "-s", addr, "-j", "DROP"], ["OUTPUT", *o_dev, "-d", addr, "-j", "DROP"]]
         return rules
 
     def _start(self) -> None:

@@ -76,6 +76,15 @@ def restart_wanted(policy: str, code: int) -> bool:
     return policy.startswith("on-failure") and code != 0
 
 
+def networks_of(plans: list[HostPlan]) -> tuple[str, ...]:
+    """Every network some plan joins, in first-seen order (one bridge each)."""
+    return tuple(dict.fromkeys(n for p in plans for n in p.networks))
+
+
+def is_router(plan: HostPlan) -> bool:
+    return plan.argv[:1] == ("router",)
+
+
 class Swarm:
     """The running swarm; use as a context manager so everything is stopped and removed."""
 
@@ -95,7 +104,8 @@ class Swarm:
     def create(self) -> None:
         """Make the hosts (one namespace per plan, named as compose names containers)."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.topo = Topology.create([(p.hostname, p.aliases) for p in self.plans])
+        self.topo = Topology.create([(p.hostname, p.aliases, p.networks) for p in self.plans],
+                                    networks=networks_of(self.plans))
         base = {k: v for k, v in os.environ.items() if k in ("PATH", "LANG", "LC_ALL", "HOME", "TERM")}
         base["PYTHONPATH"] = str(self.cwd)
         for p in self.plans:
@@ -121,12 +131,13 @@ class Swarm:
         return pr
 
     def start_all(self, ready_timeout_s: float = 20.0, only: tuple[str, ...] | None = None) -> None:
-        """Start every process in dependency order; routers must answer before the rest."""
+        """Start every process (of the services ``only``) in dependency order; routers must
+        answer before the rest."""
         for p in self.plans:
             if only is not None and p.service not in only:
                 continue
             pr = self.start(p.hostname)
-            if p.argv and p.argv[0] == "router":
+            if is_router(p):
                 self.wait_port(pr, ROUTER_PORT, ready_timeout_s)
 
     def wait_port(self, pr: Proc, port: int, timeout_s: float) -> None:

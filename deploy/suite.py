@@ -7,10 +7,13 @@ own bridge address) to inject and heal the fault at the right scene times, super
 every process (restart policies, RSS), stops them, removes the hosts, and scores the run
 record with :mod:`deploy.scoring`.
 
-Topology note: vehicles are Zenoh clients of the router, so "the victim's link" is the
-victim's veth to the bridge, and a partition of the victim from all its neighbours must
-also cut the router (which relays every neighbour's data); the harness then cannot reach
-the victim either, so the victim gets no frames during a partition (no report: fail-safe).
+Topology: two compose networks, as in a car. ``v2v`` joins the V2V router(s) and the
+vehicles (scans, occupied areas, neighbour queries, FDII reports, liveliness); ``sensors``
+joins the sensor-bus router, the harness and the vehicles (the simulated on-board LiDAR,
+state, map and the commands). Network faults hit only the vehicles' V2V interfaces, never
+the sensor bus: during a partition the victim still gets its frames and must report them
+UNVERIFIED (or correctly), never a wrong all-clear. Process faults hit a neighbour or the
+V2V router. The runner follows the scene clock through the sensor-bus router.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 
 from deploy import faults as F
 from deploy.compose import HostPlan
-from deploy.runner import ROUTER_PORT, Swarm
+from deploy.runner import ROUTER_PORT, Proc, Swarm, is_router
 from deploy.scoring import FaultScore, collisions, frame_verdicts, report_lag_s, score
 
 KINDS = ("none", "loss", "bandwidth", "partition", "sigkill", "sigstop", "router_restart", "link_down")
@@ -78,7 +81,7 @@ class SceneClock:
     offset that stays valid while samples cannot arrive (router down, partitions).
     """
 
-    def __init__(self, endpoint: str) -> None:
+    def __init__(self, endpoint: str, certs: Path | None = None) -> None:
         import zenoh
 
         from proto.envelope import decode
@@ -95,6 +98,14 @@ class SceneClock:
                      ("connect/exit_on_failure", "false"), ("transport/link/tx/lease", "500"),
                      ("connect/retry", '{"period_init_ms": 100, "period_max_ms": 300}')):
             conf.insert_json5(k, v)
+        if certs is not None:  # read-only observer with the harness's identity (the ACL allows it)
+            import json
+
+            tls = {"root_ca_certificate": str(certs / "ca.crt"), "enable_mtls": True,
+                   "verify_name_on_connect": False,
+                   "connect_certificate": str(certs / "harness" / "tls.crt"),
+                   "connect_private_key": str(certs / "harness" / "tls.key")}
+            conf.insert_json5("transport/link/tls", json.dumps(tls))
         self._lock = threading.Lock()
         self.origin_ns: int | None = None
         self.offset_s: float | None = None
@@ -144,10 +155,22 @@ class SuiteConfig:
     duration_s: float
     rss_limit_mb: float = 1500.0
     start_timeout_s: float = 60.0
+    v2v_network: str = "v2v"
+    """The faulted network (V2V); every other network (the sensor bus) is left alone."""
+    sensor_network: str = "sensors"
+    certs: Path | None = None
+    """Secure mode: the certificate folder (the scene-clock observer connects as harness)."""
 
     def __post_init__(self) -> None:
         if self.victim not in self.vehicle_ids or len(self.vehicle_ids) < 2:
             raise ValueError(f"victim {self.victim!r} must be one of >= 2 vehicles {self.vehicle_ids}")
+        for p in self.plans:
+            if p.service == "vehicle" and self.v2v_network not in p.networks:
+                raise ValueError(f"{p.hostname} is not on the V2V network {self.v2v_network!r}")
+        if not [p for p in self.plans if is_router(p) and self.v2v_network in p.networks]:
+            raise ValueError(f"no router on the V2V network {self.v2v_network!r}")
+        if not [p for p in self.plans if p.service == "harness"]:
+            raise ValueError("the compose plan has no harness")
 
 
 def _host_of(cfg: SuiteConfig, vid: str) -> str:
@@ -155,22 +178,37 @@ def _host_of(cfg: SuiteConfig, vid: str) -> str:
     return plans[cfg.vehicle_ids.index(vid)].hostname
 
 
+def _routers(sw: Swarm, network: str) -> list[Proc]:
+    return [pr for pr in sw.procs.values() if is_router(pr.plan) and network in pr.plan.networks]
+
+
+def clock_router(sw: Swarm, cfg: SuiteConfig) -> Proc:
+    """The router the harness publishes its clock on: the one on the harness's first network."""
+    harness = next(p for p in cfg.plans if p.service == "harness")
+    return next(pr for pr in sw.procs.values() if is_router(pr.plan)
+                and harness.networks[0] in pr.plan.networks)
+
+
 def make_fault(case: FaultCase, sw: Swarm, cfg: SuiteConfig) -> F.Fault | None:
-    """The fault object for ``case`` on this swarm (victim, neighbours, router resolved)."""
+    """The fault object for ``case`` on this swarm (victim, neighbours, V2V router resolved);
+    network faults act on the V2V interfaces only."""
+    net = cfg.v2v_network
     victim = sw.procs[_host_of(cfg, cfg.victim)]
     neighbour = sw.procs[_host_of(cfg, next(v for v in cfg.vehicle_ids if v != cfg.victim))]
-    router = next(pr for pr in sw.procs.values() if pr.plan.argv[0] == "router")
+    router = _routers(sw, net)[0]
+    v2v = [pr for pr in sw.procs.values() if net in pr.plan.networks]
+    vic = victim.host.iface(net)
     if case.kind == "loss":
-        return F.Loss(victim.host.ns, case.param)
+        return F.Loss(victim.host.ns, case.param, dev=vic.dev)
     if case.kind == "bandwidth":
-        links = [(pr.host.ns, "eth0") for pr in sw.procs.values()]
-        links += [(None, pr.host.veth_host) for pr in sw.procs.values()]
+        links = [(pr.host.ns, pr.host.iface(net).dev) for pr in v2v]
+        links += [(None, pr.host.iface(net).veth_host) for pr in v2v]
         return F.BandwidthCap(tuple(links), rate_mbit=case.param)
-    if case.kind == "partition":
-        peers = [pr.host.addr for pr in sw.procs.values() if pr.plan.service == "vehicle" and pr is not victim]
-        return F.Partition(victim.host.ns, (*peers, router.host.addr))
+    if case.kind == "partition":  # neighbours and the routers relaying them, on the V2V link
+        peers = [pr.host.iface(net).addr for pr in v2v if pr is not victim]
+        return F.Partition(victim.host.ns, tuple(peers), dev=vic.dev)
     if case.kind == "link_down":
-        return F.LinkDown(victim.host.ns)
+        return F.LinkDown(victim.host.ns, vic.dev)
     if case.kind == "sigkill":
         return F.Restart(lambda: sw.signal(neighbour.name, signal.SIGKILL, expect_exit=True), lambda: None)
     if case.kind == "sigstop":
@@ -198,11 +236,12 @@ def run_case(case: FaultCase, cfg: SuiteConfig) -> FaultScore:
     clock = None
     with sw:
         record.unlink(missing_ok=True)
-        sw.start_all(only=("router",))
-        router = next(pr for pr in sw.procs.values() if pr.plan.argv[0] == "router")
-        clock = SceneClock(f"tcp/{router.host.addr}:{ROUTER_PORT}")
+        routers = tuple({p.service for p in cfg.plans if is_router(p)})
+        sw.start_all(only=routers)
+        scheme = "tcp" if cfg.certs is None else "tls"
+        clock = SceneClock(f"{scheme}/{clock_router(sw, cfg).host.addr}:{ROUTER_PORT}", cfg.certs)
         try:
-            sw.start_all(only=tuple({p.service for p in cfg.plans} - {"router"}))
+            sw.start_all(only=tuple({p.service for p in cfg.plans} - set(routers)))
             harness = next(pr for pr in sw.procs.values() if pr.plan.service == "harness")
             fault = make_fault(case, sw, cfg)
             t_limit = time.monotonic() + cfg.start_timeout_s + cfg.duration_s + 20.0
@@ -246,7 +285,7 @@ def run_case(case: FaultCase, cfg: SuiteConfig) -> FaultScore:
     seen = clock.fdii_seen.get(cfg.victim)
     recorded = sum(1 for r in rec.reports if r["vehicle_id"] == cfg.victim)
     if seen is not None and not s.ok:
-        problems.append(f"observer on the router saw {seen[0]} FdiiReports of {cfg.victim} "
+        problems.append(f"observer on the sensor-bus router saw {seen[0]} FdiiReports of {cfg.victim} "
                         f"(last at t={seen[1]:.2f} s), the record has {recorded}")
     if problems:
         s = FaultScore(**{**s.__dict__, "problems": (*s.problems, *problems)})

@@ -1,8 +1,10 @@
 """``v2v swarm deploy/docker-compose.yml --vehicles N [--faults all|NAME,..] [--json]``.
 
 Plays the compose file without Docker: every container compose would start becomes its
-own host (network namespace on a bridge, own address, hostname and environment), the
-zenoh router image is played by ``v2v router --config`` with the same json5 file, and the
+own host (network namespace with one interface per compose network: the vehicles are on
+the ``v2v`` and the ``sensors`` bridge, own addresses, hostname and environment), the
+zenoh router image is played by ``v2v router --config`` with the same json5 file (secure:
+``v2v router --secure --certs --acl``), network faults hit only the V2V links, and the
 scene runs once per fault of the suite (:mod:`deploy.suite`), each on fresh hosts. Prints
 one row per fault (``--json``: ``{"faults": [...]}``) and exits 1 if any fault broke a
 rule, 2 if it cannot run (not root, bad compose file or scenario).
@@ -33,7 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="'all', or comma-separated fault names (default: baseline, no fault)")
     p.add_argument("--json", action="store_true", help='print {"faults": [...]} only')
     p.add_argument("--secure", action="store_true",
-                   help="overlay docker-compose.secure.yml (mutual TLS; needs out/certs)")
+                   help="overlay docker-compose.secure.yml (mutual TLS on both buses, ACL, signed "
+                        "messages; certificates made in $V2V_CERTS or out/certs when missing)")
     p.add_argument("--out", default="out/swarm", help="run folder (records and logs per fault)")
     p.add_argument("--profile", action="append", default=[], help="compose profile to enable")
     p.add_argument("--rss-limit-mb", type=float, default=1500.0)
@@ -69,9 +72,17 @@ def build_config(args: argparse.Namespace, repo: Path):
     compose = Path(args.compose).resolve()
     overrides = (compose.with_name("docker-compose.secure.yml"),) if args.secure else ()
     project = load_compose(compose, env, overrides)
+    certs = None
+    if args.secure:  # CA, certificates, ACL and the routers' config, before the plan reads it
+        from deploy.secure_setup import prepare
+
+        certs = project.services["vehicle"].host_path("/certs")
+        if certs is None:
+            raise ValueError(f"{overrides[0]}: the vehicle service mounts no /certs")
+        prepare(certs, ids)
     plans = tuple(plan_hosts(project, {"vehicle": n}, tuple(args.profile)))
     return SuiteConfig(plans, repo, Path(args.out).resolve(), ids, sc.attack.victim, sc.duration_s,
-                       rss_limit_mb=args.rss_limit_mb)
+                       rss_limit_mb=args.rss_limit_mb, certs=certs)
 
 
 def run(args: argparse.Namespace) -> int:

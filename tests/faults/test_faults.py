@@ -5,8 +5,9 @@ realtime) from ``deploy/docker-compose.yml`` on fresh namespaces, injects one fa
 asserts from the run record: no crash or hang of any process, no collision, the victim's
 verdicts during the fault are UNVERIFIED or correct (never a wrong class, never NONE under
 attack), correct again within 1.5 s after the fault ends, and every process's RSS bounded.
-Needs root; skipped (with the reason) if ``v2v vehicle`` or ``v2v harness`` is missing.
-About 20 s per case.
+Network faults hit only the V2V links; the sensor bus keeps delivering frames. The secure
+variant (mutual TLS + ACL on both routers) plays the partition. Needs root; skipped (with
+the reason) if ``v2v vehicle`` or ``v2v harness`` is missing. About 20 s per case, 8 cases.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from deploy import netns
-from deploy.suite import SUITE, run_case
+from deploy.suite import BY_NAME, SUITE, run_case
 from deploy.swarm import build_config
 from services.cli import COMMANDS
 
@@ -36,16 +37,33 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def suite_config(tmp_path_factory: pytest.TempPathFactory):
+    return _config(tmp_path_factory.mktemp("swarm"))
+
+
+def _config(out: Path, secure: bool = False):
     args = argparse.Namespace(compose=str(REPO / "deploy/docker-compose.yml"), vehicles=None,
-                              scenario=None, secure=False, profile=[], rss_limit_mb=1500.0,
-                              out=str(tmp_path_factory.mktemp("swarm")))
+                              scenario=None, secure=secure, profile=[], rss_limit_mb=1500.0, out=str(out))
     return build_config(args, REPO)
 
 
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize("case", SUITE, ids=[c.name for c in SUITE])
 def test_fault(case, suite_config) -> None:
-    s = run_case(case, suite_config)
+    _assert_rules(case, run_case(case, suite_config))
+
+
+@pytest.mark.timeout(150)
+def test_secure_partition(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The secure swarm (mTLS on both buses, ACL on both routers, signed messages) under the
+    V2V partition: the same rules."""
+    monkeypatch.setenv("V2V_CERTS", str(tmp_path / "certs"))
+    cfg = _config(tmp_path / "swarm", secure=True)
+    assert cfg.certs == tmp_path / "certs" and all("--secure" in p.argv for p in cfg.plans)
+    case = BY_NAME["partition-3s"]
+    _assert_rules(case, run_case(case, cfg))
+
+
+def _assert_rules(case, s) -> None:
     print(json.dumps(s.row()))
     assert s.frames > 0, s.problems
     assert not s.hangs and not s.crashes, s.problems
