@@ -174,6 +174,10 @@ def intersect_areas(a: Area, u: Area) -> np.ndarray:
     pa, pu = a.polygon_m, u.polygon_m
     if not bbox_overlap(pa, pu):
         return EMPTY
+    # separating edge (all of one polygon outside an edge of the other): empty, no clipping
+    if ((pu @ a.a_l.T + a.b_l[None, :]).min(axis=0) >= 0).any() or \
+            ((pa @ u.a_l.T + u.b_l[None, :]).min(axis=0) >= 0).any():
+        return EMPTY
     ea, eu = np.ptp(pa, axis=0), np.ptp(pu, axis=0)
     if ea[0] * ea[1] <= eu[0] * eu[1]:
         return clip_convex(pa, pu, (u.a_l, u.b_l))
