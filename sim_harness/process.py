@@ -221,7 +221,13 @@ class HarnessShell:
             if item is not None:
                 self._handle(item, tick, got)
             if time.monotonic() >= end:
-                return got
+                # behind schedule: still take everything already queued, so reports are
+                # recorded when they arrived rather than piling up one per tick
+                while True:
+                    try:
+                        self._handle(self.inbox.get_nowait(), tick, got)
+                    except queue.Empty:
+                        return got
 
     def _handle(self, item: tuple, tick: int, got: dict[str, ControlCommand]) -> None:
         kind, key, payload = item

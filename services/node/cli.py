@@ -79,6 +79,9 @@ def run(args: argparse.Namespace) -> int:
     from services.zconfig import ZenohSettings
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
+    # the query worker and the control thread must get the interpreter quickly while the
+    # perception thread crunches a frame (default switch interval: 5 ms)
+    sys.setswitchinterval(0.0005)
     try:
         vid = _resolve_id(args)
         cfg = _vehicle_config(args, vid)
