@@ -133,7 +133,8 @@ def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perceptio
         tol = (config.cluster_cell_m + sensor.noise_bound_m + victim.sensor.noise_bound_m
                + zeta_pose(d, sensor, config.k_sigma) + zeta_pose(d, victim.sensor, config.k_sigma))
         lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
-        near = np.nonzero((c_hi[:, 0] >= lo[0]) & (c_lo[:, 0] <= hi[0]) & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
+        near = np.nonzero((c_hi[:, 0] >= lo[0]) & (c_lo[:, 0] <= hi[0])
+                          & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
         for ci in near:
             if points_in_convex(xy[clusters[ci]], box.footprint_m, tol).any():
                 owner.setdefault(bi, []).append(int(ci))

@@ -20,8 +20,9 @@ from proto.fdii import UnsafePolygon
 from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
-from services.perception.geometry import (EMPTY, bbox_overlap, clip_convex, convex_hull, halfplanes, inflate, points_in_convex,
-                                          polygon_area, regular_polygon, sample_polygon, subtract_convex)
+from services.perception.geometry import (EMPTY, bbox_overlap, clip_convex, convex_hull, halfplanes, inflate,
+                                          points_in_convex, polygon_area, regular_polygon, sample_polygon,
+                                          subtract_convex)
 from services.perception.occupied_area import Area
 
 
@@ -152,7 +153,7 @@ def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.nd
     key = lab * cl.ny + flat // cl.nx
     first = np.concatenate([[True], key[1:] != key[:-1]])
     last = np.concatenate([key[1:] != key[:-1], [True]])
-    ends, end_lab = flat[first | last], lab[first | last]
+    end_lab = lab[first | last]
     ctr = c[unseen][order][first | last]
     half = 0.5 * cl.step
     corners = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
@@ -164,7 +165,6 @@ def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.nd
         piece = clip_convex(p, hull)
         if piece.shape[0] >= 3:
             out.append(piece)
-    del ends
     return out, bool(seen.any())
 
 
