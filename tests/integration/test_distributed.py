@@ -20,12 +20,13 @@ from .conftest import PAPER
 pytestmark = pytest.mark.integration
 
 
-@pytest.mark.parametrize("scene", ["neo", "pra2", "ao"])
-def test_distributed_lockstep_equals_inprocess(scene, tmp_path):
-    """Same scene, same seed: v2v up (lockstep) and --inprocess give the same verdicts,
-    frame by frame, and both match the ground truth."""
+@pytest.mark.parametrize("scene,secure", [("neo", False), ("pra2", False), ("ao", False), ("pra3", True)])
+def test_distributed_lockstep_equals_inprocess(scene, secure, tmp_path):
+    """Same scene, same seed: v2v up (lockstep; plain or --secure: mutual TLS, ACL, signed
+    messages) and --inprocess give the same verdicts, frame by frame, and both match the
+    ground truth."""
     path = PAPER / f"{scene}.yaml"
-    res = run_scenario(str(path), "lockstep", tmp_path / "up", quiet=True)
+    res = run_scenario(str(path), "lockstep", tmp_path / "up", quiet=True, secure=secure)
     assert res.harness_rc == 0
     assert all(code is not None for code in res.codes.values()), "a process was left running"
     dist = record_verdicts(res.record_path)
