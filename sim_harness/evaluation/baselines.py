@@ -6,7 +6,8 @@ hook into it: :func:`shared_evidence` calls the same building blocks
 is a pure function of that evidence:
 
 - ``no_defence``: the victim trusts its own detector (what a car does today): it never
-  declares an attack; unsafe region = its own boxes' areas (and reported bodies) only.
+  declares an attack; unsafe region = its own detected boxes' footprints (and reported
+  bodies) only.
 - ``paper``: the decision tree exactly as published: ONE neighbour (the nearest one that
   answered), absence of the neighbour's points means fake (points of the victim outside the
   neighbour's areas count as "outside" whether or not the neighbour's rays passed there),
@@ -101,8 +102,11 @@ def _frame_class(classes: list[str], order: tuple[str, ...]) -> str:
 
 # --- no_defence ---------------------------------------------------------------------------
 def no_defence(ev: Evidence, config: FdiiConfig) -> MethodFrame:
-    """Trust the own detector: no attack is ever declared; unsafe = own boxes (+ bodies)."""
-    return MethodFrame("NONE", [a.polygon_m for a in ev.areas.boxes if not a.empty] + _bodies(ev))
+    """Trust the own detector: no attack is ever declared; unsafe = the detected boxes'
+    footprints (what a car does today; not the occupied areas U_Ak, whose oblique shadow
+    behind an obstacle would make even an attack-free corridor look blocked) + bodies."""
+    return MethodFrame("NONE", [np.asarray(b.footprint_m, float) for b in ev.perception.boxes
+                                if np.asarray(b.footprint_m).shape[0] >= 3] + _bodies(ev))
 
 
 # --- paper ----------------------------------------------------------------------------------
