@@ -65,8 +65,6 @@ class VehicleConfig:
     """Range quantisation of the scan codec [m] (error <= step/2)."""
     roi_margin_m: float = 4.0
     """Margin around our boxes and residual clusters in the region we ask about [m]."""
-    lookahead_m: float = 30.0
-    """The corridor ahead of us is always part of the region we ask about [m]."""
     max_stamp_skew_s: float = 0.15
     """A neighbour frame further than this from our stamp is stale: not used [s]."""
     controller: str = "auto"
@@ -76,7 +74,7 @@ class VehicleConfig:
         keys.check_vehicle_id(self.vehicle_id)
         checks = {"comm_range_m": (1.0, 10_000.0), "query_deadline_s": (0.001, 5.0),
                   "history_s": (0.05, 60.0), "codec_step_m": (0.001, 0.1),
-                  "roi_margin_m": (0.0, 50.0), "lookahead_m": (0.0, 500.0),
+                  "roi_margin_m": (0.0, 50.0),
                   "max_stamp_skew_s": (0.0, 10.0)}
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
@@ -95,7 +93,8 @@ class OwnFrame:
     occupied: OccupiedAreas
     occupied_bytes: bytes
     perception: Any
-    roi_m: tuple[float, float, float, float]
+    roi_m: tuple[float, float, float, float] | None
+    """What to ask neighbours about; None: nothing to verify this frame."""
     t_received: float = field(default_factory=time.perf_counter)
 
 
@@ -199,19 +198,16 @@ class VehicleBrain:
         self._latest_stamp_ns = lidar.stamp_ns
         self._body = lidar.body
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
-        roi = self._roi(lidar, perception)
+        roi = self._roi(occupied)
         return OwnFrame(lidar, scan_bytes, occupied, encode(occupied, **self._encode_kw), perception, roi)
 
-    def _roi(self, lidar: SimLidar, perception) -> tuple[float, float, float, float]:
-        """World box we ask neighbours about: our boxes, residual clusters, and the corridor
-        ahead (so an obstacle removed from our scan without a trace is still asked about)."""
-        pts = [self.fdii.interest_points(perception)]
-        yaw = lidar.body_pose.yaw_rad
-        ahead = np.array([[lidar.pose.x_m, lidar.pose.y_m],
-                          [lidar.pose.x_m + self.config.lookahead_m * math.cos(yaw),
-                           lidar.pose.y_m + self.config.lookahead_m * math.sin(yaw)]])
-        pts.append(ahead)
-        allp = np.vstack([p for p in pts if p.size])
+    def _roi(self, occupied: OccupiedAreas) -> tuple[float, float, float, float] | None:
+        """World box we ask neighbours about: our occupied areas (obstacles and residual
+        clusters with their shadows, and the reported bodies), plus a margin. None when
+        there is nothing to verify (no obstacle, no residual cluster): no query is needed."""
+        if not any(a.tag in ("obstacle", "residual") for a in occupied.areas):
+            return None
+        allp = np.vstack([a.polygon_m for a in occupied.areas])
         m = self.config.roi_margin_m
         return (float(allp[:, 0].min() - m), float(allp[:, 1].min() - m),
                 float(allp[:, 0].max() + m), float(allp[:, 1].max() + m))
@@ -233,6 +229,8 @@ class VehicleBrain:
         """
         from proto.keys import ScanQuery
 
+        if frame.roi_m is None:
+            return []
         params = ScanQuery(frame.lidar.stamp_ns, frame.roi_m).to_parameters()
         me = frame.lidar.pose
         out = []

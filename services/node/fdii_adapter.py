@@ -55,14 +55,6 @@ class FdiiStage:
         areas = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma).all
         return p, occupied_areas_message(lidar.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, areas)
 
-    @staticmethod
-    def interest_points(perception) -> np.ndarray:
-        """World xy of what we would ask neighbours about: box footprints and residual points."""
-        pts = [b.footprint_m for b in perception.boxes]
-        if perception.residual_clusters:
-            pts.append(perception.residual_points_m[:, :2])
-        return np.vstack(pts) if pts else np.zeros((0, 2))
-
     def assess(self, lidar: SimLidar, perception, views: list[NeighbourView], missing: list[str],
                static_map: SimMap) -> FdiiReport:
         """run_fdii on our frame and the neighbours' frames that arrived in time.
