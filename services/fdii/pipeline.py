@@ -60,13 +60,14 @@ def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> lis
 
 
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
-             static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = ()
-             ) -> FdiiReport:
+             static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
+             cpu_stage_ms: dict[str, float] | None = None) -> FdiiReport:
     """FDII of one frame of ``victim`` (its perception is computed unless given).
 
     ``neighbours``: the frames that arrived (each with pose, sensor and body); ``missing``:
     neighbours that were expected but are missing or late (reported; where only they could
-    have seen, subjects stay UNVERIFIED and keep their whole area).
+    have seen, subjects stay UNVERIFIED and keep their whole area). ``cpu_stage_ms``, if given,
+    is filled with this thread's CPU time per stage (the report's ``stage_ms`` are wall times).
     """
     if not isinstance(config, FdiiConfig):
         raise ValueError("run_fdii needs an FdiiConfig")
@@ -74,19 +75,19 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     if victim.vehicle_id in ids or len(set(ids)) != len(ids):
         raise ValueError("neighbours must be distinct vehicles other than the victim")
     pc = config.perception
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     known_all = _known_bodies(victim, neighbours)
     others = [kb for kb in known_all if kb.vehicle_id != victim.vehicle_id]
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
                                       static_map, pc, victim.body_pose, victim.body, others,
                                       column_start=victim.column_start)
     va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.thread_time()
     roi = [a.polygon_m for a in va.boxes + va.residual]
     nbs: list[NeighbourData] = []
     if roi:
         nbs = [prepare_neighbour(n, p, roi, static_map, known_all, pc) for n in neighbours]
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.thread_time()
     box_dec = [decide_box([scan_match(b.points_m, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma) for nb in nbs],
                           config) for b in p.boxes]
     res_dec: list[Decision] = []
@@ -95,7 +96,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
         depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
         res_dec.append(decide_residual([scan_match(q, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma, depth)
                                         for nb in nbs], config))
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), time.thread_time()
     views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
     pieces: list[Piece] = []
     verdicts = []
@@ -111,10 +112,13 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
     unsafe = [to_unsafe_polygon(pc_, config.ego_radius_m) for pc_ in pieces if pc_.polygon_m.shape[0] >= 3]
-    t4 = time.perf_counter()
+    t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec
     cls = frame_class(decisions)
     stage = {"perception_ms": (t1 - t0) * 1e3, "neighbours_ms": (t2 - t1) * 1e3, "scan_match_ms": (t3 - t2) * 1e3,
              "unsafe_region_ms": (t4 - t3) * 1e3}
+    if cpu_stage_ms is not None:
+        cpu_stage_ms.update({"perception_ms": (c1 - c0) * 1e3, "neighbours_ms": (c2 - c1) * 1e3,
+                             "scan_match_ms": (c3 - c2) * 1e3, "unsafe_region_ms": (c4 - c3) * 1e3})
     return build_report(victim.vehicle_id, seq, stamp_ns, cls, verdicts, unsafe, tuple(ids), tuple(missing),
                         any(d.verdict == "DISAGREE" for d in decisions), stage)
