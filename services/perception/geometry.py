@@ -34,26 +34,29 @@ def _monotone_chain(pts: np.ndarray) -> np.ndarray:
 
     Runs on Python floats (no numpy scalar overhead); points sorted by (x, y) as np.unique does.
     """
-    p = np.asarray(pts, dtype=np.float64)
-    p = p[np.lexsort((p[:, 1], p[:, 0]))]
-    if p.shape[0] > 1:
-        p = p[np.concatenate([[True], (p[1:] != p[:-1]).any(axis=1)])]
-    if p.shape[0] <= 2:
-        return p
-    q = p.tolist()
-    lower: list[list[float]] = []
+    q = sorted(np.asarray(pts, dtype=np.float64).reshape(-1, 2).tolist())
+    if len(q) > 1:
+        q = [q[0]] + [b for a, b in zip(q[:-1], q[1:]) if a != b]
+    if len(q) <= 2:
+        return np.array(q, dtype=np.float64).reshape(-1, 2)
+    return np.array(_chain(q), dtype=np.float64)
+
+
+def _chain(q: list) -> list:
+    """Monotone chain on (x, y)-sorted distinct Python points: the CCW hull vertices."""
+    lower: list = []
     for x, y in q:
         while len(lower) >= 2 and ((lower[-1][0] - lower[-2][0]) * (y - lower[-2][1])
                                    - (lower[-1][1] - lower[-2][1]) * (x - lower[-2][0])) <= 0:
             lower.pop()
-        lower.append([x, y])
-    upper: list[list[float]] = []
+        lower.append((x, y))
+    upper: list = []
     for x, y in reversed(q):
         while len(upper) >= 2 and ((upper[-1][0] - upper[-2][0]) * (y - upper[-2][1])
                                    - (upper[-1][1] - upper[-2][1]) * (x - upper[-2][0])) <= 0:
             upper.pop()
-        upper.append([x, y])
-    return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
+        upper.append((x, y))
+    return lower[:-1] + upper[:-1]
 
 
 _AT_DIRS = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [-1.0, 1.0], [-1.0, 0.0], [-1.0, -1.0], [0.0, -1.0],
@@ -157,11 +160,17 @@ def halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if p.shape[0] < 3:
         return np.zeros((0, 2)), np.zeros(0)
     e = _nxt(p) - p
-    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
-    norm = np.linalg.norm(n, axis=1)
+    n = np.empty_like(e)
+    n[:, 0] = e[:, 1]
+    n[:, 1] = -e[:, 0]
+    norm = np.hypot(e[:, 0], e[:, 1])
     keep = norm > 1e-12
+    if keep.all():
+        a = n / norm[:, None]
+        b = -(a[:, 0] * p[:, 0] + a[:, 1] * p[:, 1])
+        return a, b
     a = n[keep] / norm[keep, None]
-    b = -np.einsum("ij,ij->i", a, p[keep])
+    b = -(a[:, 0] * p[keep, 0] + a[:, 1] * p[keep, 1])
     return a, b
 
 
@@ -204,6 +213,37 @@ def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
 _NO_CUT_M = 1e-9
 
 
+def _clip_py(s: list, a0: float, a1: float, b: float) -> list:
+    """clip_halfplane on a list of (x, y) Python floats (same formulas, no numpy per-call cost)."""
+    d = [x * a0 + y * a1 + b for x, y in s]
+    n = len(s)
+    out = []
+    for i in range(n):
+        di = d[i]
+        j = i + 1 if i + 1 < n else 0
+        dn = d[j]
+        if di <= 0:
+            out.append(s[i])
+        if (di <= 0) != (dn <= 0):
+            t = di / (di - dn)
+            x, y = s[i]
+            out.append((x + t * (s[j][0] - x), y + t * (s[j][1] - y)))
+    return out
+
+
+def _area_py(s: list) -> float:
+    """Shoelace area of a list of (x, y) Python floats."""
+    n = len(s)
+    if n < 3:
+        return 0.0
+    acc = 0.0
+    for i in range(n):
+        x0, y0 = s[i]
+        x1, y1 = s[i + 1 if i + 1 < n else 0]
+        acc += x0 * y1 - y0 * x1
+    return 0.5 * abs(acc)
+
+
 def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np.ndarray, np.ndarray] | None = None
                 ) -> np.ndarray:
     """Exact intersection of two convex polygons (Sutherland-Hodgman); EMPTY if none.
@@ -211,7 +251,7 @@ def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np
     This is the exact U_Ak cap U_jm of Theorem 1 (the paper approximates it by the hull of
     the scan points inside it). Edges of ``clip`` that keep all of ``subject`` inside are
     skipped (the clipped polygon only shrinks, so they never cut it). ``clip_halfplanes``:
-    the (a_l, b_l) of ``clip`` if already known.
+    the (a_l, b_l) of ``clip`` if already known. The clip steps run on Python floats.
     """
     s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
     if s.shape[0] < 3 or clip.shape[0] < 3 or not bbox_overlap(s, clip):
@@ -219,12 +259,18 @@ def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np
     a, b = halfplanes(clip) if clip_halfplanes is None else clip_halfplanes
     if a.shape[0] == 0:
         return EMPTY
-    cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
-    for l in cuts:
-        s = clip_halfplane(s, a[l], b[l])
-        if s.shape[0] == 0:
+    h = s @ a.T + b[None, :]
+    if (h.min(axis=0) > 0).any():  # all of subject outside one edge: empty
+        return EMPTY
+    cuts = np.nonzero(h.max(axis=0) > -_NO_CUT_M)[0]
+    if cuts.size == 0:
+        return s if polygon_area(s) > AREA_EPS_M2 else EMPTY
+    q = [tuple(v) for v in s.tolist()]
+    for a0, a1, bl in zip(a[cuts, 0].tolist(), a[cuts, 1].tolist(), b[cuts].tolist()):
+        q = _clip_py(q, a0, a1, bl)
+        if not q:
             return EMPTY
-    return s if polygon_area(s) > AREA_EPS_M2 else EMPTY
+    return np.array(q, dtype=np.float64) if _area_py(q) > AREA_EPS_M2 else EMPTY
 
 
 def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
@@ -241,13 +287,16 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
         return [s]
     a, b = halfplanes(hole)
     pieces: list[np.ndarray] = []
-    rest = s
-    for l in np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]:
-        out = clip_halfplane(rest, -a[l], -b[l])
-        if out.shape[0] >= 3 and polygon_area(out) > AREA_EPS_M2:
-            pieces.append(out)
-        rest = clip_halfplane(rest, a[l], b[l])
-        if rest.shape[0] < 3:
+    cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
+    if cuts.size == 0:
+        return pieces
+    rest = [tuple(v) for v in s.tolist()]
+    for a0, a1, bl in zip(a[cuts, 0].tolist(), a[cuts, 1].tolist(), b[cuts].tolist()):
+        out = _clip_py(rest, -a0, -a1, -bl)
+        if len(out) >= 3 and _area_py(out) > AREA_EPS_M2:
+            pieces.append(np.array(out, dtype=np.float64))
+        rest = _clip_py(rest, a0, a1, bl)
+        if len(rest) < 3:
             break
     return pieces
 
