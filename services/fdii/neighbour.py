@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -59,9 +60,26 @@ class NeighbourData:
     free: FreeSpace
     n_points: int
 
-    @property
+    @cached_property
     def areas(self) -> list[Area]:
-        return [*self.box_areas.values(), *self.residual_areas, *self.body_areas]
+        """U_j: every non-empty occupied area of j (boxes, residual clusters, bodies)."""
+        return [a for a in (*self.box_areas.values(), *self.residual_areas, *self.body_areas) if not a.empty]
+
+    @cached_property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the axis-aligned bounding boxes of ``areas``, (n, 2) each."""
+        return area_bounds(self.areas)
+
+
+def area_bounds(areas: list[Area]) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (n, 2) bounding boxes of the areas' polygons (empty areas: an inverted box)."""
+    lo = np.full((len(areas), 2), np.inf)
+    hi = np.full((len(areas), 2), -np.inf)
+    for i, a in enumerate(areas):
+        if not a.empty:
+            lo[i] = a.polygon_m.min(axis=0)
+            hi[i] = a.polygon_m.max(axis=0)
+    return lo, hi
 
 
 def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[np.ndarray],

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from proto.scan import SensorModel
-from services.fdii.neighbour import NeighbourData
+from services.fdii.neighbour import NeighbourData, area_bounds
 from services.fdii.visibility import in_free_space, margin_for, on_first_surface
 from services.perception.geometry import hbar
 from services.perception.occupied_area import Area
@@ -39,22 +39,28 @@ class MatchEvidence:
         return self.seen / self.total if self.total else 0.0
 
 
-def inside_any(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | float) -> np.ndarray:
-    """P(O) cap (cup_m U_jm): points inside any area (h_l(p) - tol <= 0 for all l of one area)."""
+def inside_any(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | float,
+               bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """P(O) cap (cup_m U_jm): points inside any area (h_l(p) - tol <= 0 for all l of one area).
+
+    ``bounds``: the areas' bounding boxes (services.fdii.neighbour.area_bounds) if known;
+    areas more than 1 m off the points' bounding box are skipped (tol is far below that).
+    """
     m = np.zeros(xy.shape[0], dtype=bool)
-    if xy.shape[0] == 0:
+    if xy.shape[0] == 0 or not areas:
         return m
     lo, hi = xy.min(axis=0), xy.max(axis=0)
-    for a in areas:
+    a_lo, a_hi = bounds if bounds is not None else area_bounds(areas)
+    near = np.nonzero(~((a_lo > hi + 1.0).any(axis=1) | (a_hi < lo - 1.0).any(axis=1)))[0]
+    scalar = np.isscalar(tol_m)
+    for i in near.tolist():
+        a = areas[i]
         if a.empty:
-            continue
-        pmin, pmax = a.polygon_m.min(axis=0), a.polygon_m.max(axis=0)
-        if (pmin > hi + 1.0).any() or (pmax < lo - 1.0).any():
             continue
         idx = np.nonzero(~m)[0]
         if idx.size == 0:
             break
-        t = tol_m if np.isscalar(tol_m) else np.asarray(tol_m)[idx]
+        t = tol_m if scalar else np.asarray(tol_m)[idx]
         m[idx] = hbar(xy[idx], a.a_l, a.b_l) <= t
     return m
 
@@ -76,7 +82,7 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
     """
     xy = points_m[:, :2]
     tol = victim_tolerance(points_m, victim_xyz, victim_sensor, k_sigma)
-    ins = inside_any(xy, areas, tol)
+    ins = inside_any(xy, areas, tol, nb.bounds if areas is nb.areas else None)
     d_j = np.hypot(xy[:, 0] - nb.sensor_xyz[0], xy[:, 1] - nb.sensor_xyz[1])
     margin = margin_for(nb.sensor, d_j, k_sigma) + tol
     vis = in_free_space(nb.free, xy, margin)

@@ -50,7 +50,8 @@ def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float) -> np.ndarray:
     rest = ~ok
     if rest.any():
         # between two columns a sample may be up to one column gap off j's sampled rays
-        ok[rest] = inside_any(s[rest], nb.areas, d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m)
+        ok[rest] = inside_any(s[rest], nb.areas, d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m,
+                              nb.bounds)
     return ok
 
 
@@ -174,6 +175,12 @@ def intersect_areas(a: Area, u: Area) -> np.ndarray:
     pa, pu = a.polygon_m, u.polygon_m
     if not bbox_overlap(pa, pu):
         return EMPTY
+    return _intersect_overlapping(a, u)
+
+
+def _intersect_overlapping(a: Area, u: Area) -> np.ndarray:
+    """intersect_areas for two areas whose bounding boxes overlap."""
+    pa, pu = a.polygon_m, u.polygon_m
     # separating edge (all of one polygon outside an edge of the other): empty, no clipping
     if ((pu @ a.a_l.T + a.b_l[None, :]).min(axis=0) >= 0).any() or \
             ((pa @ u.a_l.T + u.b_l[None, :]).min(axis=0) >= 0).any():
@@ -185,11 +192,22 @@ def intersect_areas(a: Area, u: Area) -> np.ndarray:
 
 
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray) -> list[Piece]:
-    """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j."""
-    out = [Piece(p, "verified") for u in nb.areas if not u.empty
-           for p in [intersect_areas(area, u)] if p.shape[0] >= 3]
-    out += [Piece(p, "unverified") for p in subtract_convex(area.polygon_m, i_j)]
-    nb_blind = clip_convex(area.polygon_m, blind_j)
+    """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j.
+
+    Only the U_jm whose bounding box meets a's are intersected (one vectorised test)."""
+    p = area.polygon_m
+    out: list[Piece] = []
+    if nb.areas:
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        a_lo, a_hi = nb.bounds
+        near = np.nonzero((a_lo[:, 0] <= hi[0]) & (lo[0] <= a_hi[:, 0]) & (a_lo[:, 1] <= hi[1])
+                          & (lo[1] <= a_hi[:, 1]))[0]
+        for i in near.tolist():
+            q = _intersect_overlapping(area, nb.areas[i])
+            if q.shape[0] >= 3:
+                out.append(Piece(q, "verified"))
+    out += [Piece(q, "unverified") for q in subtract_convex(p, i_j)]
+    nb_blind = clip_convex(p, blind_j)
     if nb_blind.shape[0] >= 3:
         out.append(Piece(nb_blind, "unverified"))
     return out
