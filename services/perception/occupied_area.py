@@ -88,6 +88,62 @@ def radial_extremes(pv: np.ndarray, po: np.ndarray, sensor_xyz: np.ndarray, colu
     return np.concatenate([pv[idx[near[first]]], po[idx[far[first]]], pv[off], po[off]])
 
 
+def _hull_candidates_by_column(p: np.ndarray, s: np.ndarray, max_range_m: float, columns: np.ndarray,
+                               n_columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(radial_extremes' candidates, horizontal distances d) without projecting every point.
+
+    The same points in the same order as oblique_projection + radial_extremes: per beam
+    column the nearest vertical projection (lowest index on ties) and the farthest oblique
+    projection, the latter picked among the near-ties of the unrounded reach by the reach
+    recomputed from the projected point (what radial_extremes compares). Oblique
+    projections are computed only for those near-ties, with oblique_projection's formulas.
+    """
+    dx = p[:, 0] - s[0]
+    dy = p[:, 1] - s[1]
+    d = np.hypot(dx, dy)
+    h = s[2]
+    drop = h - p[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(drop > 1e-9, h / drop, np.inf)
+    reach = np.minimum(d * scale, np.maximum(max_range_m, d))
+    on = columns >= 0
+    idx = np.nonzero(on)[0]
+    col = columns[idx]
+    dmin = np.full(n_columns, np.inf)
+    np.minimum.at(dmin, col, d[idx])
+    rmax = np.full(n_columns, -np.inf)
+    np.maximum.at(rmax, col, reach[idx])
+    near = idx[d[idx] == dmin[col]]
+    near = near[np.unique(columns[near], return_index=True)[1]]
+    # rounding of the projection moves the reach by a few ulps: every point within 1e-9 of
+    # the column's maximum may be the one radial_extremes keeps
+    far = idx[reach[idx] >= rmax[col] * (1.0 - 1e-9) - 1e-12]
+    off = np.nonzero(~on)[0]
+
+    def project(k: np.ndarray) -> np.ndarray:
+        dk = d[k]
+        ok = dk > 1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ux = np.where(ok, dx[k] / dk, 0.0)
+            uy = np.where(ok, dy[k] / dk, 0.0)
+        r = np.where(ok, reach[k], 0.0)
+        out = np.empty((k.size, 2))
+        out[:, 0] = s[0] + ux * r + np.where(ok, 0.0, dx[k])
+        out[:, 1] = s[1] + uy * r + np.where(ok, 0.0, dy[k])
+        return out
+
+    po = project(far)
+    rr = np.hypot(po[:, 0] - s[0], po[:, 1] - s[1])
+    cf = columns[far]
+    order = np.lexsort((-rr, cf))
+    cs = cf[order]
+    first = order[np.concatenate([[True], cs[1:] != cs[:-1]])]
+    parts = [p[near, :2], po[first]]
+    if off.size:
+        parts += [p[off, :2], project(off)]
+    return np.concatenate(parts), d
+
+
 def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, source_vehicle: str,
                   tag: str, index: int, k_sigma: float, with_pose: bool = True,
                   extra_inflation_m: float = 0.0, columns: np.ndarray | None = None) -> Area:
@@ -102,11 +158,22 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
     if p.shape[0] == 0:
         return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
     s = np.asarray(sensor_xyz, dtype=np.float64)
-    pv = vertical_projection(p)
-    po = oblique_projection(p, s, sensor.max_range_m)
-    cand = np.concatenate([pv, po]) if columns is None else radial_extremes(pv, po, s, np.asarray(columns))
+    cols = None if columns is None else np.asarray(columns)
+    if cols is not None and int((cols >= 0).sum()) >= 16 and cols.max() < sensor.columns:
+        cand, d = _hull_candidates_by_column(p, s, sensor.max_range_m, cols.astype(np.intp, copy=False),
+                                             sensor.columns)
+        ext = float(np.hypot(*(p[:, :2].max(axis=0) - p[:, :2].min(axis=0))))
+        far = float(d.max()) + ext
+        z = sensor.noise_bound_m + zeta_r(far, sensor)
+        if with_pose:
+            z += zeta_pose(far, sensor, k_sigma)
+    else:
+        pv = vertical_projection(p)
+        po = oblique_projection(p, s, sensor.max_range_m)
+        cand = np.concatenate([pv, po]) if cols is None else radial_extremes(pv, po, s, cols)
+        z = zeta_h(p, s, sensor, k_sigma, with_pose)
     hull = simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6)
-    z = zeta_h(p, s, sensor, k_sigma, with_pose) + extra_inflation_m
+    z += extra_inflation_m
     poly = inflate(hull, max(z, 1e-3))
     a, b = halfplanes(poly)
     return Area(poly, a, b, source_vehicle, tag, index, float(z))
