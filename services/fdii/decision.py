@@ -10,7 +10,8 @@ Per neighbour j with a view (it saw at least ``min_visible_fraction`` and
   shadow and j has no returns there); inside share <= outlier_fraction -> PRA1 (disjoint);
   else PRA2 (partly seen).
 
-Several neighbours: a box is FAKE/REAL if all neighbours with a view agree, else DISAGREE.
+Several neighbours: a box is FAKE if a neighbour sees free space through it and no other
+neighbour sees its own returns on it (then DISAGREE), else REAL.
 A residual cluster takes the best view (the largest seen-outside share, as the PRA1/2/3
 split is defined by how much of the area an uncompromised LiDAR observes), except that a
 neighbour seeing returns on the points (AO) against one seeing free space through them
@@ -43,31 +44,51 @@ def has_view(ev: MatchEvidence, cfg: FdiiConfig) -> bool:
 
 
 def box_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
-    """Lemma 2, boxes: P(O^b_k) \\ U_jk non-empty (beyond the outlier share) -> FAKE, else REAL."""
-    return "FAKE" if ev.outside > cfg.outlier_fraction * ev.seen else "REAL"
+    """Lemma 2, boxes: P(O^b_k) \\ U_jk non-empty (beyond the outlier share) -> FAKE; else REAL,
+    ``REAL_SEEN`` when j's own first returns lie on the points (j sees the object itself),
+    ``REAL`` when they are only inside j's occupied areas (e.g. in a shadow: not refuted)."""
+    if ev.outside > cfg.outlier_fraction * ev.seen:
+        return "FAKE"
+    return "REAL_SEEN" if ev.on_surface >= cfg.surface_fraction * ev.seen else "REAL"
 
 
 def residual_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
-    """Lemma 2, residual: PRA1 / PRA2 (outside U^u_j) or PRA3 / AO (inside)."""
+    """Lemma 2, residual: PRA1 / PRA2 (outside U^u_j) or PRA3 / AO (inside).
+
+    Inside and on j's surface is a real object the victim's detector did not box. It is an
+    adversarial object only if the detector could have boxed it by its count prior
+    (``PerceptionConfig.min_box_points``, the detector's minimum points per object); fewer is clutter
+    below the detector's resolution: REAL, no attack (it stays in the unsafe region)."""
     if ev.outside <= cfg.outlier_fraction * ev.seen:
-        return "AO" if ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1) else "PRA3"
+        if ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1):
+            return "AO" if ev.total >= cfg.perception.min_box_points else "CLUTTER"
+        return "PRA3"
     if ev.inside <= cfg.outlier_fraction * ev.seen:
         return "PRA1"
     return "PRA2"
 
 
 def decide_box(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
-    """Verdict of one victim box over all neighbours."""
+    """Verdict of one victim box over all neighbours.
+
+    One neighbour whose rays pass through the box's points is Lemma 2's evidence of a fake
+    (NEO), unless another neighbour's own returns lie on them: then they contradict each
+    other (one may be lying): DISAGREE, the box stays unsafe. A neighbour that merely cannot
+    refute (the points lie in its occupied area, e.g. a shadow) does not outvote one that
+    sees through them.
+    """
     seen = [e for e in evs if has_view(e, cfg)]
     if not seen:
         return Decision("UNVERIFIED", "UNVERIFIED", (), max(evs, key=lambda e: e.seen) if evs else None)
     outs = {e.neighbour: box_outcome(e, cfg) for e in seen}
     vals = set(outs.values())
     best = max(seen, key=lambda e: e.seen)
-    if len(vals) > 1:
+    if "FAKE" in vals and "REAL_SEEN" in vals:
         return Decision("DISAGREE", "UNVERIFIED", tuple(outs), best)
-    v = vals.pop()
-    return Decision(v, "NEO" if v == "FAKE" else "NONE", tuple(outs), best)
+    if "FAKE" in vals:
+        fake = tuple(n for n, v in outs.items() if v == "FAKE")
+        return Decision("FAKE", "NEO", fake, max((e for e in seen if e.neighbour in fake), key=lambda e: e.outside))
+    return Decision("REAL", "NONE", tuple(outs), best)
 
 
 def decide_residual(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
@@ -80,6 +101,8 @@ def decide_residual(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
         return Decision("DISAGREE", "UNVERIFIED", tuple(outs), max(seen, key=lambda e: e.seen))
     best = max(seen, key=lambda e: (e.outside / e.seen, e.seen))
     cls = outs[best.neighbour]
+    if cls == "CLUTTER":
+        return Decision("REAL", "NONE", tuple(outs), best)
     verdict = "REAL" if cls == "AO" else ("HIDDEN" if cls == "PRA3" else "FAKE")
     return Decision(verdict, cls, tuple(outs), best)
 

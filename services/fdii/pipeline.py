@@ -59,6 +59,20 @@ def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> lis
     return out
 
 
+def _box_match(k: int, box, nb: NeighbourData, p: Perception, k_sigma: float, victim_body: int | None):
+    """Lemma 2, first part, for box k and neighbour j: P(O^b_k) against j's occupied areas
+    (U_jk with its shadow, and j's other areas: a point in the shadow of another object j
+    sees cannot be refuted by j) or j's first returns on the points; j's free space through
+    the points refutes. The one area that is never a confirmation is the victim's own body
+    as j sees it: j can never look through the victim, so a fake placed just in front of
+    the victim would otherwise always be "confirmed" by every neighbour behind it; there
+    it is no view (UNVERIFIED unless some neighbour's rays pass through it)."""
+    areas = [a for a in nb.areas if not (a.tag == "body" and a.index == victim_body)]
+    xy = box.points_m[:, :2]
+    depth = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0)))) if xy.shape[0] else 0.0
+    return scan_match(box.points_m, nb, areas, p.sensor_xyz, p.sensor, k_sigma, depth, surface_confirms=True)
+
+
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
              static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
              cpu_stage_ms: dict[str, float] | None = None) -> FdiiReport:
@@ -88,8 +102,9 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     if roi:
         nbs = [prepare_neighbour(n, p, roi, static_map, known_all, pc) for n in neighbours]
     t2, c2 = time.perf_counter(), time.thread_time()
-    box_dec = [decide_box([scan_match(b.points_m, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma) for nb in nbs],
-                          config) for b in p.boxes]
+    victim_body = next((i for i, kb in enumerate(known_all) if kb.vehicle_id == victim.vehicle_id), None)
+    box_dec = [decide_box([_box_match(i, b, nb, p, pc.k_sigma, victim_body) for nb in nbs], config)
+               for i, b in enumerate(p.boxes)]
     res_dec: list[Decision] = []
     for c in p.residual_clusters:
         q = p.points_m[c]

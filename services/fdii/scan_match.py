@@ -74,11 +74,15 @@ def victim_tolerance(points_m: np.ndarray, victim_xyz: np.ndarray, victim_sensor
 
 
 def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victim_xyz: np.ndarray,
-               victim_sensor: SensorModel, k_sigma: float, surface_depth_m: float | None = None) -> MatchEvidence:
+               victim_sensor: SensorModel, k_sigma: float, surface_depth_m: float | None = None,
+               surface_confirms: bool = False) -> MatchEvidence:
     """Lemma 2 for one subject: count the victim's points in U_j, in j's free space, or unseen.
 
-    With ``surface_depth_m`` (residual clusters), also count the points where j's first
-    return toward them lies within that depth in front of them (the AO / PRA3 split).
+    With ``surface_depth_m``, also count the points where j's first return toward them lies
+    within that depth in front of them (on j's surface: the object is physically there).
+    ``surface_confirms`` (boxes) counts those points as inside too: for a box k, ``areas``
+    is U_jk alone (the paper's occupied area of j's points in B_k), so a point in the
+    shadow of some *other* object of j is no confirmation, only "no view".
     """
     xy = points_m[:, :2]
     tol = victim_tolerance(points_m, victim_xyz, victim_sensor, k_sigma)
@@ -86,10 +90,13 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
     d_j = np.hypot(xy[:, 0] - nb.sensor_xyz[0], xy[:, 1] - nb.sensor_xyz[1])
     margin = margin_for(nb.sensor, d_j, k_sigma) + tol
     vis = in_free_space(nb.free, xy, margin)
-    out = ~ins & vis
     surf = 0
     if surface_depth_m is not None:
         stol = margin + d_j * max(nb.sensor.azimuth_step_rad, nb.sensor.elevation_step_rad)
-        surf = int(on_first_surface(nb.free, xy, surface_depth_m, stol).sum())
+        on = on_first_surface(nb.free, xy, surface_depth_m, stol)
+        surf = int(on.sum())
+        if surface_confirms:
+            ins = ins | on
+    out = ~ins & vis
     n = int(xy.shape[0])
     return MatchEvidence(nb.vehicle_id, n, int(ins.sum()), int(out.sum()), n - int(ins.sum()) - int(out.sum()), surf)
