@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -34,9 +34,13 @@ class VictimAreas:
 
 
 def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float) -> VictimAreas:
-    """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported footprints."""
+    """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported footprints.
+
+    U_Ak already built by the perception from the same points (and the same sensor and
+    k_sigma: absorb_fragments uses the perception's) is reused."""
     s, xyz = p.sensor, p.sensor_xyz
-    boxes = [occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma,
+    boxes = [replace(p.box_areas_m[(i, k_sigma)], source_vehicle=vehicle_id) if (i, k_sigma) in p.box_areas_m else
+             occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma,
                            columns=p.column[b.indices] if b.indices.size == b.points_m.shape[0] else None)
              for i, b in enumerate(p.boxes)]
     res = [occupied_area(p.points_m[c], xyz, s, vehicle_id, "residual", i, k_sigma, columns=p.column[c])

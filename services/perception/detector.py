@@ -110,8 +110,17 @@ def geometric_detector(points_m: np.ndarray, channel: np.ndarray, column: np.nda
                        sensor_xyz: np.ndarray, yaw_rad: float, config: PerceptionConfig
                        ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Default detector: grid connected components; clusters fitting the priors are boxes."""
+    boxes, rest, _ = detect_with_fits(points_m, channel, column, sensor, sensor_xyz, yaw_rad, config)
+    return boxes, rest
+
+
+def detect_with_fits(points_m: np.ndarray, channel: np.ndarray, column: np.ndarray, sensor: SensorModel,
+                     sensor_xyz: np.ndarray, yaw_rad: float, config: PerceptionConfig
+                     ) -> tuple[list[np.ndarray], list[np.ndarray], list[Box]]:
+    """geometric_detector plus the fitted B_k of each box cluster (so it is not fitted twice)."""
     labels, k = grid_components(points_m[:, :2], config.cluster_cell_m)
     boxes: list[np.ndarray] = []
+    fits: list[Box] = []
     rest: list[np.ndarray] = []
     for idx in split_labels(labels, k):
         if idx.size >= config.min_box_points:
@@ -119,6 +128,7 @@ def geometric_detector(points_m: np.ndarray, channel: np.ndarray, column: np.nda
             nb = beams_hit(points_m[idx], channel[idx], column[idx], sensor, sensor_xyz, yaw_rad)
             if fits_priors(b, nb, config):
                 boxes.append(idx)
+                fits.append(b)
                 continue
         rest.append(idx)
-    return boxes, rest
+    return boxes, rest, fits

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -10,9 +10,9 @@ from proto.scan import BodySize, Pose, SensorModel
 from proto.sim import SimMap
 from services.perception.bodies import KnownBody, as_known_bodies, body_point_mask
 from services.perception.config import PerceptionConfig
-from services.perception.detector import Box, Detector, fit_box, geometric_detector
+from services.perception.detector import Box, Detector, detect_with_fits, fit_box, geometric_detector
 from services.perception.geometry import points_in_convex
-from services.perception.observation import Observation, observe
+from services.perception.observation import Observation, observe, observe_above
 from services.perception.occupied_area import occupied_area, zeta_pose, zeta_r
 from services.perception.prune import ground_mask, map_mask
 
@@ -40,6 +40,8 @@ class Perception:
     ground_count: int = 0
     map_count: int = 0
     known_bodies: tuple[KnownBody, ...] = field(default_factory=tuple)
+    box_areas_m: dict = field(default_factory=dict, repr=False)
+    """U_Ak already built from box k's final points (by absorb_fragments), by (box index, k_sigma)."""
 
     @property
     def sensor_xyz(self) -> np.ndarray:
@@ -66,36 +68,44 @@ def body_tolerance_m(points_m: np.ndarray, body: KnownBody, sensor: SensorModel,
 
 
 def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[np.ndarray], sensor: SensorModel,
-                     sensor_xyz: np.ndarray, config: PerceptionConfig, columns: np.ndarray | None = None
-                     ) -> list[np.ndarray]:
+                     sensor_xyz: np.ndarray, config: PerceptionConfig, columns: np.ndarray | None = None,
+                     built: dict | None = None, grown: set | None = None) -> list[np.ndarray]:
     """Merge residual fragments lying in a box's own occupied area U_Ak into that box (in place).
 
     Far objects are sampled more sparsely than the grid cell, so a car's far roof edge can
     split off as a few stray points; they lie inside the area the box's points already
     occupy or shadow (U_Ak from this sensor), so they belong to that obstacle.
-    Returns the residual clusters left.
+    Returns the residual clusters left. ``built``, if given, receives {k: U_Ak} for the boxes
+    whose area was built here and that absorbed nothing (their final U_Ak); ``grown`` the
+    indices of the boxes that absorbed a fragment.
     """
     if not box_idx or not res_idx:
         return res_idx
     if columns is None:
         columns = np.full(pts.shape[0], -1, np.int32)
-    areas: dict[int, np.ndarray] = {}
+    areas: dict[int, object] = {}
+    grown = set() if grown is None else grown
+    b_lo = [pts[bi, :2].min(axis=0) for bi in box_idx]
+    b_hi = [pts[bi, :2].max(axis=0) for bi in box_idx]
     left: list[np.ndarray] = []
     for c in res_idx:
         q = pts[c]
         lo, hi = q[:, :2].min(axis=0), q[:, :2].max(axis=0)
         for k, bi in enumerate(box_idx):
-            b = pts[bi, :2]
-            if (b.min(axis=0) > hi + 3.0).any() or (b.max(axis=0) < lo - 3.0).any():
+            if (b_lo[k] > hi + 3.0).any() or (b_hi[k] < lo - 3.0).any():
                 continue
             if k not in areas:
                 areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k,
-                                         config.k_sigma, columns=columns[bi]).polygon_m
-            if points_in_convex(q[:, :2], areas[k], config.cluster_cell_m).all():
+                                         config.k_sigma, columns=columns[bi])
+            if points_in_convex(q[:, :2], areas[k].polygon_m, config.cluster_cell_m).all():
                 box_idx[k] = np.concatenate([box_idx[k], c])
+                b_lo[k], b_hi[k] = np.minimum(b_lo[k], lo), np.maximum(b_hi[k], hi)
+                grown.add(k)
                 break
         else:
             left.append(c)
+    if built is not None:
+        built.update({k: a for k, a in areas.items() if k not in grown})
     return left
 
 
@@ -112,12 +122,14 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     """
     if not isinstance(config, PerceptionConfig):
         raise ValueError("perceive needs a PerceptionConfig")
-    obs = observe(ranges_m, extra_points_m, sensor, pose, column_start)
-    pts, ch, col = obs.points_m, obs.channel, obs.column
-    g = ground_mask(pts, config.zeta_z_m)
-    keep = np.nonzero(~g)[0]
-    w = map_mask(pts[keep], static_map, config.map_margin_m + sensor.noise_bound_m)
-    keep = keep[~w]
+    # O(x, S) above the ground only (observe_above: the same points, in the same order, as
+    # observe + ground_mask); the full observation is built only if someone asks for it
+    up = observe_above(ranges_m, extra_points_m, sensor, pose, config.zeta_z_m, column_start)
+    obs = LazyObservation(up.ranges_m, extra_points_m, sensor, pose, column_start, up.sensor_xyz, up.yaw_rad)
+    pts, ch, col = up.points_m, up.channel, up.column
+    n_ground = _valid_returns(up.ranges_m, extra_points_m, sensor) - pts.shape[0]
+    w = map_mask(pts, static_map, config.map_margin_m + sensor.noise_bound_m)
+    keep = np.nonzero(~w)[0]
     pts, ch, col = pts[keep], ch[keep], col[keep]
     kbs = list(as_known_bodies(known_bodies))
     own_mask = np.zeros(pts.shape[0], dtype=bool)
@@ -137,14 +149,57 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
             free[idx] = False
             bodies.append(fit_box(pts[idx], idx, "body", kb.vehicle_id))
     rest = np.nonzero(free)[0]
-    det = detector or geometric_detector
-    box_cl, res_cl = det(pts[rest], ch[rest], col[rest], sensor, obs.sensor_xyz, obs.yaw_rad, config)
+    fits: list[Box | None]
+    if detector is None or detector is geometric_detector:
+        box_cl, res_cl, fits = detect_with_fits(pts[rest], ch[rest], col[rest], sensor, obs.sensor_xyz, obs.yaw_rad,
+                                                config)
+    else:
+        box_cl, res_cl = detector(pts[rest], ch[rest], col[rest], sensor, obs.sensor_xyz, obs.yaw_rad, config)
+        fits = [None] * len(box_cl)
     box_idx = [rest[c] for c in box_cl]
-    res_idx = absorb_fragments(pts, box_idx, [rest[c] for c in res_cl], sensor, obs.sensor_xyz, config, col)
-    boxes = [fit_box(pts[i], i) for i in box_idx]
+    built: dict = {}
+    grown: set = set()
+    res_idx = absorb_fragments(pts, box_idx, [rest[c] for c in res_cl], sensor, obs.sensor_xyz, config, col,
+                               built, grown)
+    # B_k of a box that absorbed nothing is the detector's fit of the same points
+    boxes = [replace(f, indices=i) if f is not None and k not in grown else fit_box(pts[i], i)
+             for k, (i, f) in enumerate(zip(box_idx, fits))]
     res_cl = res_idx
     residual = [c for c in res_cl if c.size >= config.min_residual_points]
     small = [c for c in res_cl if c.size < config.min_residual_points]
     clutter = np.concatenate(small) if small else np.zeros(0, np.int64)
     return Perception(obs, sensor, pose, pts, ch, col, boxes, bodies, residual, clutter,
-                      int(g.sum()), int(w.sum()), tuple(kbs))
+                      int(n_ground), int(w.sum()), tuple(kbs), {(k, config.k_sigma): a for k, a in built.items()})
+
+
+def _valid_returns(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel) -> int:
+    """Number of points of O(x, S): returned beams within range plus the off-grid points."""
+    n = int(np.count_nonzero(np.isfinite(r) & (r > 0) & (r <= sensor.max_range_m)))
+    return n + (0 if extra_points_m is None else int(np.asarray(extra_points_m).reshape(-1, 3).shape[0]))
+
+
+class LazyObservation(Observation):
+    """O(x, S) as :func:`observe` gives it, converted from the scan only on first access.
+
+    The pipeline itself needs only the points above the ground (observe_above); the full
+    observation (ground included) stays available for anyone who reads it.
+    """
+
+    _FULL = ("points_m", "channel", "column")
+
+    def __init__(self, ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
+                 column_start: int, sensor_xyz: np.ndarray, yaw_rad: float) -> None:  # noqa: D107
+        object.__setattr__(self, "_args", (extra_points_m, sensor, pose))
+        object.__setattr__(self, "ranges_m", ranges_m)
+        object.__setattr__(self, "column_start", int(column_start))
+        object.__setattr__(self, "sensor_xyz", sensor_xyz)
+        object.__setattr__(self, "yaw_rad", float(yaw_rad))
+
+    def __getattr__(self, name: str):  # noqa: ANN204
+        if name in LazyObservation._FULL:
+            extra, sensor, pose = object.__getattribute__(self, "_args")
+            full = observe(self.ranges_m, extra, sensor, pose, self.column_start)
+            for f in LazyObservation._FULL:
+                object.__setattr__(self, f, getattr(full, f))
+            return getattr(full, name)
+        raise AttributeError(name)

@@ -13,22 +13,53 @@ def ground_mask(points_m: np.ndarray, zeta_z_m: float) -> np.ndarray:
 
 
 def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float) -> np.ndarray:
-    """Points of O(x, S) on the default map's walls (within thickness/2 + margin, below the top)."""
+    """Points of O(x, S) on the default map's walls (within thickness/2 + margin, below the top).
+
+    Each wall is tested in its own coordinates (along u, across v of its centre line): a
+    point within half + margin of the segment has |v| <= half and u in [-half, L + half];
+    that band is all the per-point work, and only band points off the segment's ends
+    (u < 0 or u > L) or within 1e-9 m of its border get the segment-distance test as before
+    (so every point is classified as by that test).
+    """
     out = np.zeros(points_m.shape[0], dtype=bool)
     if static_map is None or not static_map.walls or points_m.shape[0] == 0:
         return out
-    xy = points_m[:, :2]
+    x = points_m[:, 0]
+    y = points_m[:, 1]
+    z = points_m[:, 2]
     for w in static_map.walls:
         p0 = np.asarray(w.start_m, dtype=np.float64)
         d = np.asarray(w.end_m, dtype=np.float64) - p0
         half = 0.5 * w.thickness_m + margin_m
-        lo, hi = np.minimum(p0, p0 + d) - half, np.maximum(p0, p0 + d) + half
-        cand = np.nonzero((xy[:, 0] >= lo[0]) & (xy[:, 0] <= hi[0]) & (xy[:, 1] >= lo[1]) & (xy[:, 1] <= hi[1])
-                          & (points_m[:, 2] <= w.height_m + margin_m))[0]
+        length = float(np.hypot(d[0], d[1]))
+        if length <= 0.0:
+            ux, uy = 1.0, 0.0
+        else:
+            ux, uy = float(d[0]) / length, float(d[1]) / length
+        qx = x - p0[0]
+        qy = y - p0[1]
+        v = qx * uy - qy * ux
+        # slack of 1e-9 m: the exact test below decides every point near the border
+        band = np.abs(v) <= half + 1e-9
+        cand = np.nonzero(band)[0]
         if cand.size == 0:
             continue
-        q = xy[cand] - p0
-        t = np.clip(q @ d / float(d @ d), 0.0, 1.0)
+        u = qx[cand] * ux + qy[cand] * uy
+        keep = (u >= -half - 1e-9) & (u <= length + half + 1e-9) & (z[cand] <= w.height_m + margin_m)
+        cand = cand[keep]
+        if cand.size == 0:
+            continue
+        uc, vc = u[keep], np.abs(v[cand])
+        # clearly on the wall: over the segment and well inside the band (the segment
+        # distance is |v| there, up to rounding far below the 1e-9 m slack)
+        sure = (uc >= 0.0) & (uc <= length) & (vc <= half - 1e-9)
+        out[cand[sure]] = True
+        cand = cand[~sure]
+        if cand.size == 0:
+            continue
+        q = np.stack([qx[cand], qy[cand]], axis=1)
+        dd = float(d @ d)
+        t = np.clip(q @ d / dd, 0.0, 1.0) if dd > 0 else np.zeros(cand.size)
         dist = np.linalg.norm(q - t[:, None] * d[None, :], axis=1)
         out[cand[dist <= half]] = True
     return out
