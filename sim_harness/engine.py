@@ -169,8 +169,10 @@ class Simulation:
                 dirs_w = world_directions(req.dirs, req.yaw_rad)
                 if a.kind == "NEO":
                     tp = attacker.apply_neo(ranges, dirs_w, origin, a, v.lidar.range, v.lidar.noise_stddev, self.rng)
+                    frac, best = self._pra_visibility(scene, reqs, v.id, poses)
                     info = {"neo_requested_points": tp.requested_points,
-                            "neo_budget_exceeded": tp.requested_points > a.point_budget}
+                            "neo_budget_exceeded": tp.requested_points > a.point_budget,
+                            "pra_visible_fraction": frac, "pra_best_neighbour": best}
                     label = "NEO" if tp.spoofed_mask.any() else "NONE"
                 else:
                     tp = attacker.apply_pra(ranges, dirs_w, origin, req.yaw_rad, a, v.lidar.range, self.rng)

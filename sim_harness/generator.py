@@ -136,8 +136,17 @@ def _candidate(kind: str, target: str, rng: np.random.Generator, name: str) -> d
     return d
 
 
+#: NEO scenes: a neighbour must see at least this share of the fake cylinder (else no
+#: vehicle can refute it and the honest verdict is UNVERIFIED, not NEO).
+NEO_MIN_VISIBLE = 0.5
+#: AO scenes: a neighbour must have at least this many returns on the object (AO is told
+#: apart from PRA3 only by a neighbour's own returns on it; without them it is "PRA3 or AO").
+AO_MIN_WITNESS_RETURNS = 3
+
+
 def verify(d: dict) -> str | None:
-    """None if the scene is valid and plays as its ``expect:`` says; else the reason."""
+    """None if the scene is valid, plays as its ``expect:`` says, and its attack is
+    observable by a neighbour (NEO_MIN_VISIBLE, AO_MIN_WITNESS_RETURNS); else the reason."""
     from sim_harness.engine import Simulation
 
     try:
@@ -154,6 +163,17 @@ def verify(d: dict) -> str | None:
                 x, y = sim.world.vehicles[nb.id].xy
                 if math.hypot(sc.attack.center[0] - x, sc.attack.center[1] - y) > nb.lidar.range - sc.attack.radius:
                     return f"spoof area out of {nb.id}'s LiDAR range"
+        if obs.truth is not None and sc.attack is not None and sc.attack.active(obs.stamp_ns / 1e9):
+            vt = obs.truth.vehicles[sc.attack.victim]
+            if sc.attack.kind == "NEO" and (vt.pra_visible_fraction or 0.0) < NEO_MIN_VISIBLE:
+                return f"fake object only {vt.pra_visible_fraction or 0.0:.0%} visible to any neighbour"
+            if sc.attack.kind == "AO":
+                from sim_harness.world import AO_NAME
+
+                seen = max((t.returns_per_object.get(AO_NAME, 0) for vid, t in obs.truth.vehicles.items()
+                            if vid != sc.attack.victim), default=0)
+                if seen < AO_MIN_WITNESS_RETURNS:
+                    return f"adversarial object has {seen} returns in any neighbour's scan"
         if obs.collisions:
             return f"collision {obs.collisions[0]}"
         sim.step({})

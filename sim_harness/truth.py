@@ -43,6 +43,7 @@ class VehicleTruth:
     neo_requested_points: int = 0
     neo_budget_exceeded: bool = False
     pra_visible_fraction: float | None = None
+    """PRA and NEO: share of the spoof (or fake) cylinder the best-placed neighbour sees."""
     pra_best_neighbour: str | None = None
     ao_check: str | None = None
     """AO: ``missed``, ``detected`` or ``unavailable`` (detector not importable)."""
