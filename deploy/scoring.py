@@ -9,7 +9,8 @@ scene time and a grace of :data:`RECOVERY_S` after it:
   "all clear", counted separately as well);
 - the victim's verdicts are correct again within ``RECOVERY_S`` after the fault ends:
   ``recovery_s`` is the time from ``t1`` to the first frame that starts a run of correct
-  verdicts lasting :data:`SETTLE_S` (or reaching the last reported frame); None: never.
+  verdicts lasting :data:`SETTLE_S` (or reaching the last reported frame), where a window
+  with no wrong verdict and two thirds correct also counts (fail-safe blips); None: never.
   Frames the victim skipped (no report: a vehicle that fell behind drops stale frames)
   neither break nor make a recovery, but its reports must flow: no gap over
   :data:`MAX_TAIL_S` after the fault. A later fail-safe blip (UNVERIFIED) is not a wrong
@@ -69,10 +70,8 @@ def frame_verdicts(ticks: list[dict[str, Any]], reports: list[dict[str, Any]],
     return out
 
 
-def recovery_time(frames: list[FrameVerdict], t1: float, settle_s: float = SETTLE_S) -> float | None:
-    """Seconds after ``t1`` until the verdicts are correct and stay so for ``settle_s``
-    (or until the last frame); None if that never happens."""
-    later = sorted((f for f in frames if f.t_s >= t1 and f.verdict is not None), key=lambda f: f.t_s)
+def _settled_strict(later: list[FrameVerdict], settle_s: float) -> float | None:
+    """Start of the first run of only-correct frames lasting ``settle_s`` (or to the end)."""
     start = None
     for f in later:
         if not f.correct:
@@ -81,7 +80,32 @@ def recovery_time(frames: list[FrameVerdict], t1: float, settle_s: float = SETTL
         start = f.t_s if start is None else start
         if f.t_s - start >= settle_s:
             break
-    return None if start is None else max(0.0, start - t1)
+    return start
+
+
+def _settled_fail_safe(later: list[FrameVerdict], settle_s: float) -> float | None:
+    """Start (a correct frame) of the first ``settle_s`` window with no wrong verdict and at
+    least two thirds correct: fail-safe UNVERIFIED blips (a neighbour's answer late on a
+    busy machine) do not undo a recovery."""
+    for i, f in enumerate(later):
+        if not f.correct:
+            continue
+        window = [g for g in later[i:] if g.t_s <= f.t_s + settle_s]
+        if later[-1].t_s < f.t_s + settle_s:
+            return None
+        if not any(g.wrong for g in window) and 3 * sum(g.correct for g in window) >= 2 * len(window):
+            return f.t_s
+    return None
+
+
+def recovery_time(frames: list[FrameVerdict], t1: float, settle_s: float = SETTLE_S) -> float | None:
+    """Seconds after ``t1`` until the verdicts are correct again and stay so for
+    ``settle_s``: only correct frames (or until the last frame), or a window with no wrong
+    verdict and two thirds correct (UNVERIFIED blips allowed), whichever comes first.
+    None if neither happens."""
+    later = sorted((f for f in frames if f.t_s >= t1 and f.verdict is not None), key=lambda f: f.t_s)
+    starts = [x for x in (_settled_strict(later, settle_s), _settled_fail_safe(later, settle_s)) if x is not None]
+    return None if not starts else max(0.0, min(starts) - t1)
 
 
 def report_lag_s(ticks: list[dict[str, Any]], reports: list[dict[str, Any]], vehicle_id: str,

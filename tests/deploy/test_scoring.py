@@ -83,3 +83,10 @@ def test_skipped_frames_are_neutral_but_a_silent_victim_fails() -> None:
     silent = _frames(["UNVERIFIED"] * 5 + [None] * 25 + ["NEO"] * 12)
     s = score("x", silent, "A", (0.0, 0.5), 0, 1.0, 9.0)
     assert any("silent for" in p for p in s.problems)
+
+
+def test_fail_safe_blips_do_not_undo_a_recovery_but_wrong_verdicts_do() -> None:
+    blips = _frames(["UNVERIFIED"] * 5 + (["NEO"] * 4 + ["UNVERIFIED"]) * 4)
+    assert recovery_time(blips, 0.0) == pytest.approx(0.5)
+    wrong = _frames(["UNVERIFIED"] * 5 + (["NEO"] * 4 + ["NONE"]) * 4)
+    assert recovery_time(wrong, 0.0) is None or recovery_time(wrong, 0.0) > 1.5
