@@ -14,7 +14,8 @@ from services.fdii.decision import Decision, decide_box, decide_residual, frame_
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbour
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import scan_match
-from services.fdii.unsafe_region import Piece, region_for_area, to_unsafe_polygon, view_polygons
+from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, region_for_area,
+                                        to_unsafe_polygon, view_polygons)
 from services.perception.bodies import KnownBody
 from services.perception.occupied_area import Area, body_area, occupied_area
 from services.perception.pipeline import Perception, perceive
@@ -117,16 +118,23 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
                                         for nb in nbs], config))
     t3, c3 = time.perf_counter(), time.thread_time()
     views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
+    # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)
+    subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
+    subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
+    todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
+    cells = {k: area_cells(subjects[k][2], config.sample_spacing_m) for k in todo}
+    evidence: dict[int, dict] = {k: {} for k in todo}
+    for nb in nbs:
+        i_j, blind_j = views[nb.vehicle_id]
+        for k, ev in zip(todo, cell_evidence([cells[k] for k in todo], nb, i_j, blind_j, pc.k_sigma)):
+            evidence[k][nb.vehicle_id] = ev
     pieces: list[Piece] = []
     verdicts = []
-    for i, (a, d) in enumerate(zip(va.boxes, box_dec)):
-        ps, ov = region_for_area(a, d.verdict, nbs, views, config.sample_spacing_m, pc.k_sigma)
+    for k, (kind, i, a, d) in enumerate(subjects):
+        ps, ov = region_for_area(a, d.verdict, nbs, views, config.sample_spacing_m, pc.k_sigma, cells.get(k),
+                                 evidence.get(k))
         pieces += ps
-        verdicts.append(verdict_of("box", i, d, a.polygon_m, ov))
-    for i, (a, d) in enumerate(zip(va.residual, res_dec)):
-        ps, ov = region_for_area(a, d.verdict, nbs, views, config.sample_spacing_m, pc.k_sigma)
-        pieces += ps
-        verdicts.append(verdict_of("residual", i, d, a.polygon_m, ov))
+        verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))

@@ -121,25 +121,44 @@ def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return out
 
 
+def cell_evidence(cells: list[AreaCells], nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray,
+                  k_sigma: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(judged, seen) per cell set: centre in I_j and outside blind_j; and seen by j (_seen).
+
+    Every test is per cell centre, so the cells of all victim areas are judged in one pass
+    per neighbour (the same values as area by area).
+    """
+    if not cells:
+        return []
+    c = np.concatenate([cl.centres_m for cl in cells])
+    judged = _in_disc_polygon(c, i_j) & ~_in_disc_polygon(c, blind_j)
+    seen = np.zeros(c.shape[0], dtype=bool)
+    if judged.any():
+        seen[judged] = _seen(c[judged], nb, k_sigma)
+    bounds = np.cumsum([0] + [cl.centres_m.shape[0] for cl in cells])
+    return [(judged[lo:hi], seen[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
+
+
 def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
-                  k_sigma: float, max_cells: int = 900, cells: AreaCells | None = None
-                  ) -> tuple[list[np.ndarray], bool]:
+                  k_sigma: float, max_cells: int = 900, cells: AreaCells | None = None,
+                  evidence: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[list[np.ndarray], bool]:
     """The parts of a inside I_j (outside j's blind disc) where j's rays gave no evidence.
 
     a is covered by square cells (side ``step``); a cell whose centre j did not see is
     unseen, and each 8-connected group of unseen cells becomes one convex piece: the hull of
     its cells' corners clipped to a. Returns (pieces, any_seen): ``any_seen`` is False when
-    j saw no cell of a at all (j has no view of a). ``cells`` may be given (area_cells).
+    j saw no cell of a at all (j has no view of a). ``cells`` may be given (area_cells), and
+    with them their ``evidence`` (cell_evidence).
     """
     from scipy import ndimage
 
     p = area.polygon_m
     cl = cells if cells is not None else area_cells(area, spacing_m, max_cells)
     c = cl.centres_m
-    judged = _in_disc_polygon(c, i_j) & ~_in_disc_polygon(c, blind_j)
-    seen = np.zeros(c.shape[0], dtype=bool)
-    if judged.any():
-        seen[judged] = _seen(c[judged], nb, k_sigma)
+    if evidence is not None and cells is not None:
+        judged, seen = evidence
+    else:
+        judged, seen = cell_evidence([cl], nb, i_j, blind_j, k_sigma)[0]
     unseen = judged & ~seen
     if not unseen.any():
         return [], bool(seen.any())
@@ -213,19 +232,30 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
     return out
 
 
+def needs_cells(area: Area, verdict: str) -> bool:
+    """region_for_area judges a's cells (a non-empty area whose verdict may shrink it)."""
+    return not area.empty and verdict not in ("UNVERIFIED", "DISAGREE")
+
+
 def region_for_area(area: Area, verdict: str, neighbours: list[NeighbourData], views: dict[str, tuple],
-                    spacing_m: float, k_sigma: float) -> tuple[list[Piece], float]:
-    """Pieces replacing one victim area, and the overlap area |a cap U_j| [m^2] of the pieces kept."""
+                    spacing_m: float, k_sigma: float, cells: AreaCells | None = None,
+                    evidence: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> tuple[list[Piece], float]:
+    """Pieces replacing one victim area, and the overlap area |a cap U_j| [m^2] of the pieces kept.
+
+    ``cells`` (area_cells of a) and ``evidence`` (cell_evidence of them per neighbour id) may
+    be given when they were computed for several areas at once."""
     if area.empty:
         return [], 0.0
     if verdict in ("UNVERIFIED", "DISAGREE"):
         return [Piece(area.polygon_m, "unverified" if verdict == "UNVERIFIED" else "disagree")], 0.0
     pieces: list[Piece] = []
     used = False
-    cells = area_cells(area, spacing_m)
+    if cells is None:
+        cells, evidence = area_cells(area, spacing_m), None
     for nb in neighbours:
         i_j, blind_j = views[nb.vehicle_id]
-        unseen, any_seen = unseen_pieces(area, nb, i_j, blind_j, spacing_m, k_sigma, cells=cells)
+        ev = None if evidence is None else evidence.get(nb.vehicle_id)
+        unseen, any_seen = unseen_pieces(area, nb, i_j, blind_j, spacing_m, k_sigma, cells=cells, evidence=ev)
         if not any_seen:
             continue  # j had no view of a: its silence is no evidence
         used = True
