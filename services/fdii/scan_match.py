@@ -53,6 +53,8 @@ def inside_any(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | float,
     a_lo, a_hi = bounds if bounds is not None else area_bounds(areas)
     near = np.nonzero(~((a_lo > hi + 1.0).any(axis=1) | (a_hi < lo - 1.0).any(axis=1)))[0]
     scalar = np.isscalar(tol_m)
+    if xy.shape[0] > _SLICE_MIN and near.size > 1:
+        return _inside_any_sliced(xy, areas, tol_m, a_lo, a_hi, near)
     for i in near.tolist():
         a = areas[i]
         if a.empty:
@@ -62,6 +64,41 @@ def inside_any(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | float,
             break
         t = tol_m if scalar else np.asarray(tol_m)[idx]
         m[idx] = hbar(xy[idx], a.a_l, a.b_l) <= t
+    return m
+
+
+#: Above this many points, inside_any tests each area only on the points near its bounding box.
+_SLICE_MIN = 256
+
+
+def _inside_any_sliced(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | float, a_lo: np.ndarray,
+                       a_hi: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """inside_any, each area tested only on the points within its bounding box + a margin.
+
+    Occupied areas are inflated with an octagon (services.perception.geometry.inflate), so
+    at every vertex some edge normal is within 22.5 degrees of any direction: a point
+    farther than t / cos(22.5 deg) < 1.1 t beyond the bounding box along x or y has
+    hbar > t. The margin 1.0 + 1.1 max(t) therefore drops no point inside (same result).
+    """
+    m = np.zeros(xy.shape[0], dtype=bool)
+    tol = np.broadcast_to(np.asarray(tol_m, dtype=np.float64), (xy.shape[0],))
+    margin = 1.0 + 1.1 * float(tol.max())
+    order = np.argsort(xy[:, 0], kind="stable")
+    xs = xy[order, 0]
+    starts = np.searchsorted(xs, a_lo[near, 0] - margin, side="left")
+    ends = np.searchsorted(xs, a_hi[near, 0] + margin, side="right")
+    for i, s0, s1 in zip(near.tolist(), starts.tolist(), ends.tolist()):
+        if s1 <= s0:
+            continue
+        a = areas[i]
+        if a.empty:
+            continue
+        idx = order[s0:s1]
+        y = xy[idx, 1]
+        idx = idx[(y >= a_lo[i, 1] - margin) & (y <= a_hi[i, 1] + margin) & ~m[idx]]
+        if idx.size == 0:
+            continue
+        m[idx] = hbar(xy[idx], a.a_l, a.b_l) <= tol[idx]
     return m
 
 
