@@ -14,7 +14,7 @@ from services.perception.cluster import grid_components, split_labels
 from services.perception.config import PerceptionConfig
 from services.perception.geometry import points_in_convex
 from services.perception.observation import observe_above
-from services.perception.occupied_area import Area, occupied_area, zeta_pose
+from services.perception.occupied_area import Area, occupied_areas, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
 from services.perception.prune import map_mask
 from services.fdii.visibility import FreeSpace, angular_columns, free_space
@@ -104,7 +104,7 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     on_map = map_mask(obs.points_m, static_map, config.map_margin_m + s.noise_bound_m)
     pts, col = obs.points_m[~on_map], obs.column[~on_map]
     free = np.ones(pts.shape[0], dtype=bool)
-    body_areas: list[Area] = []
+    groups: list[tuple[np.ndarray, np.ndarray, str, int]] = []
     for i, kb in enumerate(known_bodies):
         if kb.vehicle_id == nb.vehicle_id:
             continue
@@ -114,8 +114,8 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
         m = body_point_mask(pts[cand], kb, body_tolerance_m(pts, kb, s, sensor_xyz, config))
         if m.any():
             free[cand[m]] = False
-            body_areas.append(occupied_area(pts[cand[m]], sensor_xyz, s, nb.vehicle_id, "body", i, config.k_sigma,
-                                            columns=col[cand[m]]))
+            groups.append((pts[cand[m]], col[cand[m]], "body", i))
+    n_body = len(groups)
     rest, rest_col = pts[free], col[free]
     labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)
     clusters = split_labels(labels, k)
@@ -123,13 +123,16 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     claimed = np.zeros(len(clusters), dtype=bool)
     for cis in owner.values():
         claimed[cis] = True
-    box_areas = {}
     for bi, cis in owner.items():
         ix = np.concatenate([clusters[c] for c in cis])
-        box_areas[bi] = occupied_area(rest[ix], sensor_xyz, s, nb.vehicle_id, "obstacle", bi, config.k_sigma,
-                                      columns=rest_col[ix])
-    residual_areas = [occupied_area(rest[c], sensor_xyz, s, nb.vehicle_id, "residual", ci, config.k_sigma,
-                                    columns=rest_col[c]) for ci, c in enumerate(clusters) if not claimed[ci]]
+        groups.append((rest[ix], rest_col[ix], "obstacle", bi))
+    n_box = len(groups)
+    groups += [(rest[c], rest_col[c], "residual", ci) for ci, c in enumerate(clusters) if not claimed[ci]]
+    # every U_j of this neighbour in one batch (the same areas as one occupied_area call each)
+    areas = occupied_areas(groups, sensor_xyz, s, nb.vehicle_id, config.k_sigma)
+    body_areas = areas[:n_body]
+    box_areas = {g[3]: a for g, a in zip(groups[n_body:n_box], areas[n_body:n_box])}
+    residual_areas = areas[n_box:]
     return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]))
 
 

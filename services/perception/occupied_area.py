@@ -179,6 +179,95 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
     return Area(poly, a, b, source_vehicle, tag, index, float(z))
 
 
+def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor_xyz: np.ndarray,
+                   sensor: SensorModel, source_vehicle: str, k_sigma: float) -> list[Area]:
+    """occupied_area for several obstacles of one sensor at once: ``groups`` of (points,
+    full-scan columns, tag, index). The same areas as one call each.
+
+    Groups with at least 16 on-grid points get their hull candidates (radial_extremes) and
+    zeta_h in one vectorised pass over all of them, keyed by (group, column); the rest, and
+    the hull, simplification and inflation of every group, go through occupied_area's steps.
+    """
+    s = np.asarray(sensor_xyz, dtype=np.float64)
+    out: list[Area | None] = [None] * len(groups)
+    fast = []
+    for g, (pts, cols, tag, index) in enumerate(groups):
+        cols = np.asarray(cols)
+        if pts.shape[0] and int((cols >= 0).sum()) >= 16 and cols.max() < sensor.columns:
+            fast.append(g)
+        else:
+            out[g] = occupied_area(pts, s, sensor, source_vehicle, tag, index, k_sigma, columns=cols)
+    if not fast:
+        return out  # type: ignore[return-value]
+    p = np.concatenate([np.asarray(groups[g][0], dtype=np.float64).reshape(-1, 3) for g in fast])
+    cols = np.concatenate([np.asarray(groups[g][1]) for g in fast]).astype(np.intp, copy=False)
+    sizes = np.array([groups[g][0].shape[0] for g in fast])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    gid = np.repeat(np.arange(len(fast)), sizes)
+    n_col = sensor.columns
+    dx = p[:, 0] - s[0]
+    dy = p[:, 1] - s[1]
+    d = np.hypot(dx, dy)
+    h = s[2]
+    drop = h - p[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(drop > 1e-9, h / drop, np.inf)
+    reach = np.minimum(d * scale, np.maximum(sensor.max_range_m, d))
+    on = cols >= 0
+    idx = np.nonzero(on)[0]
+    key = gid[idx] * n_col + cols[idx]
+    dmin = np.full(len(fast) * n_col, np.inf)
+    np.minimum.at(dmin, key, d[idx])
+    rmax = np.full(len(fast) * n_col, -np.inf)
+    np.maximum.at(rmax, key, reach[idx])
+    near = idx[d[idx] == dmin[key]]
+    near = near[np.unique(gid[near] * n_col + cols[near], return_index=True)[1]]
+    far = idx[reach[idx] >= rmax[key] * (1.0 - 1e-9) - 1e-12]
+
+    def project(k: np.ndarray) -> np.ndarray:
+        dk = d[k]
+        ok = dk > 1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ux = np.where(ok, dx[k] / dk, 0.0)
+            uy = np.where(ok, dy[k] / dk, 0.0)
+        r = np.where(ok, reach[k], 0.0)
+        o = np.empty((k.size, 2))
+        o[:, 0] = s[0] + ux * r + np.where(ok, 0.0, dx[k])
+        o[:, 1] = s[1] + uy * r + np.where(ok, 0.0, dy[k])
+        return o
+
+    po = project(far)
+    rr = np.hypot(po[:, 0] - s[0], po[:, 1] - s[1])
+    kf = gid[far] * n_col + cols[far]
+    order = np.lexsort((-rr, kf))
+    ks = kf[order]
+    first = order[np.concatenate([[True], ks[1:] != ks[:-1]])]
+    far_g, far_po = gid[far[first]], po[first]
+    near_g = gid[near]
+    off = np.nonzero(~on)[0]
+    off_g = gid[off]
+    off_po = project(off) if off.size else np.zeros((0, 2))
+    # per group zeta_h: farthest distance plus the extent of its points
+    d_max = np.maximum.reduceat(d, starts)
+    x_ext = np.maximum.reduceat(p[:, 0], starts) - np.minimum.reduceat(p[:, 0], starts)
+    y_ext = np.maximum.reduceat(p[:, 1], starts) - np.minimum.reduceat(p[:, 1], starts)
+    nb_ = np.searchsorted(near_g, np.arange(len(fast) + 1))
+    fb_ = np.searchsorted(far_g, np.arange(len(fast) + 1))
+    ob_ = np.searchsorted(off_g, np.arange(len(fast) + 1))
+    for j, g in enumerate(fast):
+        _, _, tag, index = groups[g]
+        parts = [p[near[nb_[j]:nb_[j + 1]], :2], far_po[fb_[j]:fb_[j + 1]]]
+        if ob_[j + 1] > ob_[j]:
+            parts += [p[off[ob_[j]:ob_[j + 1]], :2], off_po[ob_[j]:ob_[j + 1]]]
+        far_m = float(d_max[j]) + float(np.hypot(x_ext[j], y_ext[j]))
+        z = sensor.noise_bound_m + zeta_r(far_m, sensor) + zeta_pose(far_m, sensor, k_sigma)
+        hull = simplify_outer(convex_hull(np.concatenate(parts)), SIMPLIFY_M, max_vertices=12, max_rounds=6)
+        poly = inflate(hull, max(z, 1e-3))
+        a, b = halfplanes(poly)
+        out[g] = Area(poly, a, b, source_vehicle, tag, index, float(z))
+    return out  # type: ignore[return-value]
+
+
 def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m: float) -> Area:
     """Occupied area of a reported vehicle body: its footprint inflated by the pose margin."""
     poly = inflate(convex_hull(footprint_m), max(margin_m, 1e-3))
