@@ -20,9 +20,9 @@ from proto.fdii import UnsafePolygon
 from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
-from services.perception.geometry import (EMPTY, bbox_overlap, clip_convex, convex_hull, halfplanes, inflate,
-                                          points_in_convex, polygon_area, regular_polygon, sample_polygon,
-                                          subtract_convex)
+from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
+                                          halfplanes, inflate, points_in_convex, polygon_area, regular_polygon,
+                                          sample_polygon, subtract_convex)
 from services.perception.occupied_area import Area
 
 
@@ -197,17 +197,22 @@ def intersect_areas(a: Area, u: Area) -> np.ndarray:
     return _intersect_overlapping(a, u)
 
 
-def _intersect_overlapping(a: Area, u: Area) -> np.ndarray:
-    """intersect_areas for two areas whose bounding boxes overlap."""
+def _intersect_overlapping(a: Area, u: Area, ea: np.ndarray | None = None, eu: np.ndarray | None = None
+                           ) -> np.ndarray:
+    """intersect_areas for two areas whose bounding boxes overlap (``ea``/``eu``: their
+    bounding-box extents, if known)."""
     pa, pu = a.polygon_m, u.polygon_m
     # separating edge (all of one polygon outside an edge of the other): empty, no clipping
     if ((pu @ a.a_l.T + a.b_l[None, :]).min(axis=0) >= 0).any() or \
             ((pa @ u.a_l.T + u.b_l[None, :]).min(axis=0) >= 0).any():
         return EMPTY
-    ea, eu = np.ptp(pa, axis=0), np.ptp(pu, axis=0)
+    ea = np.ptp(pa, axis=0) if ea is None else ea
+    eu = np.ptp(pu, axis=0) if eu is None else eu
+    if pa.shape[0] < 3 or pu.shape[0] < 3:
+        return EMPTY
     if ea[0] * ea[1] <= eu[0] * eu[1]:
-        return clip_convex(pa, pu, (u.a_l, u.b_l))
-    return clip_convex(pu, pa, (a.a_l, a.b_l))
+        return clip_by_halfplanes(pa, u.a_l, u.b_l)
+    return clip_by_halfplanes(pu, a.a_l, a.b_l)
 
 
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray) -> list[Piece]:
@@ -221,8 +226,10 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
         a_lo, a_hi = nb.bounds
         near = np.nonzero((a_lo[:, 0] <= hi[0]) & (lo[0] <= a_hi[:, 0]) & (a_lo[:, 1] <= hi[1])
                           & (lo[1] <= a_hi[:, 1]))[0]
+        ea = hi - lo
+        ext = a_hi - a_lo
         for i in near.tolist():
-            q = _intersect_overlapping(area, nb.areas[i])
+            q = _intersect_overlapping(area, nb.areas[i], ea, ext[i])
             if q.shape[0] >= 3:
                 out.append(Piece(q, "verified"))
     out += [Piece(q, "unverified") for q in subtract_convex(p, i_j)]

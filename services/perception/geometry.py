@@ -257,6 +257,12 @@ def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np
     if s.shape[0] < 3 or clip.shape[0] < 3 or not bbox_overlap(s, clip):
         return EMPTY
     a, b = halfplanes(clip) if clip_halfplanes is None else clip_halfplanes
+    return clip_by_halfplanes(s, a, b)
+
+
+def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """clip_convex of convex ``s`` (>= 3 vertices) by the polygon with half-planes (a_l, b_l),
+    once their bounding boxes are known to overlap."""
     if a.shape[0] == 0:
         return EMPTY
     h = s @ a.T + b[None, :]
