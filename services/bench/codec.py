@@ -139,7 +139,11 @@ def _machine() -> dict:
                     break
     except OSError:
         pass
-    return {"cpu": model, "cores": os.cpu_count(),
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]  # a shared machine skews wall times
+    except OSError:
+        load = None
+    return {"cpu": model, "cores": os.cpu_count(), "load_average": load,
             "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
             else os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__}
@@ -213,7 +217,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"scan: {source}, shape {ranges.shape[0]}x{ranges.shape[1]}, "
           f"{100 * result['scan']['valid_fraction']:.1f} % returns")
     m = result["machine"]
-    print(f"machine: {m['cpu']}, {m['cores']} cores; medians of {args.repeats} interleaved runs")
+    print(f"machine: {m['cpu']}, {m['cores']} cores, load {m['load_average']}; medians of "
+          f"{args.repeats} interleaved runs")
     print(f"{'method':<9}{'bytes':>10}{'bits/pt':>9}{'encode ms':>11}{'decode ms':>11}"
           f"{'(cpu ms)':>14}{'max err mm':>12}")
     for name, r in methods.items():

@@ -230,3 +230,74 @@ def test_bench_reads_npz(tmp_path, capsys):
         assert set(row) >= {"bytes", "encode_ms", "decode_ms", "max_error_m"}, name
     assert out["methods"]["ours"]["max_error_m"] <= 0.005 + 1e-5
     assert out["methods"]["zstd"]["max_error_m"] == 0.0
+
+
+def test_work_buffers_do_not_leak_between_calls():
+    """The codec reuses per-thread work buffers: results must not depend on earlier calls of
+    other shapes, and returned arrays must not alias the buffers."""
+    a, b = _scan(21, 64, 1024, 0.07), _scan(22, 5, 77, 0.3)
+    data_a, data_b = encode_scan(a), encode_scan(b)
+    dec_a = decode_scan(data_a)
+    kept = dec_a.ranges_m.copy()
+    assert encode_scan(b) == data_b and encode_scan(a) == data_a
+    decode_scan(data_b)
+    decode_scan(data_a)
+    assert np.array_equal(dec_a.ranges_m, kept, equal_nan=True)  # not overwritten
+    big = _scan(23, 200, 1000, 0.1)                                # above the reuse limit
+    assert decode_scan(encode_scan(big)).ranges_m.shape == big.shape
+    assert encode_scan(a) == data_a
+
+
+def test_threads_get_their_own_work_buffers():
+    from concurrent.futures import ThreadPoolExecutor
+    scans = [_scan(30 + i, 16 + 8 * i, 300 + 50 * i, 0.1) for i in range(4)]
+    serial = [encode_scan(s) for s in scans]
+
+    def work(i):
+        return [(encode_scan(scans[i]), decode_scan(serial[i]).ranges_m) for _ in range(20)]
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(work, range(4)))
+    for i, runs in enumerate(results):
+        ref = decode_scan(serial[i]).ranges_m
+        for data, ranges in runs:
+            assert data == serial[i] and np.array_equal(ranges, ref, equal_nan=True)
+
+
+def test_predict_level_matches_the_direct_formulas():
+    """The fast padded-layout predictor equals a plain per-cell transcription of the model."""
+    from proto import scan_codec_transform as tr
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        c, w = int(rng.integers(1, 6)), int(rng.integers(2, 120))
+        v = rng.integers(0, 3000, (c, w)).astype(np.int32)
+        v[:, ::3] += rng.integers(-40, 40, (c, (w + 2) // 3)).astype(np.int32)
+        m = rng.random((c, w)) > 0.2
+        for s in tr.level_strides(w, 4):
+            cols, pred, ctx = tr.predict_level(v, m, s)
+            known, km = v[:, ::2 * s], m[:, ::2 * s]
+            k = known.shape[1]
+            for ch in range(c):
+                def kv(i):
+                    return int(known[ch, min(max(i, 0), k - 1)])
+
+                def kmask(i):
+                    return bool(km[ch, min(max(i, 0), k - 1)])
+
+                for j, p in enumerate(range(s, w, 2 * s)):
+                    left, right = kv(j), kv(j + 1)
+                    ml, mr = kmask(j), kmask(j + 1)
+                    want = (left + right) >> 1
+                    if ml != mr:
+                        want = left if ml else right
+                    sd = [abs(kv(i - 1) - 2 * kv(i) + kv(i + 1)) for i in range(j - 2, j + 4)]
+                    act = sd[2] + sd[3]
+                    ctx_want = (act >= 24) + (act >= 64) if ml and mr else tr.EDGE
+                    taps_ok = all(kmask(i) for i in (j - 3, j - 2, j, j + 1, j + 3, j + 4))
+                    if (s <= 4 and ml and mr and max(sd) < 16 and taps_ok
+                            and p - 7 * s >= 0 and p + 7 * s < w):
+                        total = (36 * (left + right) + 28 * (kv(j - 1) + kv(j + 2))
+                                 + 12 * (kv(j - 2) + kv(j + 3)) - 12 * (kv(j - 3) + kv(j + 4)))
+                        want = (total + 64) >> 7
+                    assert pred[ch, j] == want, (c, w, s, ch, j)
+                    assert ctx[ch, j] == (ctx_want if m[ch, p] else tr.N_CONTEXTS)
