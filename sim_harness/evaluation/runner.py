@@ -87,7 +87,7 @@ class EvalBrain(VehicleBrain):
     """VehicleBrain that remembers the region it asked its neighbours about (for coverage)."""
 
     def on_neighbour_replies(self, frame, replies, missing):
-        self.fdii.roi[frame.lidar.seq] = tuple(frame.roi_m)
+        self.fdii.roi[frame.lidar.seq] = None if frame.roi_m is None else tuple(frame.roi_m)
         return super().on_neighbour_replies(frame, replies, missing)
 
 
