@@ -69,12 +69,9 @@ def measure(channels: int, columns: int, n: int, ticks: int) -> dict:
 def machine() -> dict:
     import open3d
 
-    model = ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), "")
-    except OSError:
-        pass
+    from services.bench.machine import cpu_model
+
+    model = cpu_model()
     return {"cpu": model or platform.processor(), "cpus": os.cpu_count(), "python": platform.python_version(),
             "open3d": open3d.__version__, "numpy": np.__version__,
             "loadavg": [round(x, 2) for x in os.getloadavg()]}

@@ -130,19 +130,9 @@ class _Zstd:
 
 
 def _machine() -> dict:
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        load = [round(x, 2) for x in os.getloadavg()]  # a shared machine skews wall times
-    except OSError:
-        load = None
+    from services.bench.machine import cpu_model, load_average
+
+    model, load = cpu_model(), load_average()
     return {"cpu": model, "cores": os.cpu_count(), "load_average": load,
             "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
             else os.cpu_count(), "python": platform.python_version(),

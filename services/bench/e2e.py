@@ -218,14 +218,11 @@ def _flood(ep: str, victim: str, stop: threading.Event) -> None:
 
 
 def _machine() -> str:
-    try:
-        model = next(l.split(":", 1)[1].strip() for l in Path("/proc/cpuinfo").read_text().splitlines()
-                     if l.startswith("model name"))
-    except (OSError, StopIteration):
-        model = "unknown CPU"
     import os
 
-    return f"{model}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}"
+    from services.bench.machine import cpu_model
+
+    return f"{cpu_model()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}"
 
 
 def run(args: argparse.Namespace) -> int:

@@ -142,12 +142,9 @@ def run_case(channels: int, columns: int, n_nb: int, n_frames: int, warmup: int 
 
 def machine() -> dict:
     """CPU model, cores, versions and the 1/5/15-minute load average."""
-    model = ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), "")
-    except OSError:
-        pass
+    from services.bench.machine import cpu_model
+
+    model = cpu_model()
     return {"cpu": model or platform.processor() or platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version(), "numpy": np.__version__,
             "load_avg": [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None}
