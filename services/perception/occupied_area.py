@@ -120,19 +120,7 @@ def _hull_candidates_by_column(p: np.ndarray, s: np.ndarray, max_range_m: float,
     far = idx[reach[idx] >= rmax[col] * (1.0 - 1e-9) - 1e-12]
     off = np.nonzero(~on)[0]
 
-    def project(k: np.ndarray) -> np.ndarray:
-        dk = d[k]
-        ok = dk > 1e-9
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ux = np.where(ok, dx[k] / dk, 0.0)
-            uy = np.where(ok, dy[k] / dk, 0.0)
-        r = np.where(ok, reach[k], 0.0)
-        out = np.empty((k.size, 2))
-        out[:, 0] = s[0] + ux * r + np.where(ok, 0.0, dx[k])
-        out[:, 1] = s[1] + uy * r + np.where(ok, 0.0, dy[k])
-        return out
-
-    po = project(far)
+    po = _project(s, dx, dy, d, reach, far)
     rr = np.hypot(po[:, 0] - s[0], po[:, 1] - s[1])
     cf = columns[far]
     order = np.lexsort((-rr, cf))
@@ -140,7 +128,7 @@ def _hull_candidates_by_column(p: np.ndarray, s: np.ndarray, max_range_m: float,
     first = order[np.concatenate([[True], cs[1:] != cs[:-1]])]
     parts = [p[near, :2], po[first]]
     if off.size:
-        parts += [p[off, :2], project(off)]
+        parts += [p[off, :2], _project(s, dx, dy, d, reach, off)]
     return np.concatenate(parts), d
 
 
@@ -224,19 +212,7 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     near = near[np.unique(gid[near] * n_col + cols[near], return_index=True)[1]]
     far = idx[reach[idx] >= rmax[key] * (1.0 - 1e-9) - 1e-12]
 
-    def project(k: np.ndarray) -> np.ndarray:
-        dk = d[k]
-        ok = dk > 1e-9
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ux = np.where(ok, dx[k] / dk, 0.0)
-            uy = np.where(ok, dy[k] / dk, 0.0)
-        r = np.where(ok, reach[k], 0.0)
-        o = np.empty((k.size, 2))
-        o[:, 0] = s[0] + ux * r + np.where(ok, 0.0, dx[k])
-        o[:, 1] = s[1] + uy * r + np.where(ok, 0.0, dy[k])
-        return o
-
-    po = project(far)
+    po = _project(s, dx, dy, d, reach, far)
     rr = np.hypot(po[:, 0] - s[0], po[:, 1] - s[1])
     kf = gid[far] * n_col + cols[far]
     order = np.lexsort((-rr, kf))
@@ -246,7 +222,7 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     near_g = gid[near]
     off = np.nonzero(~on)[0]
     off_g = gid[off]
-    off_po = project(off) if off.size else np.zeros((0, 2))
+    off_po = _project(s, dx, dy, d, reach, off) if off.size else np.zeros((0, 2))
     # per group zeta_h: farthest distance plus the extent of its points
     d_max = np.maximum.reduceat(d, starts)
     x_ext = np.maximum.reduceat(p[:, 0], starts) - np.minimum.reduceat(p[:, 0], starts)
@@ -274,3 +250,18 @@ def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m
     a, b = halfplanes(poly)
     return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
 
+
+def _project(s, dx: np.ndarray, dy: np.ndarray, d: np.ndarray, reach: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """World xy of points k pushed out from the sensor s to their radial reach (the
+    oblique projection O^p or the vertical projection, whichever ``reach`` holds); a point
+    under the sensor (d ~ 0) stays where it is."""
+    dk = d[k]
+    ok = dk > 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = np.where(ok, dx[k] / dk, 0.0)
+        uy = np.where(ok, dy[k] / dk, 0.0)
+    r = np.where(ok, reach[k], 0.0)
+    out = np.empty((k.size, 2))
+    out[:, 0] = s[0] + ux * r + np.where(ok, 0.0, dx[k])
+    out[:, 1] = s[1] + uy * r + np.where(ok, 0.0, dy[k])
+    return out
