@@ -50,8 +50,25 @@ def _iptables(ns: str, op: str, rule: list[str]) -> None:
     ns_exec(ns, ["iptables", "-w", "2", op, *rule])
 
 
+class _IptablesFault(Fault):
+    """A fault made of iptables rules in namespace ``self.ns``: inserted on start, deleted on stop."""
+
+    ns: str
+
+    def _rules(self) -> list[list[str]]:
+        raise NotImplementedError
+
+    def _start(self) -> None:
+        for r in self._rules():
+            _iptables(self.ns, "-I", r)
+
+    def _stop(self) -> None:
+        for r in self._rules():
+            _iptables(self.ns, "-D", r)
+
+
 @dataclass
-class Loss(Fault):
+class Loss(_IptablesFault):
     """Random packet loss ``probability`` in both directions of ``dev`` in namespace ``ns``."""
 
     ns: str
@@ -67,17 +84,10 @@ class Loss(Fault):
                 "-j", "DROP"]
         return [["INPUT", "-i", self.dev, *stat], ["OUTPUT", "-o", self.dev, *stat]]
 
-    def _start(self) -> None:
-        for r in self._rules():
-            _iptables(self.ns, "-I", r)
-
-    def _stop(self) -> None:
-        for r in self._rules():
-            _iptables(self.ns, "-D", r)
 
 
 @dataclass
-class Partition(Fault):
+class Partition(_IptablesFault):
     """Drop every packet between namespace ``ns`` and each address in ``peers`` (only on
     interface ``dev`` when given: the V2V link, while the sensor-bus link keeps working)."""
 
@@ -97,13 +107,6 @@ class Partition(Fault):
             rules += [["INPUT", *i_dev, "-s", addr, "-j", "DROP"], ["OUTPUT", *o_dev, "-d", addr, "-j", "DROP"]]
         return rules
 
-    def _start(self) -> None:
-        for r in self._rules():
-            _iptables(self.ns, "-I", r)
-
-    def _stop(self) -> None:
-        for r in self._rules():
-            _iptables(self.ns, "-D", r)
 
 
 @dataclass
