@@ -98,14 +98,7 @@ def _hull_candidates_by_column(p: np.ndarray, s: np.ndarray, max_range_m: float,
     recomputed from the projected point (what radial_extremes compares). Oblique
     projections are computed only for those near-ties, with oblique_projection's formulas.
     """
-    dx = p[:, 0] - s[0]
-    dy = p[:, 1] - s[1]
-    d = np.hypot(dx, dy)
-    h = s[2]
-    drop = h - p[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        scale = np.where(drop > 1e-9, h / drop, np.inf)
-    reach = np.minimum(d * scale, np.maximum(max_range_m, d))
+    dx, dy, d, reach = _radial_reach(p, s, max_range_m)
     on = columns >= 0
     idx = np.nonzero(on)[0]
     col = columns[idx]
@@ -193,14 +186,7 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     gid = np.repeat(np.arange(len(fast)), sizes)
     n_col = sensor.columns
-    dx = p[:, 0] - s[0]
-    dy = p[:, 1] - s[1]
-    d = np.hypot(dx, dy)
-    h = s[2]
-    drop = h - p[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        scale = np.where(drop > 1e-9, h / drop, np.inf)
-    reach = np.minimum(d * scale, np.maximum(sensor.max_range_m, d))
+    dx, dy, d, reach = _radial_reach(p, s, sensor.max_range_m)
     on = cols >= 0
     idx = np.nonzero(on)[0]
     key = gid[idx] * n_col + cols[idx]
@@ -265,3 +251,18 @@ def _project(s, dx: np.ndarray, dy: np.ndarray, d: np.ndarray, reach: np.ndarray
     out[:, 0] = s[0] + ux * r + np.where(ok, 0.0, dx[k])
     out[:, 1] = s[1] + uy * r + np.where(ok, 0.0, dy[k])
     return out
+
+
+def _radial_reach(p: np.ndarray, s, max_range_m: float):
+    """Offsets (dx, dy) and horizontal distance d of points p from the sensor s, and how far
+    from the sensor each point's ray meets the ground (its oblique projection O^p), capped
+    at max range for points at or above the sensor height (no ground hit)."""
+    dx = p[:, 0] - s[0]
+    dy = p[:, 1] - s[1]
+    d = np.hypot(dx, dy)
+    h = s[2]
+    drop = h - p[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(drop > 1e-9, h / drop, np.inf)
+    reach = np.minimum(d * scale, np.maximum(max_range_m, d))
+    return dx, dy, d, reach
