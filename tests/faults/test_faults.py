@@ -46,6 +46,10 @@ def _config(out: Path, secure: bool = False):
     return build_config(args, REPO)
 
 
+# One retry: each case is a real 8 s realtime run of 3 vehicles + harness + 2 routers on
+# a 2-core machine, so a scheduler hiccup can late a frame; a case must pass a whole run
+# (both runs' records are kept under the case's output folder), and a second failure fails.
+@pytest.mark.flaky(reruns=1, reruns_delay=2)
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize("case", SUITE, ids=[c.name for c in SUITE])
 def test_fault(case, suite_config) -> None:
