@@ -47,8 +47,8 @@ def _config(out: Path, secure: bool = False):
 
 
 # One retry: each case is a real 8 s realtime run of 3 vehicles + harness + 2 routers on
-# a 2-core machine, so a scheduler hiccup can late a frame; a case must pass a whole run
-# (both runs' records are kept under the case's output folder), and a second failure fails.
+# a 2-core machine, where a scheduler hiccup can make a frame late; a case must pass one
+# whole run, and failing twice fails the test.
 @pytest.mark.flaky(reruns=1, reruns_delay=2)
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize("case", SUITE, ids=[c.name for c in SUITE])
