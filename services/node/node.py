@@ -127,7 +127,7 @@ class VehicleNode:
                 payload = self.brain.answer_query(
                     str(q.parameters),
                     wait_s=self.settings.query_wait_fraction * self.brain.config.query_deadline_s)
-                q.reply(q.key_expr, payload)
+                q.reply(q.key_expr, payload, priority=self._interactive, express=True)
                 self.counters["queries_answered"] += 1
                 self.bytes_sent["scan_reply"] += len(payload)
             except QueryRefused as e:
@@ -182,6 +182,7 @@ class VehicleNode:
         import zenoh
 
         vid = self.brain.vehicle_id
+        self._interactive = zenoh.Priority.INTERACTIVE_HIGH
         session = self._open(self.settings.zenoh)
         # the sensor bus: the harness's world, on-board in a real car (same session if unset)
         sim = session if self.settings.sim_zenoh is None else self._open(self.settings.sim_zenoh)
@@ -190,8 +191,15 @@ class VehicleNode:
         control = None
         decls = []
         try:
+            # priorities: the command is real time; a neighbour's query and our reply are
+            # interactive (they overtake the bulk full-scan stream in zenoh's queues after a
+            # lossy spell); the published full scan is bulk data nobody waits for
+            prio = {"scan": zenoh.Priority.DATA_LOW, "occupied": zenoh.Priority.DATA,
+                    "fdii": zenoh.Priority.DATA, "cmd": zenoh.Priority.REAL_TIME}
+
             def publishers(topic: str, on: list) -> list:
-                return [z.declare_publisher(keys.vehicle_key(vid, topic),
+                return [z.declare_publisher(keys.vehicle_key(vid, topic), priority=prio[topic],
+                                            express=topic == "cmd",
                                             congestion_control=zenoh.CongestionControl.DROP) for z in on]
 
             # V2V on the V2V bus; the command (actuators) on the sensor bus; FDII reports on
@@ -325,7 +333,8 @@ class VehicleNode:
         for nb, params in plans:
             session.get(f"{keys.vehicle_key(nb, 'scan')}?{params}",
                         handler=lambda r, nb=nb: replies.put((nb, r)),
-                        timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode())
+                        timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode(),
+                        priority=self._interactive, express=True)
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
         deadline = t0 + self.brain.config.query_deadline_s
