@@ -77,7 +77,7 @@ class ProcessGroup:
     def stop(self, name: str, grace_s: float = 3.0) -> int | None:
         for c in self.children:
             if c.name == name:
-                return _stop(c.proc, grace_s)
+                return stop_process(c.proc, grace_s)
         raise KeyError(name)
 
     def stop_all(self, grace_s: float = 3.0) -> dict[str, int | None]:
@@ -90,7 +90,7 @@ class ProcessGroup:
         deadline = time.monotonic() + grace_s
         codes: dict[str, int | None] = {}
         for c in reversed(self.children):
-            codes[c.name] = _stop(c.proc, max(0.0, deadline - time.monotonic()))
+            codes[c.name] = stop_process(c.proc, max(0.0, deadline - time.monotonic()))
         return codes
 
     def __enter__(self) -> "ProcessGroup":
@@ -100,7 +100,8 @@ class ProcessGroup:
         self.stop_all()
 
 
-def _stop(proc: subprocess.Popen, grace_s: float) -> int | None:
+def stop_process(proc: subprocess.Popen, grace_s: float = 10.0) -> int | None:
+    """SIGTERM ``proc`` (one we started), SIGKILL it after ``grace_s``; its exit code."""
     if proc.poll() is None:
         try:
             proc.send_signal(signal.SIGTERM)

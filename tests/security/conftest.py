@@ -58,12 +58,9 @@ def secure_router(pki, tmp_path_factory):
             pytest.fail(f"router did not start: {line}{proc.communicate(timeout=10)[0]}")
         yield ep
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+        from services.procs import stop_process
+
+        stop_process(proc)
 
 
 def client_config(ep: str, certs: Path | None, name: str | None, mtls: bool = True,

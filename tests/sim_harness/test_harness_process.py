@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from services.procs import stop_process
 import yaml
 
 from harness_testutil import small_scene
@@ -50,13 +52,7 @@ def free_port() -> int:
 
 
 def stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=5)
+    stop_process(p)
 
 
 def test_harness_plays_a_scene_with_a_fake_vehicle(tmp_path):
