@@ -26,6 +26,7 @@ import os
 import platform
 import resource
 import time
+import warnings
 
 import numpy as np
 
@@ -77,6 +78,10 @@ class _DoMpc:
     def __init__(self, cfg: MpcConfig, polygons: list[np.ndarray]) -> None:
         import casadi as ca
         import do_mpc                                        # bench-only extra
+        try:                  # do-mpc relies on CasADi's legacy numpy dispatch (casadi #2959)
+            ca.GlobalOptions.setNumpyMode(-1)
+        except AttributeError:
+            pass
         t0 = time.perf_counter()
         m = model_of(cfg)
         model = do_mpc.model.Model("discrete")
@@ -103,7 +108,9 @@ class _DoMpc:
             hb = lambda s: ca.mmax(ca.mtimes(ca.DM(a), s) + ca.DM(b))   # noqa: E731
             dcbf = (1.0 - cfg.gamma) * hb(x[0:2]) - hb(xn[0:2])          # <= 0
             mpc.set_nl_cons(f"dcbf{k}", dcbf, ub=0.0)
-        mpc.setup()
+        with warnings.catch_warnings():   # "rterm was not set": R is in lterm, as in eq. 5
+            warnings.filterwarnings("ignore", message="rterm was not set")
+            mpc.setup()
         self.mpc, self._started = mpc, False
         self.build_ms = (time.perf_counter() - t0) * 1e3
 

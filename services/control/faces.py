@@ -79,7 +79,8 @@ def select_faces(A, B, h0, s_bar) -> tuple[np.ndarray, np.ndarray]:
     floor = np.minimum(h0.max(axis=1), 0.0)[:, None]
     score[:, 0, :] = np.where(h0 >= floor, h[:, 1, :], -np.inf)
     l_sel = score.argmax(axis=2)                              # (n, T)
-    return np.take_along_axis(A, l_sel[..., None], axis=1), np.take_along_axis(B, l_sel, axis=1)
+    rows = np.arange(l_sel.shape[0])[:, None]
+    return A[rows, l_sel], B[rows, l_sel]
 
 
 def step_shortfall(A, B, h0, hbar0, s1, g1: float) -> float:

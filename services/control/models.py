@@ -8,6 +8,7 @@ the state so that the barrier h_l(s) = a_l . s + b_l can be evaluated on it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -51,9 +52,9 @@ class DoubleIntegrator:
     def max_step_m(self, x: np.ndarray, u_lim: np.ndarray, x_lo, x_hi) -> float:
         """Upper bound on |s[t+1] - s[t]| over the horizon: dt |v| + b |u| with |v| the larger
         of the current speed and the speed bound of X (inf if X leaves the speed unbounded)."""
-        vb = float(np.hypot(max(abs(x_lo[2]), abs(x_hi[2])), max(abs(x_lo[3]), abs(x_hi[3]))))
-        v = max(vb, float(np.hypot(x[2], x[3])))
-        return self.dt * v + float(self.B[0, 0]) * float(np.hypot(*u_lim))
+        vb = math.hypot(max(abs(x_lo[2]), abs(x_hi[2])), max(abs(x_lo[3]), abs(x_hi[3])))
+        v = max(vb, math.hypot(float(x[2]), float(x[3])))
+        return self.dt * v + float(self.B[0, 0]) * math.hypot(float(u_lim[0]), float(u_lim[1]))
 
     def brake(self, x: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
         """Drive the velocity to zero as fast as the input bounds allow."""

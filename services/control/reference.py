@@ -74,6 +74,11 @@ class VisibilityPlanner:
         self.clearance_m, self.switch_m, self.hysteresis_m = clearance_m, switch_m, hysteresis_m
         self._key: bytes | None = None
         self._prev: np.ndarray | None = None
+        # h_l(goal) for the goal-visibility test, kept while the face arrays (FaceCache
+        # returns the same read-only object while the polygons do not change) and goal do
+        self._goal_key: np.ndarray | None = None
+        self._goal = np.full(2, np.nan)
+        self._h_goal = np.zeros((0, 0))
 
     # --- graph (cached per polygon set and goal) ---------------------------------------
     def _build(self, A: np.ndarray, B: np.ndarray, counts: np.ndarray, goal: np.ndarray) -> None:
@@ -108,10 +113,13 @@ class VisibilityPlanner:
         return out
 
     @staticmethod
-    def _visible(V: np.ndarray, s0: np.ndarray, A: np.ndarray, num: np.ndarray) -> np.ndarray:
+    def _visible(V: np.ndarray, s0: np.ndarray, A: np.ndarray, num: np.ndarray,
+                 den: np.ndarray | None = None) -> np.ndarray:
         """(N,) bool: the segment s0 -> V[n] stays out of every polygon shrunk by the margin
-        (Cyrus-Beck on num + t den < 0, t in [0, 1], num = h_l(s0) - margin + tol)."""
-        den = np.einsum("pfk,nk->npf", A, V - s0)                             # (N, P, F)
+        (Cyrus-Beck on num + t den < 0, t in [0, 1], num = h_l(s0) - margin + tol,
+        den = a_l . (V[n] - s0), computed here unless given)."""
+        if den is None:
+            den = np.einsum("pfk,nk->npf", A, V - s0)                         # (N, P, F)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = -num / den
         t_lo = np.maximum(np.where(den < 0.0, ratio, -np.inf).max(axis=2), 0.0)
@@ -130,7 +138,11 @@ class VisibilityPlanner:
         hbar if it is already closer (inside a margin it is not blocked by that layer)."""
         margin = np.minimum(h0.max(axis=1), 0.5 * self.clearance_m)            # (P,)
         num = (h0 - margin[:, None])[None] + _TOL                             # (1, P, F)
-        if self._visible(goal[None], s0, A, num)[0]:            # the goal first: most steps
+        if self._goal_key is not A or A.flags.writeable or not np.array_equal(self._goal, goal):
+            self._goal_key, self._goal = A, goal.copy()
+            self._h_goal = A @ goal + B                                       # h_l(goal)
+        # a_l . (goal - s0) = h_l(goal) - h_l(s0): no product per step
+        if self._visible(goal[None], s0, A, num, (self._h_goal - h0)[None])[0]:  # the goal first
             self._prev = None
             return goal, False
         key = A.tobytes() + B.tobytes() + goal.tobytes()        # graph only when blocked
