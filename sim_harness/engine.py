@@ -187,17 +187,19 @@ class Simulation:
             present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
             counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))
             per_obj = {n: int(c) for n, c in zip(s.object_names, counts) if c}
-            if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
+            n_ao = per_obj.get(AO_NAME, 0)
+            if active and a.kind == "AO" and n_ao > 0:
                 info["ao_check"], detail = T.ao_detector_check(ranges, extra, msg.sensor, msg.pose, self.sim_map,
                                                                footprints[AO_NAME])
+                resolvable = n_ao >= T.ao_min_returns()   # else below the detector's resolution
                 if v.id == a.victim:
-                    label = "AO"
+                    label = "AO" if resolvable else "NONE"
                     if info["ao_check"] == "detected":
                         self._fail(f"AO scene {sc.name}: the victim {v.id}'s detector finds the adversarial "
                                    f"object at frame {self.seq}: {detail}")
                     elif info["ao_check"] == "unavailable":
                         self._warn(f"AO check not run: {detail}")
-                elif info["ao_check"] == "missed":
+                elif info["ao_check"] == "missed" and resolvable:
                     label = "AO"
             vtruth[v.id] = T.VehicleTruth(v.id, self.seq, label, mask, int(len(extra)), per_obj, **info)
             self._check_expect(v.id, label, active or a is None)

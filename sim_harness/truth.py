@@ -10,7 +10,10 @@ and vertical field of view and the segment to it crosses no real object (the nei
 own body excepted).
 
 The AO check runs the vehicles' own detector (``services.perception.perceive``) on a scan:
-the object is missed if no detected box's footprint intersects the object's footprint.
+the object is missed if no detected box's footprint intersects the object's footprint. A
+vehicle's frame is AO only if its scan has at least :func:`ao_min_returns` returns on the
+object (the detector's count prior); with fewer the object is below any detector's
+resolution for that vehicle and its frame is NONE.
 """
 
 from __future__ import annotations
@@ -95,6 +98,17 @@ def visible_fraction(scene: CastScene, sensor_xyz: np.ndarray, cfg: LidarConfig,
     clear = ~np.isfinite(t) | (t >= dist - 1e-3) | (names == own_name)
     seen = (in_view & clear).reshape(k, n).any(axis=0)
     return float(seen.mean())
+
+
+def ao_min_returns() -> int:
+    """Fewest returns on the adversarial object for AO to be a detector failure: the
+    detector's own count prior (``PerceptionConfig.min_box_points``). With fewer, no
+    detector could box it (below its resolution): not an attack on that vehicle."""
+    try:
+        from services.perception import PerceptionConfig
+    except ImportError:
+        return 8
+    return int(PerceptionConfig().min_box_points)
 
 
 def ao_detector_check(ranges_m, extra_points_m, sensor, pose, sim_map, ao_footprint) -> tuple[str, str]:

@@ -58,10 +58,16 @@ def residual_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
     Inside and on j's surface is a real object the victim's detector did not box. It is an
     adversarial object only if the detector could have boxed it by its count prior
     (``PerceptionConfig.min_box_points``, the detector's minimum points per object); fewer is clutter
-    below the detector's resolution: REAL, no attack (it stays in the unsafe region)."""
+    below the detector's resolution: REAL, no attack (it stays in the unsafe region).
+
+    The same count prior applies to every branch: a PRA replaces each removed return by one
+    spoofed point, so a cluster of fewer than ``min_box_points`` points cannot stand for a
+    removed object the detector would have boxed; it is CLUTTER whatever j sees there."""
+    if ev.total < cfg.perception.min_box_points:
+        return "CLUTTER"
     if ev.outside <= cfg.outlier_fraction * ev.seen:
-        if ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1):
-            return "AO" if ev.total >= cfg.perception.min_box_points else "CLUTTER"
+        if ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1) or ev.witness >= cfg.min_evidence_points:
+            return "AO"
         return "PRA3"
     if ev.inside <= cfg.outlier_fraction * ev.seen:
         return "PRA1"

@@ -59,6 +59,8 @@ class NeighbourData:
     body_areas: list[Area]
     free: FreeSpace
     n_points: int
+    obstacle_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """j's own obstacle returns (xy, after map pruning and ground removal, bodies excluded)."""
 
     @cached_property
     def areas(self) -> list[Area]:
@@ -133,7 +135,8 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     body_areas = areas[:n_body]
     box_areas = {g[3]: a for g, a in zip(groups[n_body:n_box], areas[n_body:n_box])}
     residual_areas = areas[n_box:]
-    return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]))
+    return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]),
+                         np.ascontiguousarray(rest[:, :2], dtype=np.float64))
 
 
 def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perception, sensor: SensorModel,

@@ -114,7 +114,8 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     for c in p.residual_clusters:
         q = p.points_m[c]
         depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
-        res_dec.append(decide_residual([scan_match(q, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma, depth)
+        res_dec.append(decide_residual([scan_match(q, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma, depth,
+                                                   witness_cell_m=pc.cluster_cell_m)
                                         for nb in nbs], config))
     t3, c3 = time.perf_counter(), time.thread_time()
     views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}

@@ -9,7 +9,7 @@ import numpy as np
 from proto.scan import SensorModel
 from services.fdii.neighbour import NeighbourData, area_bounds
 from services.fdii.visibility import in_free_space, margin_for, on_first_surface
-from services.perception.geometry import hbar
+from services.perception.geometry import convex_hull, hbar, points_in_convex
 from services.perception.occupied_area import Area
 
 
@@ -29,6 +29,9 @@ class MatchEvidence:
     outside: int
     unknown: int
     on_surface: int = 0
+    witness: int = 0
+    """j's own obstacle returns on the subject's footprint (within the tolerances of the hull
+    of its points): j's LiDAR hit something physically there."""
 
     @property
     def seen(self) -> int:
@@ -110,9 +113,30 @@ def victim_tolerance(points_m: np.ndarray, victim_xyz: np.ndarray, victim_sensor
                                                     + victim_sensor.pose_yaw_stddev_rad * d)
 
 
+def witness_returns(xy: np.ndarray, tol_m: float, nb: NeighbourData, k_sigma: float, cell_m: float) -> int:
+    """How many of j's own obstacle returns lie on the subject's footprint: within
+    ``tol_m`` (the victim's bound) + j's visibility margin + one clustering cell of the
+    convex hull of the subject's points P(O) (both LiDARs sample the same surface only to
+    within those bounds)."""
+    q = nb.obstacle_xy
+    if q.shape[0] == 0 or xy.shape[0] == 0:
+        return 0
+    d = float(np.hypot(*(xy.mean(axis=0) - nb.sensor_xyz[:2])))
+    tol = float(tol_m) + float(margin_for(nb.sensor, np.array(d), k_sigma)) + cell_m
+    lo, hi = xy.min(axis=0) - tol, xy.max(axis=0) + tol
+    near = q[(q[:, 0] >= lo[0]) & (q[:, 0] <= hi[0]) & (q[:, 1] >= lo[1]) & (q[:, 1] <= hi[1])]
+    if near.shape[0] == 0:
+        return 0
+    hull = convex_hull(xy)
+    if hull.shape[0] < 3:
+        d_min = np.min(np.hypot(near[:, None, 0] - xy[None, :, 0], near[:, None, 1] - xy[None, :, 1]), axis=1)
+        return int((d_min <= tol).sum())
+    return int(points_in_convex(near, hull, tol).sum())
+
+
 def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victim_xyz: np.ndarray,
                victim_sensor: SensorModel, k_sigma: float, surface_depth_m: float | None = None,
-               surface_confirms: bool = False) -> MatchEvidence:
+               surface_confirms: bool = False, witness_cell_m: float | None = None) -> MatchEvidence:
     """Lemma 2 for one subject: count the victim's points in U_j, in j's free space, or unseen.
 
     With ``surface_depth_m``, also count the points where j's first return toward them lies
@@ -136,4 +160,7 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
             ins = ins | on
     out = ~ins & vis
     n = int(xy.shape[0])
-    return MatchEvidence(nb.vehicle_id, n, int(ins.sum()), int(out.sum()), n - int(ins.sum()) - int(out.sum()), surf)
+    wit = 0 if witness_cell_m is None else witness_returns(xy, float(tol.max()) if n else 0.0, nb, k_sigma,
+                                                           witness_cell_m)
+    return MatchEvidence(nb.vehicle_id, n, int(ins.sum()), int(out.sum()), n - int(ins.sum()) - int(out.sum()), surf,
+                         wit)
