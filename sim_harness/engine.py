@@ -187,8 +187,11 @@ class Simulation:
             present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
             counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))
             per_obj = {n: int(c) for n, c in zip(s.object_names, counts) if c}
-            n_ao = per_obj.get(AO_NAME, 0)
-            if active and a.kind == "AO" and n_ao > 0:
+            n_ao = 0
+            if active and a.kind == "AO" and AO_NAME in per_obj:
+                n_ao = T.returns_above_ground(ranges, present & (s.object_index == s.object_names.index(AO_NAME)),
+                                              self._sensors[v.id].elevation_rad, v.lidar.height)
+            if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
                 info["ao_check"], detail = T.ao_detector_check(ranges, extra, msg.sensor, msg.pose, self.sim_map,
                                                                footprints[AO_NAME])
                 resolvable = n_ao >= T.ao_min_returns()   # else below the detector's resolution

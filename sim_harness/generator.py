@@ -9,7 +9,7 @@ victim A drives in its lane; the attack is placed ahead of it:
 - PRA: a spoof cylinder 6-10 m ahead hiding a pedestrian behind it; the target class
   cycles PRA1, PRA2, PRA3: a neighbour beside the spoof area (PRA1), ahead in the lane
   past the pedestrian (PRA2), or ahead with the pedestrian covering the area (PRA3).
-- AO: a low box 6-14 m ahead (below the detector's height prior).
+- AO: a low box 6-14 m ahead (AO_HEIGHT_M: the victim's detector must miss it).
 
 A candidate is kept only if it is valid and solvable: it passes :func:`parse_scenario`
 (no overlaps, angular limits), and a full run of :class:`Simulation` labels it as the
@@ -92,7 +92,7 @@ def _candidate(kind: str, target: str, rng: np.random.Generator, name: str) -> d
             vehicles.append(_vehicle(rng, st, "B", s_p + 2.5 + gap, a_lat, bool(rng.random() < 0.5), vmax))
     elif kind == "AO":
         size = [round(float(rng.uniform(0.6, 1.4)), 2), round(float(rng.uniform(0.4, 1.0)), 2),
-                round(float(rng.uniform(0.25, 0.42)), 2)]
+                round(float(rng.uniform(AO_HEIGHT_M[0], AO_HEIGHT_M[1])), 2)]
         attack = {"kind": "AO", "victim": "A", "center": st.xy(float(rng.uniform(6, 14)), a_lat + float(rng.uniform(-0.4, 0.4))),
                   "size": size, "height": size[2], "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
     n_total = int(rng.integers(2, 7))
@@ -139,6 +139,12 @@ def _candidate(kind: str, target: str, rng: np.random.Generator, name: str) -> d
 #: NEO scenes: a neighbour must see at least this share of the fake cylinder (else no
 #: vehicle can refute it and the honest verdict is UNVERIFIED, not NEO).
 NEO_MIN_VISIBLE = 0.5
+#: AO object heights [m]: at least the smallest obstacle the system guarantees to see
+#: (PerceptionConfig.min_obstacle_height_m, 0.5: its free-space evidence holds for it) and
+#: low enough that the detector's height prior (min_box_height_m, also 0.5, on the highest
+#: return) can miss it between beams; verify() keeps only scenes where the victim's
+#: detector misses it.
+AO_HEIGHT_M = (0.5, 0.65)
 #: AO scenes: a neighbour must have at least this many returns on the object (AO is told
 #: apart from PRA3 only by a neighbour's own returns on it; without them it is "PRA3 or AO").
 AO_MIN_WITNESS_RETURNS = 3

@@ -12,7 +12,7 @@ own body excepted).
 The AO check runs the vehicles' own detector (``services.perception.perceive``) on a scan:
 the object is missed if no detected box's footprint intersects the object's footprint. A
 vehicle's frame is AO only if its scan has at least :func:`ao_min_returns` returns on the
-object (the detector's count prior); with fewer the object is below any detector's
+object above the ground threshold zeta^z (the detector's count prior); with fewer the object is below any detector's
 resolution for that vehicle and its frame is NONE.
 """
 
@@ -109,6 +109,20 @@ def ao_min_returns() -> int:
     except ImportError:
         return 8
     return int(PerceptionConfig().min_box_points)
+
+
+def returns_above_ground(ranges_m: np.ndarray, mask: np.ndarray, elevation_rad: np.ndarray, height_m: float) -> int:
+    """Returns in ``mask`` above zeta^z (the paper's ground threshold): a detector on the
+    paper's pipeline sees only those (o^z <= zeta^z is ground)."""
+    try:
+        from services.perception import PerceptionConfig
+        zeta_z = PerceptionConfig().zeta_z_m
+    except ImportError:
+        zeta_z = 0.2
+    r = np.where(mask, ranges_m, np.nan)
+    with np.errstate(invalid="ignore"):
+        z = height_m + r * np.sin(np.asarray(elevation_rad))[:, None]
+        return int((mask & (z > zeta_z)).sum())
 
 
 def ao_detector_check(ranges_m, extra_points_m, sensor, pose, sim_map, ao_footprint) -> tuple[str, str]:

@@ -13,7 +13,8 @@ Per neighbour j with a view (it saw at least ``min_visible_fraction`` and
 Several neighbours: a box is FAKE if a neighbour sees free space through it and no other
 neighbour sees its own returns on it (then DISAGREE), else REAL.
 A residual cluster takes the best view (the largest seen-outside share, as the PRA1/2/3
-split is defined by how much of the area an uncompromised LiDAR observes), except that a
+split is defined by how much of the area an uncompromised LiDAR observes; between PRA3 and
+AO, a neighbour whose own returns are on the cluster outranks one in whose shadow it lies), except that a
 neighbour seeing returns on the points (AO) against one seeing free space through them
 (PRA1) is a contradiction: DISAGREE. No neighbour with a view: UNVERIFIED.
 """
@@ -107,6 +108,11 @@ def decide_residual(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
         return Decision("DISAGREE", "UNVERIFIED", tuple(outs), max(seen, key=lambda e: e.seen))
     best = max(seen, key=lambda e: (e.outside / e.seen, e.seen))
     cls = outs[best.neighbour]
+    if cls == "PRA3" and "AO" in outs.values():
+        # the best view only cannot refute (the cluster lies in its shadow); another
+        # neighbour's own returns are on it: the object is physically there
+        best = max((e for e in seen if outs[e.neighbour] == "AO"), key=lambda e: e.seen)
+        cls = "AO"
     if cls == "CLUTTER":
         return Decision("REAL", "NONE", tuple(outs), best)
     verdict = "REAL" if cls == "AO" else ("HIDDEN" if cls == "PRA3" else "FAKE")
