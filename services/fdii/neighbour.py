@@ -17,7 +17,7 @@ from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_areas, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
 from services.perception.prune import map_mask
-from services.fdii.visibility import FreeSpace, angular_columns, free_space
+from services.fdii.visibility import FreeSpace, angular_columns, beam_range_image, free_space
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +61,8 @@ class NeighbourData:
     n_points: int
     obstacle_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     """j's own obstacle returns (xy, after map pruning and ground removal, bodies excluded)."""
+    beam_range_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    """j's full-scan range image, -inf where it gives no evidence (visibility.beam_range_image)."""
 
     @cached_property
     def areas(self) -> list[Area]:
@@ -136,7 +138,8 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     box_areas = {g[3]: a for g, a in zip(groups[n_body:n_box], areas[n_body:n_box])}
     residual_areas = areas[n_box:]
     return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]),
-                         np.ascontiguousarray(rest[:, :2], dtype=np.float64))
+                         np.ascontiguousarray(rest[:, :2], dtype=np.float64),
+                         beam_range_image(r, s, nb.column_start) if r.ndim == 2 else np.zeros((0, 0), np.float32))
 
 
 def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perception, sensor: SensorModel,

@@ -8,7 +8,7 @@ import numpy as np
 
 from proto.scan import SensorModel
 from services.fdii.neighbour import NeighbourData, area_bounds
-from services.fdii.visibility import in_free_space, margin_for, on_first_surface
+from services.fdii.visibility import beams_pass, in_free_space, margin_for, on_first_surface
 from services.perception.geometry import convex_hull, hbar, points_in_convex
 from services.perception.occupied_area import Area
 
@@ -151,14 +151,22 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
     d_j = np.hypot(xy[:, 0] - nb.sensor_xyz[0], xy[:, 1] - nb.sensor_xyz[1])
     margin = margin_for(nb.sensor, d_j, k_sigma) + tol
     vis = in_free_space(nb.free, xy, margin)
+    passed = np.zeros(xy.shape[0], dtype=bool)
+    if nb.beam_range_m.size:
+        # 3-D free space: every beam of j around p returned beyond it (at p's own height, also
+        # beyond the ground-density reach and inside the inflation/shadow of U_j): p is no
+        # surface j could have missed, whatever area it lies in
+        passed = beams_pass(nb.beam_range_m, nb.sensor, nb.sensor_xyz, nb.free.yaw_rad, points_m,
+                            margin - d_j * nb.sensor.azimuth_step_rad)
     surf = 0
     if surface_depth_m is not None:
         stol = margin + d_j * max(nb.sensor.azimuth_step_rad, nb.sensor.elevation_step_rad)
-        on = on_first_surface(nb.free, xy, surface_depth_m, stol)
+        on = on_first_surface(nb.free, xy, surface_depth_m, stol) & ~passed
         surf = int(on.sum())
         if surface_confirms:
             ins = ins | on
-    out = ~ins & vis
+    ins = ins & ~passed
+    out = (~ins & vis) | passed
     n = int(xy.shape[0])
     wit = 0 if witness_cell_m is None else witness_returns(xy, float(tol.max()) if n else 0.0, nb, k_sigma,
                                                            witness_cell_m)

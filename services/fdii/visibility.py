@@ -173,3 +173,77 @@ def _contains(poly: np.ndarray, p: np.ndarray) -> bool:
     e = np.roll(poly, -1, axis=0) - poly
     q = p[None, :] - poly
     return bool((e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] >= 0).all())
+
+
+#: Largest angular window (channels x columns) beams_pass looks at per point; a point whose
+#: tolerance needs a wider window gets no evidence.
+BEAM_WINDOW = (7, 41)
+
+
+def beam_range_image(ranges_m: np.ndarray, sensor: SensorModel, column_start: int = 0) -> np.ndarray:
+    """The full-scan (channels x columns) range image of a (possibly cropped) scan, with
+    -inf where there is no evidence (no return, or a column that was not sent)."""
+    r = np.asarray(ranges_m, dtype=np.float32)
+    full = np.full((sensor.elevation_rad.size, sensor.columns), -np.inf, dtype=np.float32)
+    if r.ndim == 2 and r.shape[1]:
+        cols = (column_start + np.arange(r.shape[1])) % sensor.columns
+        full[:, cols] = np.where(np.isfinite(r), r, -np.inf)
+    return full
+
+
+def beams_pass(beam_range_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray, yaw_rad: float,
+               points_m: np.ndarray, tol_m: np.ndarray | float) -> np.ndarray:
+    """3-D free space of j's rays: the points that every nearby beam of j passed beyond.
+
+    A point p at distance d counts if every beam of j within the angular window around p's
+    direction -- at least the beams that bracket p in elevation and in azimuth, widened by
+    ``tol_m / d`` (the bounds on both vehicles' noise and poses) -- returned farther than
+    d + tol_m. Then no surface larger than j's beam gap (plus the tolerance) contains p: p
+    is not a real return (Lemma 2's "outside", seen by j's rays at p's height, not only on
+    the ground). Beams without a return, columns j did not send, points outside j's vertical
+    field of view, and windows wider than BEAM_WINDOW give no evidence.
+    """
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    n = p.shape[0]
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or beam_range_m.size == 0:
+        return out
+    el = sensor.elevation_rad
+    order = np.argsort(el)
+    el_asc = el[order]
+    n_ch, n_col = el.size, sensor.columns
+    if n_ch < 2:
+        return out
+    d = p - np.asarray(sensor_xyz, dtype=np.float64)[None, :]
+    dh = np.hypot(d[:, 0], d[:, 1])
+    d3 = np.hypot(dh, d[:, 2])
+    tol = np.broadcast_to(np.asarray(tol_m, dtype=np.float64), (n,))
+    el_p = np.arctan2(d[:, 2], dh)
+    inside_fov = (el_p >= el_asc[0]) & (el_p <= el_asc[-1]) & (d3 > 1e-6)
+    ci = np.interp(el_p, el_asc, np.arange(n_ch, dtype=np.float64))
+    el_gap = (el_asc[-1] - el_asc[0]) / (n_ch - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w_el = np.where(d3 > 1e-6, tol / d3, np.inf) / el_gap
+        w_az = np.where(dh > 1e-6, tol / dh, np.inf) / sensor.azimuth_step_rad
+    ca = (np.arctan2(d[:, 1], d[:, 0]) - yaw_rad - sensor.azimuth_start_rad) / sensor.azimuth_step_rad
+    ch_lo = np.floor(ci - w_el)
+    ch_hi = np.ceil(ci + w_el)
+    col_lo = np.floor(ca - w_az)
+    col_hi = np.ceil(ca + w_az)
+    ok = inside_fov & (ch_lo >= 0) & (ch_hi <= n_ch - 1) & (ch_hi - ch_lo < BEAM_WINDOW[0]) \
+        & (col_hi - col_lo < BEAM_WINDOW[1]) & np.isfinite(col_lo)
+    k = np.nonzero(ok)[0]
+    if k.size == 0:
+        return out
+    cho = np.arange(BEAM_WINDOW[0])
+    colo = np.arange(BEAM_WINDOW[1])
+    ch = ch_lo[k, None].astype(np.int64) + cho[None, :]                      # (m, wc)
+    ch_ok = ch <= ch_hi[k, None]
+    col = col_lo[k, None].astype(np.int64) + colo[None, :]                   # (m, wa)
+    col_ok = col <= col_hi[k, None]
+    rows = order[np.clip(ch, 0, n_ch - 1)]
+    r = beam_range_m[rows[:, :, None], (col % n_col)[:, None, :]]            # (m, wc, wa)
+    need = (d3[k] + tol[k])[:, None, None]
+    valid = ch_ok[:, :, None] & col_ok[:, None, :]
+    out[k] = np.where(valid, r > need, True).all(axis=(1, 2))
+    return out
