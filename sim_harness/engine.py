@@ -170,9 +170,15 @@ class Simulation:
                 if a.kind == "NEO":
                     tp = attacker.apply_neo(ranges, dirs_w, origin, a, v.lidar.range, v.lidar.noise_stddev, self.rng)
                     frac, best = self._pra_visibility(scene, reqs, v.id, poses)
+                    m = tp.spoofed_mask
+                    fake = origin[None, :] + dirs_w.reshape(m.shape + (3,))[m] * tp.ranges_m[m][:, None]
+                    nb_ids = T.neighbours_in_range({k: q[:2] for k, q in poses.items()}, v.id, sc.comm_range)
+                    beams = [(scans[j].ranges_m, (rq.x_m, rq.y_m, rq.z_m), rq.yaw_rad, self._sensors[j])
+                             for rq, j in zip(reqs, self.vehicle_ids) if j in nb_ids]
                     info = {"neo_requested_points": tp.requested_points,
                             "neo_budget_exceeded": tp.requested_points > a.point_budget,
-                            "pra_visible_fraction": frac, "pra_best_neighbour": best}
+                            "pra_visible_fraction": frac, "pra_best_neighbour": best,
+                            "neo_beam_visible_fraction": T.beam_visible_fraction(fake, beams)}
                     label = "NEO" if tp.spoofed_mask.any() else "NONE"
                 else:
                     tp = attacker.apply_pra(ranges, dirs_w, origin, req.yaw_rad, a, v.lidar.range, self.rng)

@@ -136,7 +136,8 @@ def _candidate(kind: str, target: str, rng: np.random.Generator, name: str) -> d
     return d
 
 
-#: NEO scenes: a neighbour must see at least this share of the fake cylinder (else no
+#: NEO scenes: at least this share of the injected points must be passed by some neighbour's
+#: actual beam (truth.beam_visible_fraction; line of sight between two beams is no view; else no
 #: vehicle can refute it and the honest verdict is UNVERIFIED, not NEO).
 NEO_MIN_VISIBLE = 0.5
 #: AO object heights [m]: at least the smallest obstacle the system guarantees to see
@@ -171,8 +172,9 @@ def verify(d: dict) -> str | None:
                     return f"spoof area out of {nb.id}'s LiDAR range"
         if obs.truth is not None and sc.attack is not None and sc.attack.active(obs.stamp_ns / 1e9):
             vt = obs.truth.vehicles[sc.attack.victim]
-            if sc.attack.kind == "NEO" and (vt.pra_visible_fraction or 0.0) < NEO_MIN_VISIBLE:
-                return f"fake object only {vt.pra_visible_fraction or 0.0:.0%} visible to any neighbour"
+            if sc.attack.kind == "NEO" and (vt.neo_beam_visible_fraction or 0.0) < NEO_MIN_VISIBLE:
+                return (f"only {vt.neo_beam_visible_fraction or 0.0:.0%} of the fake object's points are passed "
+                        "by a neighbour's beam")
             if sc.attack.kind == "AO":
                 from sim_harness.world import AO_NAME
 

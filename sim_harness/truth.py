@@ -48,6 +48,8 @@ class VehicleTruth:
     pra_visible_fraction: float | None = None
     """PRA and NEO: share of the spoof (or fake) cylinder the best-placed neighbour sees."""
     pra_best_neighbour: str | None = None
+    neo_beam_visible_fraction: float | None = None
+    """NEO: share of the injected points some neighbour's actual beam passes (beam_visible_fraction)."""
     ao_check: str | None = None
     """AO: ``missed``, ``detected`` or ``unavailable`` (detector not importable)."""
     notes: tuple[str, ...] = ()
@@ -97,6 +99,37 @@ def visible_fraction(scene: CastScene, sensor_xyz: np.ndarray, cfg: LidarConfig,
     names = np.array(list(scene.names) + [""], dtype=object)[obj]
     clear = ~np.isfinite(t) | (t >= dist - 1e-3) | (names == own_name)
     seen = (in_view & clear).reshape(k, n).any(axis=0)
+    return float(seen.mean())
+
+
+def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np.ndarray, float, object]]) -> float:
+    """Share of (fake) points that some neighbour's actual beams pass: in the column nearest to
+    the point's direction, the two channels just below and just above it both returned beyond
+    it (or gave no return with the point inside their range): no object taller than the beam
+    gap can stand there. ``scans``: (true ranges (C, W), sensor xyz, sensor yaw, SensorModel)
+    per neighbour. Line of sight alone is not enough: between two beams a neighbour sees nothing.
+    """
+    p = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    if p.shape[0] == 0:
+        return 0.0
+    seen = np.zeros(p.shape[0], dtype=bool)
+    for ranges, xyz, yaw, sm in scans:
+        d = p - np.asarray(xyz, dtype=float)[None, :]
+        dh = np.hypot(d[:, 0], d[:, 1])
+        d3 = np.hypot(dh, d[:, 2])
+        el = np.arctan2(d[:, 2], dh)
+        e = np.asarray(sm.elevation_rad)
+        order = np.argsort(e)
+        cf = np.interp(el, e[order], np.arange(e.size))
+        in_fov = (el >= e.min()) & (el <= e.max())
+        col = np.rint((np.arctan2(d[:, 1], d[:, 0]) - yaw - sm.azimuth_start_rad) / sm.azimuth_step_rad)
+        col = col.astype(int) % sm.columns
+        ok = in_fov.copy()
+        for ci in (np.floor(cf), np.ceil(cf)):     # the beams just below and above the point
+            r = np.asarray(ranges)[order[np.clip(ci.astype(int), 0, e.size - 1)], col]
+            with np.errstate(invalid="ignore"):
+                ok &= np.where(np.isfinite(r), r > d3 + 0.05, d3 < sm.max_range_m)
+        seen |= ok
     return float(seen.mean())
 
 
