@@ -103,17 +103,25 @@ def visible_fraction(scene: CastScene, sensor_xyz: np.ndarray, cfg: LidarConfig,
 
 
 def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np.ndarray, float, object]]) -> float:
-    """Share of (fake) points that some neighbour's actual beams pass: in the column nearest to
+    """Largest share, over the neighbours, of the (fake) points above zeta^z that the neighbour's
+    actual beams pass (one neighbour decides, services.fdii.decision): in the column nearest to
     the point's direction, the two channels just below and just above it both returned beyond
     it (or gave no return with the point inside their range): no object taller than the beam
     gap can stand there. ``scans``: (true ranges (C, W), sensor xyz, sensor yaw, SensorModel)
     per neighbour. Line of sight alone is not enough: between two beams a neighbour sees nothing.
     """
     p = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    try:
+        from services.perception import PerceptionConfig
+        zeta_z = PerceptionConfig().zeta_z_m
+    except ImportError:
+        zeta_z = 0.2
+    p = p[p[:, 2] > zeta_z]                      # o^z <= zeta^z is ground for every detector
     if p.shape[0] == 0:
         return 0.0
-    seen = np.zeros(p.shape[0], dtype=bool)
+    best = 0.0
     for ranges, xyz, yaw, sm in scans:
+        seen = np.zeros(p.shape[0], dtype=bool)
         d = p - np.asarray(xyz, dtype=float)[None, :]
         dh = np.hypot(d[:, 0], d[:, 1])
         d3 = np.hypot(dh, d[:, 2])
@@ -130,7 +138,8 @@ def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np
             with np.errstate(invalid="ignore"):
                 ok &= np.where(np.isfinite(r), r > d3 + 0.05, d3 < sm.max_range_m)
         seen |= ok
-    return float(seen.mean())
+        best = max(best, float(seen.mean()))
+    return best
 
 
 def ao_min_returns() -> int:
