@@ -106,8 +106,8 @@ def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np
     """Largest share, over the neighbours, of the (fake) points above zeta^z that the neighbour's
     actual beams pass (one neighbour decides, services.fdii.decision): in the column nearest to
     the point's direction, the two channels just below and just above it both returned beyond
-    it (or gave no return with the point inside their range): no object taller than the beam
-    gap can stand there. ``scans``: (true ranges (C, W), sensor xyz, sensor yaw, SensorModel)
+    it: no object taller than the beam gap can stand there (a beam without a return is no
+    evidence: it may be a dropout, and the vehicles treat it so). ``scans``: (true ranges (C, W), sensor xyz, sensor yaw, SensorModel)
     per neighbour. Line of sight alone is not enough: between two beams a neighbour sees nothing.
     """
     p = np.asarray(points_m, dtype=float).reshape(-1, 3)
@@ -136,7 +136,7 @@ def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np
         for ci in (np.floor(cf), np.ceil(cf)):     # the beams just below and above the point
             r = np.asarray(ranges)[order[np.clip(ci.astype(int), 0, e.size - 1)], col]
             with np.errstate(invalid="ignore"):
-                ok &= np.where(np.isfinite(r), r > d3 + 0.05, d3 < sm.max_range_m)
+                ok &= np.isfinite(r) & (r > d3 + 0.05)   # no return is no evidence (dropout)
         seen |= ok
         best = max(best, float(seen.mean()))
     return best
