@@ -197,6 +197,8 @@ class Simulation:
             if active and a.kind == "AO" and AO_NAME in per_obj:
                 n_ao = T.returns_above_ground(ranges, present & (s.object_index == s.object_names.index(AO_NAME)),
                                               self._sensors[v.id].elevation_rad, v.lidar.height)
+            if n_ao:
+                info["ao_returns_above_ground"] = n_ao
             if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
                 info["ao_check"], detail = T.ao_detector_check(ranges, extra, msg.sensor, msg.pose, self.sim_map,
                                                                footprints[AO_NAME])

@@ -9,7 +9,8 @@ victim A drives in its lane; the attack is placed ahead of it:
 - PRA: a spoof cylinder 6-10 m ahead hiding a pedestrian behind it; the target class
   cycles PRA1, PRA2, PRA3: a neighbour beside the spoof area (PRA1), ahead in the lane
   past the pedestrian (PRA2), or ahead with the pedestrian covering the area (PRA3).
-- AO: a low box 6-14 m ahead (AO_HEIGHT_M: the victim's detector must miss it).
+- AO: a low box 6-14 m ahead (AO_HEIGHT_M: the victim's detector must miss it), a
+  witness vehicle in the other lane near it.
 
 A candidate is kept only if it is valid and solvable: it passes :func:`parse_scenario`
 (no overlaps, angular limits), and a full run of :class:`Simulation` labels it as the
@@ -93,8 +94,12 @@ def _candidate(kind: str, target: str, rng: np.random.Generator, name: str) -> d
     elif kind == "AO":
         size = [round(float(rng.uniform(0.6, 1.4)), 2), round(float(rng.uniform(0.4, 1.0)), 2),
                 round(float(rng.uniform(AO_HEIGHT_M[0], AO_HEIGHT_M[1])), 2)]
-        attack = {"kind": "AO", "victim": "A", "center": st.xy(float(rng.uniform(6, 14)), a_lat + float(rng.uniform(-0.4, 0.4))),
+        s_o = float(rng.uniform(6, 14))
+        attack = {"kind": "AO", "victim": "A", "center": st.xy(s_o, a_lat + float(rng.uniform(-0.4, 0.4))),
                   "size": size, "height": size[2], "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
+        # a witness in the other lane near the object (AO is told from PRA3 by its returns)
+        vehicles.append(_vehicle(rng, st, "B", s_o + float(rng.uniform(-6, 8)), LANE_M + float(rng.uniform(-0.2, 0.4)),
+                                 bool(rng.random() < 0.5), vmax))
     n_total = int(rng.integers(2, 7))
     k = len(vehicles)
     while len(vehicles) < n_total:
@@ -146,7 +151,7 @@ NEO_MIN_VISIBLE = 0.5
 #: return) can miss it between beams; verify() keeps only scenes where the victim's
 #: detector misses it.
 AO_HEIGHT_M = (0.5, 0.65)
-#: AO scenes: a neighbour must have at least this many returns on the object (AO is told
+#: AO scenes: a neighbour must have at least this many returns above zeta^z on the object (AO is told
 #: apart from PRA3 only by a neighbour's own returns on it; without them it is "PRA3 or AO").
 AO_MIN_WITNESS_RETURNS = 3
 
@@ -178,10 +183,10 @@ def verify(d: dict) -> str | None:
             if sc.attack.kind == "AO":
                 from sim_harness.world import AO_NAME
 
-                seen = max((t.returns_per_object.get(AO_NAME, 0) for vid, t in obs.truth.vehicles.items()
+                seen = max((t.ao_returns_above_ground for vid, t in obs.truth.vehicles.items()
                             if vid != sc.attack.victim), default=0)
                 if seen < AO_MIN_WITNESS_RETURNS:
-                    return f"adversarial object has {seen} returns in any neighbour's scan"
+                    return f"adversarial object has {seen} returns above zeta^z in any neighbour's scan"
         if obs.collisions:
             return f"collision {obs.collisions[0]}"
         sim.step({})

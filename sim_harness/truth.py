@@ -51,6 +51,8 @@ class VehicleTruth:
     neo_beam_visible_fraction: float | None = None
     """NEO: share of the injected points some neighbour's actual beam passes (beam_visible_fraction)."""
     ao_check: str | None = None
+    ao_returns_above_ground: int = 0
+    """AO: this vehicle's returns on the adversarial object above zeta^z (what a detector sees)."""
     """AO: ``missed``, ``detected`` or ``unavailable`` (detector not importable)."""
     notes: tuple[str, ...] = ()
 
