@@ -16,7 +16,7 @@ from services.perception.geometry import points_in_convex
 from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_areas, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
-from services.perception.prune import map_mask
+from services.perception.prune import map_margin, map_mask
 from services.fdii.visibility import FreeSpace, angular_columns, beam_range_image, free_space
 
 
@@ -105,7 +105,8 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     obs = observe_above(r, nb.extra_points_m, s, pose, config.zeta_z_m, nb.column_start, win_mask)
     fs = free_space(r, s, sensor_xyz, pose.yaw_rad, config.zeta_z_m, config.min_obstacle_height_m,
                     nb.column_start, win_mask)
-    on_map = map_mask(obs.points_m, static_map, config.map_margin_m + s.noise_bound_m)
+    on_map = map_mask(obs.points_m, static_map, map_margin(obs.points_m, sensor_xyz, s, config.map_margin_m,
+                                                            config.k_sigma))
     pts, col = obs.points_m[~on_map], obs.column[~on_map]
     free = np.ones(pts.shape[0], dtype=bool)
     groups: list[tuple[np.ndarray, np.ndarray, str, int]] = []

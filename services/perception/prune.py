@@ -12,8 +12,17 @@ def ground_mask(points_m: np.ndarray, zeta_z_m: float) -> np.ndarray:
     return points_m[:, 2] <= zeta_z_m
 
 
-def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float) -> np.ndarray:
-    """Points of O(x, S) on the default map's walls (within thickness/2 + margin, below the top).
+def map_margin(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor, base_m: float, k_sigma: float) -> np.ndarray:
+    """Per point, how far off a wall a return of the wall may land in the world frame: the map
+    margin and zeta_n plus the stated pose bound at the point's distance, k (sigma_pos +
+    sigma_yaw d): the scan is placed on the map with the vehicle's own (uncertain) pose."""
+    d = np.hypot(points_m[:, 0] - sensor_xyz[0], points_m[:, 1] - sensor_xyz[1])
+    return base_m + sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * d)
+
+
+def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float | np.ndarray) -> np.ndarray:
+    """Points of O(x, S) on the default map's walls (within thickness/2 + margin, below the top);
+    ``margin_m`` may be per point (:func:`map_margin`).
 
     Each wall is tested in its own coordinates (along u, across v of its centre line): a
     point within half + margin of the segment has |v| <= half and u in [-half, L + half];
@@ -27,10 +36,11 @@ def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float) -
     x = points_m[:, 0]
     y = points_m[:, 1]
     z = points_m[:, 2]
+    mg = np.broadcast_to(np.asarray(margin_m, dtype=np.float64), (points_m.shape[0],))
     for w in static_map.walls:
         p0 = np.asarray(w.start_m, dtype=np.float64)
         d = np.asarray(w.end_m, dtype=np.float64) - p0
-        half = 0.5 * w.thickness_m + margin_m
+        half_all = 0.5 * w.thickness_m + mg
         length = float(np.hypot(d[0], d[1]))
         if length <= 0.0:
             ux, uy = 1.0, 0.0
@@ -40,21 +50,23 @@ def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float) -
         qy = y - p0[1]
         v = qx * uy - qy * ux
         # slack of 1e-9 m: the exact test below decides every point near the border
-        band = np.abs(v) <= half + 1e-9
+        band = np.abs(v) <= half_all + 1e-9
         cand = np.nonzero(band)[0]
         if cand.size == 0:
             continue
+        half = half_all[cand]
         u = qx[cand] * ux + qy[cand] * uy
-        keep = (u >= -half - 1e-9) & (u <= length + half + 1e-9) & (z[cand] <= w.height_m + margin_m)
+        keep = (u >= -half - 1e-9) & (u <= length + half + 1e-9) & (z[cand] <= w.height_m + mg[cand])
         cand = cand[keep]
         if cand.size == 0:
             continue
+        half = half[keep]
         uc, vc = u[keep], np.abs(v[cand])
         # clearly on the wall: over the segment and well inside the band (the segment
         # distance is |v| there, up to rounding far below the 1e-9 m slack)
         sure = (uc >= 0.0) & (uc <= length) & (vc <= half - 1e-9)
         out[cand[sure]] = True
-        cand = cand[~sure]
+        cand, half = cand[~sure], half[~sure]
         if cand.size == 0:
             continue
         q = np.stack([qx[cand], qy[cand]], axis=1)
