@@ -1,0 +1,127 @@
+"""Evidence rules of the scan match and the decision tree (Lemma 2 and what goes beyond it).
+
+- 3-D free space of a neighbour's beams (visibility.beams_pass): never claims a point on a
+  surface the neighbour's beams hit, claims a point every nearby beam passed beyond;
+- the detector's count prior: residual clusters below it are clutter in every branch;
+- PRA3 vs AO: a neighbour's own returns on the cluster outrank another neighbour's shadow;
+- map pruning with the vehicle's own pose bound (prune.map_margin);
+- the harness's beam-level observability of a fake (truth.beam_visible_fraction).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from proto.scan import SensorModel
+from proto.sim import SimMap, Wall
+from services.fdii.config import FdiiConfig
+from services.fdii.decision import decide_residual, residual_outcome
+from services.fdii.scan_match import MatchEvidence
+from services.fdii.visibility import beam_range_image, beams_pass
+from services.perception.prune import map_margin, map_mask
+from sim_harness.truth import beam_visible_fraction
+
+
+def _sensor(channels: int = 32, columns: int = 1024, pose_sigma: float = 0.0) -> SensorModel:
+    return SensorModel(np.deg2rad(np.linspace(10.0, -30.0, channels)), -math.pi, 2 * math.pi / columns, columns,
+                       60.0, 0.03, pose_sigma, 0.0)
+
+
+def _wall_scan(sensor: SensorModel, wall_x: float) -> np.ndarray:
+    """Ranges of a sensor at the origin (height 2 m) facing a wall x = wall_x, ground elsewhere."""
+    el = sensor.elevation_rad[:, None]
+    az = sensor.azimuth_start_rad + np.arange(sensor.columns)[None, :] * sensor.azimuth_step_rad
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_ground = np.where(el < 0, 2.0 / np.sin(-el), np.inf)
+        r_wall = np.where(np.cos(az) > 1e-6, wall_x / (np.cos(az) * np.cos(el)), np.inf)
+    r = np.minimum(r_ground, r_wall)
+    return np.where(r <= sensor.max_range_m, r, np.nan).astype(np.float32)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(8.0, 40.0), st.floats(-0.4, 0.4), st.floats(0.25, 1.9), st.floats(0.05, 0.2))
+def test_beams_never_pass_a_surface_they_hit(wall_x: float, lateral: float, z: float, tol: float) -> None:
+    s = _sensor()
+    full = beam_range_image(_wall_scan(s, wall_x), s)
+    xyz = np.array([0.0, 0.0, 2.0])
+    on_wall = np.array([[wall_x, lateral * wall_x, z]])
+    assert not beams_pass(full, s, xyz, 0.0, on_wall, tol)[0]
+    # halfway to the wall, high enough that no beam around it meets the ground first: every
+    # beam around it returns from the wall behind it
+    if z >= 0.8:
+        front = np.array([[0.5 * wall_x, 0.5 * lateral * wall_x, z]])
+        assert beams_pass(full, s, xyz, 0.0, front, tol)[0]
+
+
+def test_no_return_and_unsent_columns_are_no_evidence() -> None:
+    s = _sensor()
+    r = np.full((32, 1024), np.nan, np.float32)
+    full = beam_range_image(r, s)
+    assert not beams_pass(full, s, np.array([0.0, 0.0, 2.0]), 0.0, np.array([[10.0, 0.0, 1.0]]), 0.1)[0]
+    # only 10 columns sent, away from the point's direction
+    part = beam_range_image(_wall_scan(s, 30.0)[:, :10], s, column_start=0)
+    assert not beams_pass(part, s, np.array([0.0, 0.0, 2.0]), 0.0, np.array([[10.0, 0.0, 1.0]]), 0.1)[0]
+
+
+def _ev(total: int, inside: int, outside: int, surf: int = 0, witness: int = 0, who: str = "B") -> MatchEvidence:
+    return MatchEvidence(who, total, inside, outside, total - inside - outside, surf, witness)
+
+
+def test_small_residual_clusters_are_clutter_in_every_branch() -> None:
+    cfg = FdiiConfig()
+    n = cfg.perception.min_box_points - 1
+    for ev in (_ev(n, n, 0), _ev(n, 0, n), _ev(n, n // 2, n - n // 2), _ev(n, n, 0, surf=n)):
+        assert residual_outcome(ev, cfg) == "CLUTTER"
+        assert decide_residual([ev], cfg).attack_class == "NONE"
+    m = cfg.perception.min_box_points
+    assert residual_outcome(_ev(m, m, 0), cfg) == "PRA3"
+    assert residual_outcome(_ev(m, 0, m), cfg) == "PRA1"
+
+
+def test_returns_on_the_cluster_outrank_a_shadow() -> None:
+    cfg = FdiiConfig()
+    shadow = _ev(40, 40, 0, who="B")
+    witness = _ev(40, 40, 0, witness=cfg.min_evidence_points, who="C")
+    assert decide_residual([shadow], cfg).attack_class == "PRA3"
+    d = decide_residual([shadow, witness], cfg)
+    assert (d.attack_class, d.verdict) == ("AO", "REAL")
+    # free space through the points still wins the PRA1/2 split (a PRA, not an object)
+    assert decide_residual([_ev(40, 0, 40, who="D"), shadow], cfg).attack_class == "PRA1"
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.0, 0.3), st.floats(0.0, 0.005), st.floats(1.0, 60.0))
+def test_map_margin_grows_with_the_pose_bound(sig_pos: float, sig_yaw: float, dist: float) -> None:
+    s = SensorModel(np.deg2rad([0.0, -10.0]), 0.0, 0.01, 628, 80.0, 0.05, sig_pos, sig_yaw)
+    p = np.array([[dist, 0.0, 1.0]])
+    m = map_margin(p, np.zeros(3), s, 0.15, 3.0)[0]
+    assert math.isclose(m, 0.15 + 0.05 + 3.0 * (sig_pos + sig_yaw * dist), rel_tol=1e-9)
+    wall = SimMap((Wall((dist + 0.25 + m - 1e-6, -5.0), (dist + 0.25 + m - 1e-6, 5.0), 3.0, 0.5),))
+    assert map_mask(p, wall, np.array([m]))[0]          # within half thickness + margin: pruned
+    far = SimMap((Wall((dist + 0.25 + m + 1e-3, -5.0), (dist + 0.25 + m + 1e-3, 5.0), 3.0, 0.5),))
+    assert not map_mask(p, far, np.array([m]))[0]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(0.0, 0.6), st.integers(0, 2**31 - 1))
+def test_map_mask_array_margin_equals_scalar(margin: float, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = np.column_stack([rng.uniform(-20, 20, 300), rng.uniform(-5, 5, 300), rng.uniform(0, 4, 300)])
+    m = SimMap((Wall((-30.0, 3.0), (30.0, 3.0), 3.0, 0.5), Wall((5.0, -8.0), (5.0, -2.0), 2.0, 0.3)))
+    assert np.array_equal(map_mask(pts, m, margin), map_mask(pts, m, np.full(300, margin)))
+
+
+def test_beam_visibility_needs_both_bracketing_beams_and_a_return() -> None:
+    s = _sensor(channels=16, columns=1024)
+    ranges = _wall_scan(s, 30.0)
+    scans = [(ranges, (0.0, 0.0, 2.0), 0.0, s)]
+    in_front = np.array([[12.0, 0.0, 1.0], [12.0, 0.3, 0.8]])
+    assert beam_visible_fraction(in_front, scans) == 1.0
+    assert beam_visible_fraction(np.array([[30.0, 0.0, 1.0]]), scans) == 0.0    # on the wall
+    assert beam_visible_fraction(np.array([[12.0, 0.0, 0.1]]), scans) == 0.0    # ground (<= zeta^z)
+    sky = [(np.full_like(ranges, np.nan), (0.0, 0.0, 2.0), 0.0, s)]
+    assert beam_visible_fraction(in_front, sky) == 0.0                           # no return: no evidence
