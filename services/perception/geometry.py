@@ -34,29 +34,37 @@ def _monotone_chain(pts: np.ndarray) -> np.ndarray:
 
     Runs on Python floats (no numpy scalar overhead); points sorted by (x, y) as np.unique does.
     """
-    q = sorted(np.asarray(pts, dtype=np.float64).reshape(-1, 2).tolist())
+    q = sorted(pts.tolist())
     if len(q) > 1:
-        q = [q[0]] + [b for a, b in zip(q[:-1], q[1:]) if a != b]
+        q = [q[0]] + [b for a, b in zip(q, q[1:]) if a != b]
     if len(q) <= 2:
         return np.array(q, dtype=np.float64).reshape(-1, 2)
     return np.array(_chain(q), dtype=np.float64)
 
 
+def _half_chain(q) -> list:  # noqa: ANN001
+    """One monotone chain over (x, y)-sorted points (the lower hull; reversed input: the upper).
+
+    A point is popped while the turn (o, a, p) is not strictly left:
+    (a - o) x (p - o) = (ax - ox)(py - oy) - (ay - oy)(px - ox) <= 0.
+    """
+    h: list = []
+    for p in q:
+        x, y = p
+        while len(h) >= 2:
+            ox, oy = h[-2]
+            ax, ay = h[-1]
+            if (ax - ox) * (y - oy) - (ay - oy) * (x - ox) <= 0:
+                h.pop()
+            else:
+                break
+        h.append(p)
+    return h
+
+
 def _chain(q: list) -> list:
     """Monotone chain on (x, y)-sorted distinct Python points: the CCW hull vertices."""
-    lower: list = []
-    for x, y in q:
-        while len(lower) >= 2 and ((lower[-1][0] - lower[-2][0]) * (y - lower[-2][1])
-                                   - (lower[-1][1] - lower[-2][1]) * (x - lower[-2][0])) <= 0:
-            lower.pop()
-        lower.append((x, y))
-    upper: list = []
-    for x, y in reversed(q):
-        while len(upper) >= 2 and ((upper[-1][0] - upper[-2][0]) * (y - upper[-2][1])
-                                   - (upper[-1][1] - upper[-2][1]) * (x - upper[-2][0])) <= 0:
-            upper.pop()
-        upper.append((x, y))
-    return lower[:-1] + upper[:-1]
+    return _half_chain(q)[:-1] + _half_chain(reversed(q))[:-1]
 
 
 _AT_DIRS = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [-1.0, 1.0], [-1.0, 0.0], [-1.0, -1.0], [0.0, -1.0],
@@ -214,20 +222,31 @@ _NO_CUT_M = 1e-9
 
 
 def _clip_py(s: list, a0: float, a1: float, b: float) -> list:
-    """clip_halfplane on a list of (x, y) Python floats (same formulas, no numpy per-call cost)."""
+    """clip_halfplane on a list of (x, y) Python floats (same formulas, no numpy per-call cost).
+
+    Vertex i is kept if d_i = a . s_i + b <= 0; an edge (i, i+1) with d_i, d_{i+1} on
+    either side gives the crossing s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1}).
+    With every vertex inside the result is ``s`` itself; with none, empty.
+    """
     d = [x * a0 + y * a1 + b for x, y in s]
-    n = len(s)
+    if max(d) <= 0:
+        return s
+    if min(d) > 0:
+        return []
     out = []
-    for i in range(n):
-        di = d[i]
-        j = i + 1 if i + 1 < n else 0
-        dn = d[j]
+    dn = d[1:] + d[:1]
+    sn = s[1:] + s[:1]
+    for p, di, q, dj in zip(s, d, sn, dn):
         if di <= 0:
-            out.append(s[i])
-        if (di <= 0) != (dn <= 0):
-            t = di / (di - dn)
-            x, y = s[i]
-            out.append((x + t * (s[j][0] - x), y + t * (s[j][1] - y)))
+            out.append(p)
+            if dj > 0:
+                t = di / (di - dj)
+                x, y = p
+                out.append((x + t * (q[0] - x), y + t * (q[1] - y)))
+        elif dj <= 0:
+            t = di / (di - dj)
+            x, y = p
+            out.append((x + t * (q[0] - x), y + t * (q[1] - y)))
     return out
 
 
@@ -309,8 +328,9 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
 
 def bbox_overlap(p: np.ndarray, q: np.ndarray, margin_m: float = 0.0) -> bool:
     """Axis-aligned bounding boxes of two polygons overlap (cheap pre-test)."""
-    return bool((p[:, 0].min() <= q[:, 0].max() + margin_m) and (q[:, 0].min() <= p[:, 0].max() + margin_m)
-                and (p[:, 1].min() <= q[:, 1].max() + margin_m) and (q[:, 1].min() <= p[:, 1].max() + margin_m))
+    (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()
+    (qlx, qly), (qhx, qhy) = q.min(axis=0).tolist(), q.max(axis=0).tolist()
+    return (plx <= qhx + margin_m) and (qlx <= phx + margin_m) and (ply <= qhy + margin_m) and (qly <= phy + margin_m)
 
 
 def regular_polygon(center_xy: np.ndarray, radius_m: float, n: int = 24, outer: bool = False) -> np.ndarray:
