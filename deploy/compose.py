@@ -11,7 +11,9 @@ machine. Two kinds of service are understood:
   FILE`` with the same json5 file, found through the service's volume mounts; a file with
   TLS (secure mode) by ``v2v router --secure --certs DIR --acl FILE`` (:func:`zenohd_config_argv`).
 
-Each service's ``networks:`` are kept in order (a host gets one interface per network).
+Each service's ``networks:`` are kept in order (a host gets one interface per network), and
+its ``sysctls:`` are applied in its host's network namespace, as the Docker engine does; only
+namespaced ``net.*`` keys are accepted (any other key would change the whole machine).
 
 Container paths in arguments and ``-c`` files are mapped back through the volumes.
 """
@@ -88,6 +90,8 @@ class ServiceSpec:
     healthcheck: dict | None
     networks: tuple[str, ...] = ("default",)
     """The networks it joins, in order (compose: ``default`` when none is named)."""
+    sysctls: tuple[tuple[str, str], ...] = ()
+    """``net.*`` kernel settings of its network namespace (compose ``sysctls:``)."""
 
     @property
     def is_zenoh_router(self) -> bool:
@@ -165,7 +169,21 @@ def _service(name: str, raw: Any, directory: Path) -> ServiceSpec:
         depends_on=tuple(dep if isinstance(dep, list) else dep.keys()),
         restart=restart, profiles=_str_tuple(raw.get("profiles"), f"{w}.profiles"),
         ports=_str_tuple(raw.get("ports"), f"{w}.ports"), healthcheck=raw.get("healthcheck"),
-        networks=_networks(raw.get("networks"), f"{w}.networks"))
+        networks=_networks(raw.get("networks"), f"{w}.networks"),
+        sysctls=_sysctls(raw.get("sysctls"), f"{w}.sysctls"))
+
+
+_SYSCTL_KEY = re.compile(r"net(\.[A-Za-z0-9_\-]+)+")
+
+
+def _sysctls(v: Any, where: str) -> tuple[tuple[str, str], ...]:
+    """Compose ``sysctls:`` (a mapping or a list of KEY=VALUE); only per-namespace ``net.*``
+    keys, which is also all the Docker engine allows for a container with its own network."""
+    pairs = _env(v, where)
+    for k, x in pairs.items():
+        if not _SYSCTL_KEY.fullmatch(k) or not x.strip() or "\n" in x:
+            raise ComposeError(f"{where}: {k}={x!r}: only net.* keys (namespaced) with a value are supported")
+    return tuple(pairs.items())
 
 
 def _networks(v: Any, where: str) -> tuple[str, ...]:
@@ -188,11 +206,11 @@ def _read_yaml(path: Path) -> dict:
 
 
 def merge_service(base: dict, over: dict) -> dict:
-    """``docker compose -f base -f over`` for one service: environment merges by key,
+    """``docker compose -f base -f over`` for one service: environment and sysctls merge by key,
     volumes by target, ports and profiles add up, every other field is replaced."""
     out = dict(base)
     for k, v in over.items():
-        if k == "environment":
+        if k in ("environment", "sysctls"):
             out[k] = {**_env(base.get(k), k), **_env(v, k)}
         elif k == "volumes":
             by_target = {str(x).split(":")[1]: x for x in [*(base.get(k) or []), *v]}
@@ -242,6 +260,8 @@ class HostPlan:
     environment: dict[str, str] = field(default_factory=dict)
     restart: str = "no"
     networks: tuple[str, ...] = ("default",)
+    sysctls: tuple[tuple[str, str], ...] = ()
+    """``net.*`` settings applied in the host's namespace before the process starts."""
 
 
 def v2v_argv(spec: ServiceSpec) -> tuple[str, ...]:
@@ -312,5 +332,6 @@ def plan_hosts(project: ComposeProject, scale: dict[str, int],
             container = f"{project.name}-{n}-{i}"
             hostname = s.hostname if (s.hostname and count == 1) else container
             plans.append(HostPlan(n, i, hostname, tuple(sorted({n, container} - {hostname})),
-                                  v2v_argv(s), dict(s.environment), s.restart, s.networks))
+                                  v2v_argv(s), dict(s.environment), s.restart, s.networks,
+                                  s.sysctls))
     return plans

@@ -18,6 +18,14 @@ x-common-env: &common-env
   V2V_VEHICLES: ${V2V_VEHICLES:-}
   PYTHONUNBUFFERED: "1"
 
+# The V2V link's TCP: retransmission timeout floor 20 ms instead of Linux's 200 ms (RTT on
+# the link is ~1 ms). With 200 ms, two losses of one segment stall the stream 600 ms, past
+# zenoh's 500 ms lease, and the session is torn down and rebuilt under loss (issue 7,
+# loss-30pct). Per network namespace; needs Linux >= 6.11 (older kernels: the route
+# attribute, `ip route change <v2v subnet> dev eth0 rto_min 20ms`, in the container).
+x-v2v-sysctls: &v2v-sysctls
+  net.ipv4.tcp_rto_min_us: "20000"
+
 x-zenohd-health: &zenohd-health
   test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8000/@/local/router"]
   interval: 2s
@@ -39,6 +47,7 @@ services:
       - "7447:7447"
     healthcheck: *zenohd-health
     restart: unless-stopped
+    sysctls: *v2v-sysctls
     networks: [v2v]
 
   sensor-router:                     # the sensor bus (on board in a real car)
@@ -71,6 +80,7 @@ services:
       router: { condition: service_healthy }
     healthcheck: *zenohd-health
     restart: unless-stopped
+    sysctls: *v2v-sysctls
     networks: [v2v]
 
   harness:
@@ -101,6 +111,7 @@ services:
       sensor-router: { condition: service_healthy }
     restart: on-failure
     stop_grace_period: 3s
+    sysctls: *v2v-sysctls
     networks: [v2v, sensors]         # eth0: V2V link, eth1: sensor bus
 
 networks:

@@ -47,6 +47,15 @@ def ns_exec(ns: str, argv: list[str], check: bool = True) -> subprocess.Complete
     return sh(["ip", "netns", "exec", ns, *argv], check=check)
 
 
+def ns_sysctls(ns: str, pairs: tuple[tuple[str, str], ...]) -> None:
+    """Apply ``net.*`` kernel settings in namespace ``ns`` (compose ``sysctls:``; they are
+    per network namespace, so the machine's own values are untouched)."""
+    for key, value in pairs:
+        if not key.startswith("net."):
+            raise NetnsError(f"sysctl {key}: only net.* settings are per namespace")
+        ns_exec(ns, ["sysctl", "-q", "-w", f"{key}={value}"])
+
+
 def is_root() -> bool:
     """True when this process may create namespaces (effective uid 0)."""
     return os.geteuid() == 0

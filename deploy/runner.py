@@ -23,7 +23,7 @@ from pathlib import Path
 import psutil
 
 from deploy.compose import HostPlan
-from deploy.netns import Host, Topology, run_in
+from deploy.netns import Host, NetnsError, Topology, ns_sysctls, run_in
 
 ROUTER_PORT = 7447
 ROUTER_LAUNCHER = ("import argparse, sys; from services import router as r; "
@@ -102,10 +102,18 @@ class Swarm:
 
     # --- life cycle ----------------------------------------------------------------------
     def create(self) -> None:
-        """Make the hosts (one namespace per plan, named as compose names containers)."""
+        """Make the hosts (one namespace per plan, named as compose names containers) with
+        each service's ``sysctls:`` applied in its namespace, as Docker does."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.topo = Topology.create([(p.hostname, p.aliases, p.networks) for p in self.plans],
                                     networks=networks_of(self.plans))
+        try:
+            for p in self.plans:
+                ns_sysctls(self.topo.host(p.hostname).ns, p.sysctls)
+        except NetnsError as e:
+            self.topo.destroy()
+            self.topo = None
+            raise NetnsError(f"services.{p.service}.sysctls: {e}") from e
         base = {k: v for k, v in os.environ.items() if k in ("PATH", "LANG", "LC_ALL", "HOME", "TERM")}
         base["PYTHONPATH"] = str(self.cwd)
         for p in self.plans:

@@ -2,8 +2,9 @@
 
 Plain mode: TCP, multicast scouting off (explicit endpoints: multicast does not cross
 docker networks), a short link lease so a frozen or partitioned peer is noticed within
-1 s (``transport/link/tx/lease``, see notes/zenoh.md), shared memory off unless asked for
-(benchmarks must predict multi-host behaviour). Secure mode (issue 8) adds mutual TLS;
+1 s (``transport/link/tx/lease``, see notes/zenoh.md), a short open timeout so a reconnect
+stuck behind a lost handshake packet is retried at once (issue 7), shared memory off unless
+asked for (benchmarks must predict multi-host behaviour). Secure mode (issue 8) adds mutual TLS;
 see :mod:`deploy.certs`.
 """
 
@@ -15,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 MODES = ("client", "peer", "router")
+OPEN_TIMEOUT_MS = 500
+"""Connecting side: a link handshake (TCP/TLS connect + zenoh open) taking longer is retried."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +82,10 @@ def build_config(s: ZenohSettings):
         c.insert_json5("connect/exit_on_failure", "false")
         c.insert_json5("connect/retry", json.dumps(
             {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}))
+        # give up on a link handshake after OPEN_TIMEOUT_MS and retry on a fresh socket: under
+        # loss a lost SYN waits the kernel's 1 s SYN timeout, and a handshake whose SYN was
+        # retransmitted gets a ~1 s RTT sample, a 3 s RTO, and stalls 3 s on its next loss
+        c.insert_json5("transport/unicast/open_timeout", str(OPEN_TIMEOUT_MS))
     if s.listen:
         c.insert_json5("listen/endpoints", json.dumps(list(s.listen)))
     c.insert_json5("transport/link/tx/lease", str(int(s.lease_ms)))

@@ -67,10 +67,6 @@ def test_secure_partition(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> No
     _assert_rules(case, run_case(case, cfg))
 
 
-#: Fault cases whose 1.5 s recovery bound is measured and reported, not asserted.
-RECOVERY_REPORTED_ONLY = frozenset({"loss-30pct"})
-
-
 def _assert_rules(case, s) -> None:
     print(json.dumps(s.row()))
     assert s.frames > 0, s.problems
@@ -78,12 +74,6 @@ def _assert_rules(case, s) -> None:
     assert s.collisions == 0, s.problems
     assert s.wrong_all_clear == 0, s.problems
     assert s.wrong_verdicts == 0, s.problems
-    if case.name in RECOVERY_REPORTED_ONLY:
-        # known limit, reported (README, issue 7): after 30 % loss on the victim's TCP link
-        # the retransmission backoff keeps the link stalled ~1.5-1.8 s; every safety rule
-        # above is still asserted, the recovery is printed in the row, and it must come
-        assert s.recovery_s is not None, s.problems
-        return
     if case.duration_s is not None:
         assert s.recovery_s is not None and s.recovery_s <= 1.5, s.problems
     assert s.ok, s.problems
