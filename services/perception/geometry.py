@@ -153,6 +153,143 @@ def inflate(poly: np.ndarray, radius_m: float) -> np.ndarray:
     return convex_hull((poly[:, None, :] + _octagon(radius_m)[None, :, :]).reshape(-1, 2))
 
 
+def rings(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(starts, next, previous) vertex indices of polygons stored one after another (cyclic per polygon)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    ends = starts + counts - 1
+    n = int(counts.sum())
+    nxt = np.arange(1, n + 1)
+    prv = np.arange(-1, n - 1)
+    nxt[ends] = starts
+    prv[starts] = ends
+    return starts, nxt, prv
+
+
+def _segment_first_argmax(v: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Per segment (starting at ``starts``) the index of its first maximum, as np.argmax gives it."""
+    g = np.repeat(np.arange(starts.size), np.diff(np.append(starts, v.size)))
+    at_max = v == np.maximum.reduceat(v, starts)[g]
+    return np.minimum.reduceat(np.where(at_max, np.arange(v.size), v.size), starts)
+
+
+def _segment_running_max(v: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """np.maximum.accumulate within each segment (``g``: non-decreasing segment id per element).
+
+    Exact: the running maximum of each element's rank in the sorted values, offset per segment.
+    """
+    n = v.size
+    order = np.argsort(v, kind="stable")
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    run = np.maximum.accumulate(g.astype(np.int64) * n + rank) - g.astype(np.int64) * n
+    return v[order][run]
+
+
+def _edge_angles_many(p: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """_edge_angles of polygons stored one after another: each rotated to start after the wrap
+    of its edge angles, and its non-decreasing edge angles (the same values)."""
+    starts, nxt, prv = rings(counts)
+    e = p[nxt] - p
+    ang = np.arctan2(e[:, 1], e[:, 0]) % (2 * math.pi)
+    k = _segment_first_argmax(ang[prv] - ang, starts) - starts
+    g = np.repeat(np.arange(counts.size), counts)
+    local = np.arange(p.shape[0]) - starts[g]
+    rot = starts[g] + (local + k[g]) % counts[g]
+    return p[rot], _segment_running_max(ang[rot], g)
+
+
+_OCT_ANG = np.arange(8) * (math.pi / 4) + math.pi / 8
+_OCT_COS, _OCT_SIN = np.cos(_OCT_ANG), np.sin(_OCT_ANG)
+
+
+def minkowski_octagons(polys: list[np.ndarray], radii: np.ndarray) -> list[np.ndarray]:
+    """minkowski_sum(P_g, _octagon(r_g)) of several polygons (>= 3 vertices each) at once.
+
+    The same edge merge by angle on all of them stored one after another (a lexsort by
+    polygon, angle and position is each polygon's stable argsort); the same vertices.
+    """
+    n_g = len(polys)
+    cp = np.array([q.shape[0] for q in polys], dtype=np.int64)
+    r = np.asarray(radii, dtype=np.float64) / math.cos(math.pi / 8)
+    oct_ = np.stack([r[:, None] * _OCT_COS[None, :], r[:, None] * _OCT_SIN[None, :]], axis=2).reshape(-1, 2)
+    cq = np.full(n_g, 8, dtype=np.int64)
+    p, ap = _edge_angles_many(np.concatenate(polys), cp)
+    q, aq = _edge_angles_many(oct_, cq)
+    sp = np.concatenate(([0], np.cumsum(cp)[:-1]))
+    cv = cp + 8
+    sv, nxt, prv = rings(cv)
+    g = np.repeat(np.arange(n_g), cv)
+    local = np.arange(g.size) - sv[g]
+    from_p = local < cp[g]
+    # the merged angles in each polygon's order [its edges, the octagon's]
+    ang = np.empty(g.size)
+    ang[from_p] = ap
+    ang[~from_p] = aq
+    order = np.lexsort((local, ang, g))
+    fp = from_p[order].astype(np.int64)
+    ip = np.cumsum(fp) - fp - sp[g]
+    iq = local - ip
+    v = p[sp[g] + ip % cp[g]] + q[8 * g + iq % 8]
+    e_in = v - v[prv]
+    e_out = v[nxt] - v
+    cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+    keep = cross > 1e-12 * np.hypot(*e_in.T) * np.hypot(*e_out.T)
+    out = []
+    for j in range(n_g):
+        s0, c = int(sv[j]), int(cv[j])
+        k = keep[s0:s0 + c]
+        vj = v[s0:s0 + c]
+        out.append(vj[k] if k.sum() >= 3 else convex_hull(vj))
+    return out
+
+
+def inflate_many(polys: list[np.ndarray], radii: list[float]) -> list[np.ndarray]:
+    """inflate(P_g, r_g) of several convex polygons (the same polygons; one batched Minkowski sum)."""
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
+    out = list(ps)
+    big = []
+    for i, (p, r) in enumerate(zip(ps, radii)):
+        if p.shape[0] == 0 or r <= 0:
+            continue
+        if p.shape[0] >= 3:
+            big.append(i)
+        else:
+            out[i] = inflate(p, r)
+    if big:
+        for i, v in zip(big, minkowski_octagons([ps[i] for i in big], np.array([radii[i] for i in big], float))):
+            out[i] = v
+    return out
+
+
+def halfplanes_many(polys: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """halfplanes of several CCW convex polygons (the same values; one pass over all vertices)."""
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
+    out: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros((0, 2)), np.zeros(0))] * len(ps)
+    idx = [i for i, p in enumerate(ps) if p.shape[0] >= 3]
+    if not idx:
+        return out
+    counts = np.array([ps[i].shape[0] for i in idx], dtype=np.int64)
+    starts, nxt, _ = rings(counts)
+    p = np.concatenate([ps[i] for i in idx])
+    e = p[nxt] - p
+    n = np.empty_like(e)
+    n[:, 0] = e[:, 1]
+    n[:, 1] = -e[:, 0]
+    norm = np.hypot(e[:, 0], e[:, 1])
+    keep = norm > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = n / norm[:, None]
+    b = -(a[:, 0] * p[:, 0] + a[:, 1] * p[:, 1])
+    for i, s0, c in zip(idx, starts.tolist(), counts.tolist()):
+        k = keep[s0:s0 + c]
+        if k.all():
+            out[i] = (a[s0:s0 + c], b[s0:s0 + c])
+        else:
+            out[i] = (a[s0:s0 + c][k], b[s0:s0 + c][k])
+    return out
+
+
 def polygon_area(poly: np.ndarray) -> float:
     """Area |U| of a simple polygon [m^2] (shoelace; 0 for fewer than 3 vertices)."""
     p = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
@@ -225,29 +362,53 @@ def _clip_py(s: list, a0: float, a1: float, b: float) -> list:
     """clip_halfplane on a list of (x, y) Python floats (same formulas, no numpy per-call cost).
 
     Vertex i is kept if d_i = a . s_i + b <= 0; an edge (i, i+1) with d_i, d_{i+1} on
-    either side gives the crossing s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1}).
-    With every vertex inside the result is ``s`` itself; with none, empty.
+    either side gives the crossing s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1}),
+    listed right after vertex i. With every vertex inside the result is ``s`` itself; with
+    none, empty. A convex polygon has one run of kept vertices (two crossings): that case is
+    assembled from slices, any other goes vertex by vertex (the same output either way).
     """
     d = [x * a0 + y * a1 + b for x, y in s]
     if max(d) <= 0:
         return s
     if min(d) > 0:
         return []
+    n = len(s)
+    ins = [di <= 0 for di in d]
+    if ins[0]:
+        u = ins.index(False)  # first outside vertex: edge (u - 1, u) leaves
+        try:
+            v = ins.index(True, u)  # first inside vertex after the outside run: edge (v - 1, v) enters
+        except ValueError:
+            v = n
+        if v == n or False not in ins[v:]:
+            i1, i2 = u - 1, v - 1
+            return s[:i1 + 1] + [_cross(s, d, i1, n), _cross(s, d, i2, n)] + s[i2 + 1:]
+    else:
+        k = ins.index(True)  # edge (k - 1, k) enters
+        try:
+            m = ins.index(False, k)  # edge (m - 1, m) leaves
+        except ValueError:
+            m = n
+        if m == n or True not in ins[m:]:
+            i2, i1 = k - 1, m - 1
+            return [_cross(s, d, i2, n)] + s[i2 + 1:i1 + 1] + [_cross(s, d, i1, n)]
     out = []
-    dn = d[1:] + d[:1]
-    sn = s[1:] + s[:1]
-    for p, di, q, dj in zip(s, d, sn, dn):
-        if di <= 0:
-            out.append(p)
-            if dj > 0:
-                t = di / (di - dj)
-                x, y = p
-                out.append((x + t * (q[0] - x), y + t * (q[1] - y)))
-        elif dj <= 0:
-            t = di / (di - dj)
-            x, y = p
-            out.append((x + t * (q[0] - x), y + t * (q[1] - y)))
+    for i in range(n):
+        if ins[i]:
+            out.append(s[i])
+        if ins[i] != ins[i + 1 if i + 1 < n else 0]:
+            out.append(_cross(s, d, i, n))
     return out
+
+
+def _cross(s: list, d: list, i: int, n: int) -> tuple:
+    """Crossing of edge (i, i+1) with the clip line: s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1})."""
+    j = i + 1 if i + 1 < n else 0
+    di = d[i]
+    t = di / (di - d[j])
+    x, y = s[i]
+    q = s[j]
+    return (x + t * (q[0] - x), y + t * (q[1] - y))
 
 
 def _area_py(s: list) -> float:
@@ -256,9 +417,7 @@ def _area_py(s: list) -> float:
     if n < 3:
         return 0.0
     acc = 0.0
-    for i in range(n):
-        x0, y0 = s[i]
-        x1, y1 = s[i + 1 if i + 1 < n else 0]
+    for (x0, y0), (x1, y1) in zip(s, s[1:] + s[:1]):
         acc += x0 * y1 - y0 * x1
     return 0.5 * abs(acc)
 
@@ -290,7 +449,7 @@ def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarra
     cuts = np.nonzero(h.max(axis=0) > -_NO_CUT_M)[0]
     if cuts.size == 0:
         return s if polygon_area(s) > AREA_EPS_M2 else EMPTY
-    q = [tuple(v) for v in s.tolist()]
+    q = s.tolist()
     for a0, a1, bl in zip(a[cuts, 0].tolist(), a[cuts, 1].tolist(), b[cuts].tolist()):
         q = _clip_py(q, a0, a1, bl)
         if not q:
@@ -315,7 +474,7 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
     cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
     if cuts.size == 0:
         return pieces
-    rest = [tuple(v) for v in s.tolist()]
+    rest = s.tolist()
     for a0, a1, bl in zip(a[cuts, 0].tolist(), a[cuts, 1].tolist(), b[cuts].tolist()):
         out = _clip_py(rest, -a0, -a1, -bl)
         if len(out) >= 3 and _area_py(out) > AREA_EPS_M2:

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from proto.scan import SensorModel
-from services.perception.geometry import EMPTY, convex_hull, halfplanes, inflate
+from services.perception.geometry import EMPTY, convex_hull, halfplanes, halfplanes_many, inflate, inflate_many
 from services.perception.oblique_projection import oblique_projection, vertical_projection
-from services.perception.simplify import simplify_outer
+from services.perception.simplify import simplify_outer, simplify_outer_many
 
 #: Outer simplification tolerance of the hull before inflation [m] (superset, at most this much larger).
 SIMPLIFY_M = 0.01
@@ -138,6 +138,17 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     if p.shape[0] == 0:
         return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
+    cand, z = _hull_input(p, sensor_xyz, sensor, k_sigma, with_pose, columns)
+    hull = simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6)
+    z += extra_inflation_m
+    poly = inflate(hull, max(z, 1e-3))
+    a, b = halfplanes(poly)
+    return Area(poly, a, b, source_vehicle, tag, index, float(z))
+
+
+def _hull_input(p: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_sigma: float, with_pose: bool,
+                columns: np.ndarray | None) -> tuple[np.ndarray, float]:
+    """(the points of P(O) cup O^p that may be hull vertices, zeta_h) of non-empty points ``p`` (n, 3)."""
     s = np.asarray(sensor_xyz, dtype=np.float64)
     cols = None if columns is None else np.asarray(columns)
     if cols is not None and int((cols >= 0).sum()) >= 16 and cols.max() < sensor.columns:
@@ -148,16 +159,11 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
         z = sensor.noise_bound_m + zeta_r(far, sensor)
         if with_pose:
             z += zeta_pose(far, sensor, k_sigma)
-    else:
-        pv = vertical_projection(p)
-        po = oblique_projection(p, s, sensor.max_range_m)
-        cand = np.concatenate([pv, po]) if cols is None else radial_extremes(pv, po, s, cols)
-        z = zeta_h(p, s, sensor, k_sigma, with_pose)
-    hull = simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6)
-    z += extra_inflation_m
-    poly = inflate(hull, max(z, 1e-3))
-    a, b = halfplanes(poly)
-    return Area(poly, a, b, source_vehicle, tag, index, float(z))
+        return cand, z
+    pv = vertical_projection(p)
+    po = oblique_projection(p, s, sensor.max_range_m)
+    cand = np.concatenate([pv, po]) if cols is None else radial_extremes(pv, po, s, cols)
+    return cand, zeta_h(p, s, sensor, k_sigma, with_pose)
 
 
 def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor_xyz: np.ndarray,
@@ -171,15 +177,19 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     """
     s = np.asarray(sensor_xyz, dtype=np.float64)
     out: list[Area | None] = [None] * len(groups)
+    hull_in: dict[int, tuple[np.ndarray, float]] = {}
     fast = []
     for g, (pts, cols, tag, index) in enumerate(groups):
         cols = np.asarray(cols)
         if pts.shape[0] and int((cols >= 0).sum()) >= 16 and cols.max() < sensor.columns:
             fast.append(g)
-        else:
+        elif pts.shape[0] == 0:
             out[g] = occupied_area(pts, s, sensor, source_vehicle, tag, index, k_sigma, columns=cols)
+        else:
+            hull_in[g] = _hull_input(np.asarray(pts, dtype=np.float64).reshape(-1, 3), s, sensor, k_sigma, True,
+                                     cols)
     if not fast:
-        return out  # type: ignore[return-value]
+        return _finish_areas(groups, out, hull_in, source_vehicle)
     p = np.concatenate([np.asarray(groups[g][0], dtype=np.float64).reshape(-1, 3) for g in fast])
     cols = np.concatenate([np.asarray(groups[g][1]) for g in fast]).astype(np.intp, copy=False)
     sizes = np.array([groups[g][0].shape[0] for g in fast])
@@ -217,17 +227,31 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     fb_ = np.searchsorted(far_g, np.arange(len(fast) + 1))
     ob_ = np.searchsorted(off_g, np.arange(len(fast) + 1))
     for j, g in enumerate(fast):
-        _, _, tag, index = groups[g]
         parts = [p[near[nb_[j]:nb_[j + 1]], :2], far_po[fb_[j]:fb_[j + 1]]]
         if ob_[j + 1] > ob_[j]:
             parts += [p[off[ob_[j]:ob_[j + 1]], :2], off_po[ob_[j]:ob_[j + 1]]]
         far_m = float(d_max[j]) + float(np.hypot(x_ext[j], y_ext[j]))
         z = sensor.noise_bound_m + zeta_r(far_m, sensor) + zeta_pose(far_m, sensor, k_sigma)
-        hull = simplify_outer(convex_hull(np.concatenate(parts)), SIMPLIFY_M, max_vertices=12, max_rounds=6)
-        poly = inflate(hull, max(z, 1e-3))
-        a, b = halfplanes(poly)
+        hull_in[g] = (np.concatenate(parts), z)
+    return _finish_areas(groups, out, hull_in, source_vehicle)
+
+
+def _finish_areas(groups: list, out: list, hull_in: dict[int, tuple[np.ndarray, float]], source_vehicle: str
+                  ) -> list[Area]:
+    """occupied_area's last steps (hull, outer simplification, inflation by zeta_h, half-planes)
+    for the groups in ``hull_in`` (group -> (hull candidates, zeta_h)); the batched steps give
+    the same polygons as one call each."""
+    gs = sorted(hull_in)
+    if not gs:
+        return out
+    hulls = simplify_outer_many([convex_hull(hull_in[g][0]) for g in gs], SIMPLIFY_M, max_vertices=12,
+                                max_rounds=6)
+    zs = [hull_in[g][1] for g in gs]
+    polys = inflate_many(hulls, [max(z, 1e-3) for z in zs])
+    for g, z, poly, (a, b) in zip(gs, zs, polys, halfplanes_many(polys)):
+        _, _, tag, index = groups[g]
         out[g] = Area(poly, a, b, source_vehicle, tag, index, float(z))
-    return out  # type: ignore[return-value]
+    return out
 
 
 def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m: float) -> Area:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from services.perception.geometry import rings
+
 
 def _nxt(x: np.ndarray) -> np.ndarray:
     return np.concatenate((x[1:], x[:1]))
@@ -61,3 +63,82 @@ def simplify_outer(poly: np.ndarray, eps_m: float, max_vertices: int = 3, max_ro
             break
         p = np.where(sel[:, None], x, p)[~_prv(sel)]
     return p
+
+
+def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int = 3,
+                        max_rounds: int = 12) -> list[np.ndarray]:
+    """simplify_outer of several convex CCW polygons at once (the same polygons, bit for bit).
+
+    Every round runs on all polygons still being simplified, stored one after another: the
+    same elementwise formulas on the concatenated vertices (P subset R, hbar_P <= eps_m on R).
+    h(X) = max_l h_l(X) over each polygon's own original half-planes comes from one batched
+    matrix product over the polygons padded to a common size (the same values as each
+    polygon's own product). A polygon leaves where simplify_outer's loop would stop.
+    """
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
+    n_min = max(3, max_vertices)
+    out = list(ps)
+    work = [i for i, p in enumerate(ps) if p.shape[0] > n_min] if eps_m > 0 else []
+    if not work:
+        return out
+    n_g = len(work)
+    p = np.concatenate([ps[i] for i in work])
+    counts = np.array([ps[i].shape[0] for i in work], dtype=np.int64)
+    starts, nxt, prv = rings(counts)
+    e0 = p[nxt] - p
+    n0 = np.stack([e0[:, 1], -e0[:, 0]], axis=1)
+    norm = np.hypot(n0[:, 0], n0[:, 1])
+    ok = norm > 1e-12
+    a0 = n0[ok] / norm[ok, None]
+    b0 = -np.einsum("ij,ij->i", a0, p[ok])
+    # the original half-planes h_l of each polygon, padded to one (G, 2, m_max) stack (padding: -inf)
+    m = np.add.reduceat(ok.astype(np.int64), starts)
+    g_ok = np.repeat(np.arange(n_g), counts)[ok]
+    l_ok = np.arange(a0.shape[0]) - np.repeat(np.concatenate(([0], np.cumsum(m)[:-1])), m)
+    at = np.zeros((n_g, 2, int(m.max())))
+    bt = np.full((n_g, 1, int(m.max())), -np.inf)
+    at[g_ok, 0, l_ok] = a0[:, 0]
+    at[g_ok, 1, l_ok] = a0[:, 1]
+    bt[g_ok, 0, l_ok] = b0
+    active = np.ones(n_g, dtype=bool)
+    for _ in range(max_rounds):
+        active &= counts > n_min
+        if not active.any():
+            break
+        starts, nxt, prv = rings(counts)
+        e = p[nxt] - p
+        ep, en = e[prv], e[nxt]
+        den = ep[:, 0] * en[:, 1] - ep[:, 1] * en[:, 0]
+        num = e[:, 0] * en[:, 1] - e[:, 1] * en[:, 0]
+        valid = den > 1e-12 * np.hypot(*ep.T) * np.hypot(*en.T)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(valid, num / den, -1.0)
+        valid &= s >= 0
+        x = p + np.where(valid, s, 0.0)[:, None] * ep
+        # h(X) of the polygons still running: their X padded to (G', n_max, 2)
+        act = np.nonzero(active)[0]
+        g_row = np.repeat(np.arange(n_g), counts)
+        live = active[g_row]
+        pos = np.searchsorted(act, g_row[live])
+        l_row = (np.arange(p.shape[0]) - starts[g_row])[live]
+        xs = np.zeros((act.size, int(counts[act].max()), 2))
+        xs[pos, l_row] = x[live]
+        hh = (np.matmul(xs, at[act]) + bt[act]).max(axis=2)
+        h = np.full(p.shape[0], np.inf)
+        h[live] = hh[pos, l_row]
+        h = np.where(valid, h, np.inf)
+        cand = h <= eps_m
+        sel = cand & (h < h[prv]) & (h <= h[nxt])
+        sel &= ~sel[prv]
+        k = np.add.reduceat(sel.astype(np.int64), starts)
+        go = active & np.logical_or.reduceat(cand, starts) & (k > 0) & (counts - k >= 3)
+        active = go  # a polygon that stops here keeps its vertices (simplify_outer's breaks)
+        if not go.any():
+            break
+        sel &= go[g_row]
+        p = np.where(sel[:, None], x, p)[~sel[prv]]
+        counts = counts - np.where(go, k, 0)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    for j, i in enumerate(work):
+        out[i] = p[starts[j]:starts[j] + counts[j]]
+    return out
