@@ -72,13 +72,18 @@ class NeighbourData:
 
 
 def area_bounds(areas: list[Area]) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) (n, 2) bounding boxes of the areas' polygons (empty areas: an inverted box)."""
+    """(lo, hi) (n, 2) bounding boxes of the areas' polygons (empty areas: an inverted box).
+
+    One pass over all vertices (segment-wise min / max: the same values as per polygon)."""
     lo = np.full((len(areas), 2), np.inf)
     hi = np.full((len(areas), 2), -np.inf)
-    for i, a in enumerate(areas):
-        if not a.empty:
-            lo[i] = a.polygon_m.min(axis=0)
-            hi[i] = a.polygon_m.max(axis=0)
+    idx = [i for i, a in enumerate(areas) if not a.empty]
+    if idx:
+        polys = [areas[i].polygon_m for i in idx]
+        starts = np.concatenate(([0], np.cumsum([p.shape[0] for p in polys])[:-1]))
+        v = np.concatenate(polys)
+        lo[idx] = np.minimum.reduceat(v, starts, axis=0)
+        hi[idx] = np.maximum.reduceat(v, starts, axis=0)
     return lo, hi
 
 

@@ -367,48 +367,38 @@ def _clip_py(s: list, a0: float, a1: float, b: float) -> list:
     none, empty. A convex polygon has one run of kept vertices (two crossings): that case is
     assembled from slices, any other goes vertex by vertex (the same output either way).
     """
-    d = [x * a0 + y * a1 + b for x, y in s]
-    if max(d) <= 0:
+    ins = [x * a0 + y * a1 + b <= 0 for x, y in s]
+    if all(ins):
         return s
-    if min(d) > 0:
+    if not any(ins):
         return []
     n = len(s)
-    ins = [di <= 0 for di in d]
     if ins[0]:
         u = ins.index(False)  # first outside vertex: edge (u - 1, u) leaves
-        try:
-            v = ins.index(True, u)  # first inside vertex after the outside run: edge (v - 1, v) enters
-        except ValueError:
-            v = n
+        v = ins.index(True, u) if True in ins[u:] else n  # edge (v - 1, v) enters
         if v == n or False not in ins[v:]:
-            i1, i2 = u - 1, v - 1
-            return s[:i1 + 1] + [_cross(s, d, i1, n), _cross(s, d, i2, n)] + s[i2 + 1:]
+            return s[:u] + [_cross(s, u - 1, n, a0, a1, b), _cross(s, v - 1, n, a0, a1, b)] + s[v:]
     else:
         k = ins.index(True)  # edge (k - 1, k) enters
-        try:
-            m = ins.index(False, k)  # edge (m - 1, m) leaves
-        except ValueError:
-            m = n
+        m = ins.index(False, k) if False in ins[k:] else n  # edge (m - 1, m) leaves
         if m == n or True not in ins[m:]:
-            i2, i1 = k - 1, m - 1
-            return [_cross(s, d, i2, n)] + s[i2 + 1:i1 + 1] + [_cross(s, d, i1, n)]
+            return [_cross(s, k - 1, n, a0, a1, b)] + s[k:m] + [_cross(s, m - 1, n, a0, a1, b)]
     out = []
     for i in range(n):
         if ins[i]:
             out.append(s[i])
         if ins[i] != ins[i + 1 if i + 1 < n else 0]:
-            out.append(_cross(s, d, i, n))
+            out.append(_cross(s, i, n, a0, a1, b))
     return out
 
 
-def _cross(s: list, d: list, i: int, n: int) -> tuple:
-    """Crossing of edge (i, i+1) with the clip line: s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1})."""
-    j = i + 1 if i + 1 < n else 0
-    di = d[i]
-    t = di / (di - d[j])
+def _cross(s: list, i: int, n: int, a0: float, a1: float, b: float) -> tuple:
+    """Crossing of edge (i, i+1) with the line a . s + b = 0: s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1})."""
     x, y = s[i]
-    q = s[j]
-    return (x + t * (q[0] - x), y + t * (q[1] - y))
+    u, w = s[i + 1 if i + 1 < n else 0]
+    di = x * a0 + y * a1 + b
+    t = di / (di - (u * a0 + w * a1 + b))
+    return (x + t * (u - x), y + t * (w - y))
 
 
 def _area_py(s: list) -> float:
