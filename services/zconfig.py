@@ -76,12 +76,13 @@ def build_config(s: ZenohSettings):
     c.insert_json5("scouting/gossip/enabled", "true")
     if s.connect:
         c.insert_json5("connect/endpoints", json.dumps(list(s.connect)))
-        # keep retrying the router forever (router restart test), quickly
+        # keep retrying the router forever (router restart test), quickly (at most 200 ms
+        # between attempts: after a lossy spell the next attempt must not be far off)
         # do not block start-up on a missing router: retry in the background
         c.insert_json5("connect/timeout_ms", "2000")
         c.insert_json5("connect/exit_on_failure", "false")
         c.insert_json5("connect/retry", json.dumps(
-            {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}))
+            {"period_init_ms": 100, "period_max_ms": 200, "period_increase_factor": 2}))
         # give up on a link handshake after OPEN_TIMEOUT_MS and retry on a fresh socket: under
         # loss a lost SYN waits the kernel's 1 s SYN timeout, and a handshake whose SYN was
         # retransmitted gets a ~1 s RTT sample, a 3 s RTO, and stalls 3 s on its next loss
