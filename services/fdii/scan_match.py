@@ -78,11 +78,12 @@ def _inside_any_sliced(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | fl
     Occupied areas are inflated with an octagon (services.perception.geometry.inflate), so
     at every vertex some edge normal is within 22.5 degrees of any direction: a point
     farther than t / cos(22.5 deg) < 1.1 t beyond the bounding box along x or y has
-    hbar > t. The margin 1.0 + 1.1 max(t) therefore drops no point inside (same result).
+    hbar > t. The margin 1.1 max(t) (+ 1 um) therefore drops no point inside (same result),
+    and keeps each area's test to the few points around it.
     """
     m = np.zeros(xy.shape[0], dtype=bool)
     tol = np.broadcast_to(np.asarray(tol_m, dtype=np.float64), (xy.shape[0],))
-    margin = 1.0 + 1.1 * float(tol.max())
+    margin = 1.1 * float(tol.max()) + 1e-6
     order = np.argsort(xy[:, 0], kind="stable")
     xs = xy[order, 0]
     starts = np.searchsorted(xs, a_lo[near, 0] - margin, side="left")
