@@ -56,20 +56,27 @@ def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorMode
     valid = np.isfinite(r) & (r > 0) & (r <= sensor.max_range_m)
     if column_mask is not None:
         valid &= column_mask[None, :]
-    ch, col = np.nonzero(valid)
-    rv = r[ch, col].astype(np.float64)
     el = sensor.elevation_rad
-    z = pose.z_m + rv * np.sin(el)[ch]
+    # z of every beam on the grid (the same per-point formula), then one flat pick of the
+    # valid beams above min_z_m in row-major order (as np.nonzero lists them)
+    r64 = r.astype(np.float64)
+    zg = pose.z_m + r64 * np.sin(el)[:, None]
     if min_z_m is not None:
-        up = z > min_z_m
-        ch, col, rv, z = ch[up], col[up], rv[up], z[up]
+        valid &= zg > min_z_m
+    flat = np.flatnonzero(valid)
+    ch, col = np.divmod(flat, r.shape[1])
+    rv = r64.ravel()[flat]
+    z = zg.ravel()[flat]
     az = sensor.azimuth_rad(column_start, r.shape[1]) + pose.yaw_rad
     ce = np.cos(el)[ch] * rv
     pts = np.empty((rv.size, 3), dtype=np.float64)
     pts[:, 0] = pose.x_m + ce * np.cos(az)[col]
     pts[:, 1] = pose.y_m + ce * np.sin(az)[col]
     pts[:, 2] = z
-    full_col = (column_start + col) % sensor.columns
+    if column_start + r.shape[1] <= sensor.columns:  # no wrap: the same values without the modulo
+        full_col = col + column_start if column_start else col
+    else:
+        full_col = (column_start + col) % sensor.columns
     e = np.zeros((0, 3)) if extra_points_m is None else np.asarray(extra_points_m, dtype=np.float64).reshape(-1, 3)
     if e.shape[0]:
         if not np.isfinite(e).all():
