@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
 from services.fdii.neighbour import NeighbourData
@@ -150,8 +151,6 @@ def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.nd
     j saw no cell of a at all (j has no view of a). ``cells`` may be given (area_cells), and
     with them their ``evidence`` (cell_evidence).
     """
-    from scipy import ndimage
-
     p = area.polygon_m
     cl = cells if cells is not None else area_cells(area, spacing_m, max_cells)
     c = cl.centres_m
@@ -218,7 +217,10 @@ def _intersect_overlapping(a: Area, u: Area, ea: np.ndarray | None = None, eu: n
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray) -> list[Piece]:
     """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j.
 
-    Only the U_jm whose bounding box meets a's are intersected (one vectorised test)."""
+    Only the U_jm whose bounding box meets a's are intersected (one vectorised test); the
+    separating-edge tests of all of them, and the h_l each clip starts from, come from two
+    matrix products (a's vertices against every near U_jm's half-planes, every near U_jm's
+    vertices against a's): the same values as _intersect_overlapping computes pair by pair."""
     p = area.polygon_m
     out: list[Piece] = []
     if nb.areas:
@@ -226,17 +228,64 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
         a_lo, a_hi = nb.bounds
         near = np.nonzero((a_lo[:, 0] <= hi[0]) & (lo[0] <= a_hi[:, 0]) & (a_lo[:, 1] <= hi[1])
                           & (lo[1] <= a_hi[:, 1]))[0]
-        ea = hi - lo
-        ext = a_hi - a_lo
-        for i in near.tolist():
-            q = _intersect_overlapping(area, nb.areas[i], ea, ext[i])
-            if q.shape[0] >= 3:
-                out.append(Piece(q, "verified"))
-    out += [Piece(q, "unverified") for q in subtract_convex(p, i_j)]
-    nb_blind = clip_convex(p, blind_j)
+        if near.size:
+            out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near])
+    out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
+    nb_blind = clip_convex(p, blind_j, _view_halfplanes(blind_j))
     if nb_blind.shape[0] >= 3:
         out.append(Piece(nb_blind, "unverified"))
     return out
+
+
+def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray) -> list[Piece]:
+    """[a cap U_jm for the U_jm in ``us``] (non-empty ones), as _intersect_overlapping gives them.
+
+    ``ea``/``eus``: the bounding-box extents of a and of each U_jm."""
+    pa = a.polygon_m
+    if pa.shape[0] < 3:
+        return []
+    nu = [u.polygon_m.shape[0] for u in us]
+    mu = [u.a_l.shape[0] for u in us]
+    if min(nu) < 3 or min(mu) < 2 or a.a_l.shape[0] < 2:  # tiny shapes: the pairwise path
+        out = []
+        for u, eu in zip(us, eus):
+            q = _intersect_overlapping(a, u, ea, eu)
+            if q.shape[0] >= 3:
+                out.append(Piece(q, "verified"))
+        return out
+    rs = np.concatenate(([0], np.cumsum(nu)))
+    cs = np.concatenate(([0], np.cumsum(mu)))
+    hu = np.concatenate([u.polygon_m for u in us]) @ a.a_l.T + a.b_l[None, :]  # U_jm's vertices in a's h_l
+    ha = pa @ np.concatenate([u.a_l for u in us]).T + np.concatenate([u.b_l for u in us])[None, :]
+    sep_u = (np.minimum.reduceat(hu, rs[:-1], axis=0) >= 0).any(axis=1)
+    sep_a = np.logical_or.reduceat(ha.min(axis=0) >= 0, cs[:-1])
+    small_a = ea[0] * ea[1] <= eus[:, 0] * eus[:, 1]
+    out = []
+    for k in np.nonzero(~(sep_u | sep_a))[0].tolist():
+        u = us[k]
+        if small_a[k]:
+            q = clip_by_halfplanes(pa, u.a_l, u.b_l, ha[:, cs[k]:cs[k + 1]])
+        else:
+            q = clip_by_halfplanes(u.polygon_m, a.a_l, a.b_l, hu[rs[k]:rs[k + 1]])
+        if q.shape[0] >= 3:
+            out.append(Piece(q, "verified"))
+    return out
+
+
+#: Half-planes of the view polygons I_j / blind_j by id (each entry holds its polygon, so the
+#: id stays its own): the same arrays halfplanes() gives, computed once per polygon.
+_VIEW_PLANES: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
+
+
+def _view_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    hit = _VIEW_PLANES.get(id(poly))
+    if hit is not None and hit[0] is poly:
+        return hit[1]
+    if len(_VIEW_PLANES) > 256:
+        _VIEW_PLANES.clear()
+    planes = halfplanes(poly)
+    _VIEW_PLANES[id(poly)] = (poly, planes)
+    return planes
 
 
 def needs_cells(area: Area, verdict: str) -> bool:
@@ -259,18 +308,75 @@ def region_for_area(area: Area, verdict: str, neighbours: list[NeighbourData], v
     used = False
     if cells is None:
         cells, evidence = area_cells(area, spacing_m), None
+    evs = []
     for nb in neighbours:
-        i_j, blind_j = views[nb.vehicle_id]
         ev = None if evidence is None else evidence.get(nb.vehicle_id)
-        unseen, any_seen = unseen_pieces(area, nb, i_j, blind_j, spacing_m, k_sigma, cells=cells, evidence=ev)
+        if ev is None:
+            i_j, blind_j = views[nb.vehicle_id]
+            ev = cell_evidence([cells], nb, i_j, blind_j, k_sigma)[0]
+        evs.append(ev)
+    for nb, (unseen, any_seen) in zip(neighbours, _unseen_pieces_many(area, cells, evs)):
         if not any_seen:
             continue  # j had no view of a: its silence is no evidence
         used = True
+        i_j, blind_j = views[nb.vehicle_id]
         pieces += pieces_for(area, nb, i_j, blind_j)
         pieces += [Piece(q, "unverified") for q in unseen]
     if not used:
         return [Piece(area.polygon_m, "unverified")], 0.0
     return pieces, float(sum(polygon_area(p.polygon_m) for p in pieces if p.source == "verified"))
+
+
+#: 8-connectivity within each plane of a stack of grids, none across planes.
+_PLANAR_8 = np.zeros((3, 3, 3), dtype=int)
+_PLANAR_8[1] = 1
+
+
+def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarray, np.ndarray]]
+                        ) -> list[tuple[list[np.ndarray], bool]]:
+    """unseen_pieces of one area for several neighbours (their cell ``evidence``) at once.
+
+    The unseen grids of all neighbours are labelled as one stack (8-connected within each
+    grid: the same groups, numbered on in the same order), and the row ends of all groups
+    found in one sort; each group's piece is then the hull of its cells' corners clipped to
+    a, exactly as unseen_pieces builds it."""
+    res: list[tuple[list[np.ndarray], bool]] = [([], bool(seen.any())) for _, seen in evidence]
+    unseen = [judged & ~seen for judged, seen in evidence]
+    todo = [k for k, u in enumerate(unseen) if u.any()]
+    if not todo:
+        return res
+    grid = np.zeros((len(todo), cl.ny * cl.nx), dtype=bool)
+    for j, k in enumerate(todo):
+        grid[j, cl.flat[unseen[k]]] = True
+    labels, n_lab = ndimage.label(grid.reshape(len(todo), cl.ny, cl.nx), structure=_PLANAR_8)
+    labels = labels.reshape(len(todo), -1)
+    flat = np.concatenate([cl.flat[unseen[k]] for k in todo])
+    lab = np.concatenate([labels[j, cl.flat[unseen[k]]] for j, k in enumerate(todo)])
+    ctr = np.concatenate([cl.centres_m[unseen[k]] for k in todo])
+    # the hull of a group of cells is the hull of the first and last cell of each of its rows
+    order = np.lexsort((flat, lab))
+    flat, lab = flat[order], lab[order]
+    key = lab * cl.ny + flat // cl.nx
+    first = np.concatenate([[True], key[1:] != key[:-1]])
+    last = np.concatenate([key[1:] != key[:-1], [True]])
+    ends = first | last
+    end_lab = lab[ends]
+    half = 0.5 * cl.step
+    corners = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    pts = (ctr[order][ends][:, None, :] + corners[None, :, :]).reshape(-1, 2)
+    bounds = 4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))
+    # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
+    first_lab = np.concatenate(([0], labels.max(axis=1)))
+    p = area.polygon_m
+    for j, k in enumerate(todo):
+        out = []
+        for i in range(int(first_lab[j]), int(first_lab[j + 1])):
+            hull = convex_hull(pts[bounds[i]:bounds[i + 1]])
+            piece = clip_convex(p, hull)
+            if piece.shape[0] >= 3:
+                out.append(piece)
+        res[k] = (out, res[k][1])
+    return res
 
 
 def to_unsafe_polygon(piece: Piece, ego_radius_m: float) -> UnsafePolygon:

@@ -428,12 +428,13 @@ def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np
     return clip_by_halfplanes(s, a, b)
 
 
-def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
     """clip_convex of convex ``s`` (>= 3 vertices) by the polygon with half-planes (a_l, b_l),
-    once their bounding boxes are known to overlap."""
+    once their bounding boxes are known to overlap. ``h``: s @ a.T + b if already computed."""
     if a.shape[0] == 0:
         return EMPTY
-    h = s @ a.T + b[None, :]
+    if h is None:
+        h = s @ a.T + b[None, :]
     if (h.min(axis=0) > 0).any():  # all of subject outside one edge: empty
         return EMPTY
     cuts = np.nonzero(h.max(axis=0) > -_NO_CUT_M)[0]
@@ -447,19 +448,21 @@ def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarra
     return np.array(q, dtype=np.float64) if _area_py(q) > AREA_EPS_M2 else EMPTY
 
 
-def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
+def subtract_convex(subject: np.ndarray, hole: np.ndarray,
+                    hole_halfplanes: tuple[np.ndarray, np.ndarray] | None = None) -> list[np.ndarray]:
     """Convex pieces covering ``subject`` minus convex ``hole`` (one piece per hole edge).
 
     Piece l is subject cap {outside edge l} cap {inside edges 0..l-1}; their union is exactly
     subject \\ hole (up to the shared boundaries). Edges with all of ``subject`` inside give
-    no piece and leave the rest as it is, so they are skipped.
+    no piece and leave the rest as it is, so they are skipped. ``hole_halfplanes``: the
+    (a_l, b_l) of ``hole`` if already known.
     """
     s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
     if s.shape[0] < 3:
         return []
     if hole.shape[0] < 3 or not bbox_overlap(s, hole):
         return [s]
-    a, b = halfplanes(hole)
+    a, b = halfplanes(hole) if hole_halfplanes is None else hole_halfplanes
     pieces: list[np.ndarray] = []
     cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
     if cuts.size == 0:
