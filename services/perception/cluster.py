@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 _OFFSETS = np.array([(1, 0), (0, 1), (1, 1), (1, -1)], dtype=np.int64)
 
@@ -22,9 +20,14 @@ def grid_components(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
     ij -= ij.min(axis=0) - 1
     width = int(ij[:, 1].max()) + 3
     keys = ij[:, 0] * width + ij[:, 1]
-    cells, inv = np.unique(keys, return_inverse=True)
+    order = np.argsort(keys, kind="stable")
+    sk = keys[order]
+    new_cell = np.concatenate(([True], sk[1:] != sk[:-1]))
+    cells = sk[new_cell]  # the sorted distinct keys (np.unique)
+    inv = np.empty(n, dtype=np.int64)
+    inv[order] = np.cumsum(new_cell) - 1
     m = cells.size
-    rows, cols = [np.arange(m)], [np.arange(m)]
+    rows, cols = [], []
     for di, dj in _OFFSETS:
         nk = cells + di * width + dj
         pos = np.searchsorted(cells, nk)
@@ -32,11 +35,29 @@ def grid_components(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
         hit = cells[pos] == nk
         rows.append(np.nonzero(hit)[0])
         cols.append(pos[hit])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    g = coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(m, m))
-    k, lab = connected_components(g, directed=False)
-    return lab[inv.reshape(-1)], int(k)
+    k, lab = _components(m, np.concatenate(rows), np.concatenate(cols))
+    return lab[inv], k
+
+
+def _components(m: int, r: np.ndarray, c: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected components of the undirected graph on nodes 0..m-1 with edges (r, c).
+
+    Labels as scipy.sparse.csgraph.connected_components numbers them (in the order of each
+    component's smallest node), found by propagating the smallest node index along the
+    edges with pointer jumping (a few vectorised rounds; no sparse matrix).
+    """
+    lab = np.arange(m)
+    if r.size:
+        while True:
+            new = lab.copy()
+            np.minimum.at(new, r, lab[c])
+            np.minimum.at(new, c, lab[r])
+            new = new[new[new]]
+            if np.array_equal(new, lab):
+                break
+            lab = new
+    roots, out = np.unique(lab, return_inverse=True)
+    return int(roots.size), out.astype(np.int32)
 
 
 def split_labels(labels: np.ndarray, k: int) -> list[np.ndarray]:
