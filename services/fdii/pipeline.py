@@ -15,7 +15,7 @@ from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighb
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import scan_match
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, region_for_area,
-                                        to_unsafe_polygon, view_polygons)
+                                        to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
 from services.perception.occupied_area import Area, body_area, occupied_area
 from services.perception.pipeline import Perception, perceive
@@ -138,7 +138,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
-    unsafe = [to_unsafe_polygon(pc_, config.ego_radius_m) for pc_ in pieces if pc_.polygon_m.shape[0] >= 3]
+    unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec
     cls = frame_class(decisions)

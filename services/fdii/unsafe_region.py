@@ -22,8 +22,8 @@ from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
-                                          halfplanes, inflate, points_in_convex, polygon_area, regular_polygon,
-                                          sample_polygon, subtract_convex)
+                                          halfplanes, halfplanes_many, inflate, inflate_many, points_in_convex,
+                                          polygon_area, regular_polygon, sample_polygon, subtract_convex)
 from services.perception.occupied_area import Area
 
 
@@ -386,3 +386,12 @@ def to_unsafe_polygon(piece: Piece, ego_radius_m: float) -> UnsafePolygon:
         poly = inflate(poly, ego_radius_m)
     a, b = halfplanes(poly)
     return UnsafePolygon(poly, a, b, piece.source)
+
+
+def to_unsafe_polygons(pieces: list[Piece], ego_radius_m: float) -> list[UnsafePolygon]:
+    """[to_unsafe_polygon(p, ego_radius_m) for p in pieces] (the same polygons), the
+    inflation and the half-planes h_l of all pieces in one batched pass each."""
+    polys = [convex_hull(p.polygon_m) for p in pieces]
+    if ego_radius_m > 0:
+        polys = inflate_many(polys, [ego_radius_m] * len(polys))
+    return [UnsafePolygon(poly, a, b, p.source) for p, poly, (a, b) in zip(pieces, polys, halfplanes_many(polys))]
