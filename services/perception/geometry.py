@@ -81,10 +81,9 @@ def _hull_candidates(pts: np.ndarray) -> np.ndarray:
     if ext.shape[0] < 3:
         return pts
     e = _nxt(ext) - ext
-    keep = np.zeros(pts.shape[0], dtype=bool)
-    for k in range(ext.shape[0]):  # <= 8 edges
-        keep |= e[k, 0] * (pts[:, 1] - ext[k, 1]) - e[k, 1] * (pts[:, 0] - ext[k, 0]) <= 1e-9
-    return pts[keep]
+    # every point against every (<= 8) edge at once: the same cross products as edge by edge
+    cross = e[None, :, 0] * (pts[:, 1, None] - ext[None, :, 1]) - e[None, :, 1] * (pts[:, 0, None] - ext[None, :, 0])
+    return pts[(cross <= 1e-9).any(axis=1)]
 
 
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:

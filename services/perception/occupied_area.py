@@ -178,16 +178,22 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     s = np.asarray(sensor_xyz, dtype=np.float64)
     out: list[Area | None] = [None] * len(groups)
     hull_in: dict[int, tuple[np.ndarray, float]] = {}
-    fast = []
+    fast, small = [], []
     for g, (pts, cols, tag, index) in enumerate(groups):
         cols = np.asarray(cols)
-        if pts.shape[0] and int((cols >= 0).sum()) >= 16 and cols.max() < sensor.columns:
+        n_on = int((cols >= 0).sum())
+        if pts.shape[0] and n_on >= 16 and cols.max() < sensor.columns:
             fast.append(g)
         elif pts.shape[0] == 0:
             out[g] = occupied_area(pts, s, sensor, source_vehicle, tag, index, k_sigma, columns=cols)
+        elif n_on < 16:
+            small.append(g)
         else:
             hull_in[g] = _hull_input(np.asarray(pts, dtype=np.float64).reshape(-1, 3), s, sensor, k_sigma, True,
                                      cols)
+    if small:
+        hull_in.update(_small_hull_inputs([np.asarray(groups[g][0], dtype=np.float64).reshape(-1, 3) for g in small],
+                                          small, s, sensor, k_sigma))
     if not fast:
         return _finish_areas(groups, out, hull_in, source_vehicle)
     p = np.concatenate([np.asarray(groups[g][0], dtype=np.float64).reshape(-1, 3) for g in fast])
@@ -234,6 +240,30 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
         z = sensor.noise_bound_m + zeta_r(far_m, sensor) + zeta_pose(far_m, sensor, k_sigma)
         hull_in[g] = (np.concatenate(parts), z)
     return _finish_areas(groups, out, hull_in, source_vehicle)
+
+
+def _small_hull_inputs(ps: list[np.ndarray], keys: list[int], s: np.ndarray, sensor: SensorModel, k_sigma: float
+                       ) -> dict[int, tuple[np.ndarray, float]]:
+    """_hull_input of groups with fewer than 16 on-grid points (all of P(O) cup O^p is kept,
+    as radial_extremes does then), all at once: the projections are elementwise and zeta_h
+    comes from per-group maxima and minima (the same values)."""
+    p = np.concatenate(ps)
+    sizes = np.array([q.shape[0] for q in ps])
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    pv = vertical_projection(p)
+    po = oblique_projection(p, s, sensor.max_range_m)
+    d = np.hypot(p[:, 0] - s[0], p[:, 1] - s[1])
+    d_max = np.maximum.reduceat(d, starts).tolist()
+    lo = np.minimum.reduceat(p[:, :2], starts, axis=0)
+    hi = np.maximum.reduceat(p[:, :2], starts, axis=0)
+    ext = np.hypot(*(hi - lo).T).tolist()
+    out = {}
+    for g, s0, n, dm, e in zip(keys, starts.tolist(), sizes.tolist(), d_max, ext):
+        far = dm + e
+        z = sensor.noise_bound_m + zeta_r(far, sensor)
+        z += zeta_pose(far, sensor, k_sigma)
+        out[g] = (np.concatenate([pv[s0:s0 + n], po[s0:s0 + n]]), z)
+    return out
 
 
 def _finish_areas(groups: list, out: list, hull_in: dict[int, tuple[np.ndarray, float]], source_vehicle: str
