@@ -71,9 +71,8 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
 
     Every round runs on all polygons still being simplified, stored one after another: the
     same elementwise formulas on the concatenated vertices (P subset R, hbar_P <= eps_m on R).
-    h(X) = max_l h_l(X) over each polygon's own original half-planes comes from one batched
-    matrix product over the polygons padded to a common size (the same values as each
-    polygon's own product). A polygon leaves where simplify_outer's loop would stop.
+    h(X) = max_l h_l(X) over each polygon's own original half-planes is its own matrix
+    product, as in simplify_outer. A polygon leaves where simplify_outer's loop would stop.
     """
     ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
     n_min = max(3, max_vertices)
@@ -91,15 +90,9 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
     ok = norm > 1e-12
     a0 = n0[ok] / norm[ok, None]
     b0 = -np.einsum("ij,ij->i", a0, p[ok])
-    # the original half-planes h_l of each polygon, padded to one (G, 2, m_max) stack (padding: -inf)
-    m = np.add.reduceat(ok.astype(np.int64), starts)
-    g_ok = np.repeat(np.arange(n_g), counts)[ok]
-    l_ok = np.arange(a0.shape[0]) - np.repeat(np.concatenate(([0], np.cumsum(m)[:-1])), m)
-    at = np.zeros((n_g, 2, int(m.max())))
-    bt = np.full((n_g, 1, int(m.max())), -np.inf)
-    at[g_ok, 0, l_ok] = a0[:, 0]
-    at[g_ok, 1, l_ok] = a0[:, 1]
-    bt[g_ok, 0, l_ok] = b0
+    # the original half-planes h_l of each polygon, as simplify_outer uses them (a.T, b[None, :])
+    m_end = np.cumsum(np.add.reduceat(ok.astype(np.int64), starts)).tolist()
+    planes = [(a0[m0:m1].T, b0[m0:m1][None, :]) for m0, m1 in zip([0] + m_end[:-1], m_end)]
     active = np.ones(n_g, dtype=bool)
     for _ in range(max_rounds):
         active &= counts > n_min
@@ -116,16 +109,10 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
         valid &= s >= 0
         x = p + np.where(valid, s, 0.0)[:, None] * ep
         # h(X) of the polygons still running: their X padded to (G', n_max, 2)
-        act = np.nonzero(active)[0]
-        g_row = np.repeat(np.arange(n_g), counts)
-        live = active[g_row]
-        pos = np.searchsorted(act, g_row[live])
-        l_row = (np.arange(p.shape[0]) - starts[g_row])[live]
-        xs = np.zeros((act.size, int(counts[act].max()), 2))
-        xs[pos, l_row] = x[live]
-        hh = (np.matmul(xs, at[act]) + bt[act]).max(axis=2)
         h = np.full(p.shape[0], np.inf)
-        h[live] = hh[pos, l_row]
+        for g in np.nonzero(active)[0].tolist():
+            s0, s1 = int(starts[g]), int(starts[g]) + int(counts[g])
+            h[s0:s1] = (x[s0:s1] @ planes[g][0] + planes[g][1]).max(axis=1)
         h = np.where(valid, h, np.inf)
         cand = h <= eps_m
         sel = cand & (h < h[prv]) & (h <= h[nxt])
@@ -135,7 +122,7 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
         active = go  # a polygon that stops here keeps its vertices (simplify_outer's breaks)
         if not go.any():
             break
-        sel &= go[g_row]
+        sel &= np.repeat(go, counts)
         p = np.where(sel[:, None], x, p)[~sel[prv]]
         counts = counts - np.where(go, k, 0)
     starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
