@@ -17,7 +17,7 @@ from services.fdii.scan_match import scan_match
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, region_for_area,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
-from services.perception.occupied_area import Area, body_area, occupied_area
+from services.perception.occupied_area import Area, body_area, occupied_area, occupied_areas
 from services.perception.pipeline import Perception, perceive
 
 
@@ -44,8 +44,8 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
              occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma,
                            columns=p.column[b.indices] if b.indices.size == b.points_m.shape[0] else None)
              for i, b in enumerate(p.boxes)]
-    res = [occupied_area(p.points_m[c], xyz, s, vehicle_id, "residual", i, k_sigma, columns=p.column[c])
-           for i, c in enumerate(p.residual_clusters)]
+    res = occupied_areas([(p.points_m[c], p.column[c], "residual", i) for i, c in enumerate(p.residual_clusters)],
+                         xyz, s, vehicle_id, k_sigma)
     by_id = {kb.vehicle_id: kb for kb in known}
     bodies = []
     for i, b in enumerate(p.bodies):
