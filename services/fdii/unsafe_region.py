@@ -22,7 +22,7 @@ from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
-                                          halfplanes, halfplanes_many, inflate, inflate_many, points_in_convex,
+                                          halfplanes, halfplanes_many, hbar, inflate, inflate_many, points_in_convex,
                                           polygon_area, regular_polygon, sample_polygon, subtract_convex)
 from services.perception.occupied_area import Area
 
@@ -67,12 +67,14 @@ class AreaCells:
     step: float
 
 
-def _row_candidates(poly: np.ndarray, lo: np.ndarray, step: float, nx: int, ny: int, tol_m: float) -> np.ndarray:
+def _row_candidates(poly: np.ndarray, lo: np.ndarray, step: float, nx: int, ny: int, tol_m: float,
+                    planes: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Flat indices of grid cells whose centre may lie within ``tol_m`` of convex ``poly`` (a superset).
 
-    Each row's x-interval comes from the half-planes (O(rows x edges), not O(cells x edges)).
+    Each row's x-interval comes from the half-planes (O(rows x edges), not O(cells x edges));
+    ``planes``: poly's (a_l, b_l) if known.
     """
-    a, b = halfplanes(poly)
+    a, b = halfplanes(poly) if planes is None else planes
     y = lo[1] + (np.arange(ny) + 0.5) * step
     rhs = tol_m + 1e-6 - b[None, :] - y[:, None] * a[None, :, 1]
     ax = a[:, 0]
@@ -101,9 +103,10 @@ def area_cells(area: Area, spacing_m: float, max_cells: int = 900) -> AreaCells:
     step = max(spacing_m, float(np.sqrt(area_m2 / max_cells))) if area_m2 > 0 else spacing_m
     lo, hi = p.min(axis=0) - 0.5 * step, p.max(axis=0) + 0.5 * step
     nx, ny = max(1, int(np.ceil((hi[0] - lo[0]) / step))), max(1, int(np.ceil((hi[1] - lo[1]) / step)))
-    flat = _row_candidates(p, lo, step, nx, ny, 0.7072 * step)
+    planes = (area.a_l, area.b_l)  # halfplanes(p), kept with the area
+    flat = _row_candidates(p, lo, step, nx, ny, 0.7072 * step, planes)
     c = np.column_stack([lo[0] + (flat % nx + 0.5) * step, lo[1] + (flat // nx + 0.5) * step])
-    touch = points_in_convex(c, p, 0.7072 * step)
+    touch = hbar(c, *planes) <= 0.7072 * step
     return AreaCells(c[touch], flat[touch], nx, ny, step)
 
 
@@ -111,14 +114,14 @@ def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """points_in_convex(c, poly) with a disc shortcut: points within the inradius about the centroid
     are inside, points beyond the circumradius outside; only the annulus is tested edge by edge."""
     centre = poly.mean(axis=0)
-    a, b = halfplanes(poly)
+    a, b = _view_halfplanes(poly)
     r_in = float(-(a @ centre + b).max())
     r_out = float(np.hypot(*(poly - centre).T).max())
     d = np.hypot(c[:, 0] - centre[0], c[:, 1] - centre[1])
     out = d <= r_in - 1e-9
     amb = np.nonzero(~out & (d <= r_out + 1e-9))[0]
     if amb.size:
-        out[amb] = points_in_convex(c[amb], poly)
+        out[amb] = hbar(c[amb], a, b) <= 0.0  # points_in_convex(c[amb], poly)
     return out
 
 
