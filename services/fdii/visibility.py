@@ -149,22 +149,38 @@ def margin_for(sensor: SensorModel, distance_m: np.ndarray, k_sigma: float) -> n
 
 def angular_columns(sensor: SensorModel, sensor_xyz: np.ndarray, yaw_rad: float, polygons: list[np.ndarray],
                     pad_columns: int = 2) -> np.ndarray:
-    """Full-scan columns of a sensor that look at any of the polygons (a region-of-interest crop)."""
+    """Full-scan columns of a sensor that look at any of the polygons (a region-of-interest crop).
+
+    Each polygon's angular span is taken about the bearing of its first vertex; the bearings,
+    spans and the containment test run on all polygons at once (the same values)."""
     mask = np.zeros(sensor.columns, dtype=bool)
     step = sensor.azimuth_step_rad
-    for poly in polygons:
-        if poly.shape[0] == 0:
-            continue
-        rel = poly - sensor_xyz[None, :2]
-        if np.hypot(rel[:, 0], rel[:, 1]).min() < 1e-6 or _contains(poly, sensor_xyz[:2]):
+    polys = [poly for poly in polygons if poly.shape[0]]
+    if not polys:
+        return mask
+    sizes = np.array([poly.shape[0] for poly in polys])
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    g = np.repeat(np.arange(len(polys)), sizes)
+    allp = np.concatenate(polys)
+    rel = allp - sensor_xyz[None, :2]
+    near = np.minimum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) < 1e-6
+    # _contains per polygon: the sensor is left of (or on) every edge
+    nxt = np.arange(allp.shape[0]) + 1
+    nxt[starts + sizes - 1] = starts
+    e = allp[nxt] - allp
+    q = sensor_xyz[None, :2] - allp
+    inside = np.logical_and.reduceat(e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] >= 0, starts)
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    ref = ang[starts]
+    off = (ang - ref[g] + math.pi) % (2 * math.pi) - math.pi
+    lo = (ref + np.minimum.reduceat(off, starts)).tolist()
+    hi = (ref + np.maximum.reduceat(off, starts)).tolist()
+    for k in range(len(polys)):
+        if near[k] or inside[k]:
             mask[:] = True
             return mask
-        ang = np.arctan2(rel[:, 1], rel[:, 0])
-        ref = ang[0]
-        off = (ang - ref + math.pi) % (2 * math.pi) - math.pi
-        lo, hi = ref + off.min(), ref + off.max()
-        c_lo = int(math.floor((lo - yaw_rad - sensor.azimuth_start_rad) / step)) - pad_columns
-        c_hi = int(math.ceil((hi - yaw_rad - sensor.azimuth_start_rad) / step)) + pad_columns
+        c_lo = int(math.floor((lo[k] - yaw_rad - sensor.azimuth_start_rad) / step)) - pad_columns
+        c_hi = int(math.ceil((hi[k] - yaw_rad - sensor.azimuth_start_rad) / step)) + pad_columns
         mask[np.arange(c_lo, c_hi + 1) % sensor.columns] = True
     return mask
 
