@@ -12,7 +12,7 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, body_point_mask
 from services.perception.cluster import grid_components, split_labels
 from services.perception.config import PerceptionConfig
-from services.perception.geometry import points_in_convex
+from services.perception.geometry import halfplanes, hbar
 from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_areas, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
@@ -161,7 +161,10 @@ def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perceptio
         lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
         near = np.nonzero((c_hi[:, 0] >= lo[0]) & (c_lo[:, 0] <= hi[0])
                           & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
-        for ci in near:
-            if points_in_convex(xy[clusters[ci]], box.footprint_m, tol).any():
+        if near.size == 0:
+            continue
+        a, b = halfplanes(box.footprint_m)  # points_in_convex's half-planes, once per box
+        for ci in near.tolist():
+            if (hbar(xy[clusters[ci]], a, b) <= tol).any():
                 owner.setdefault(bi, []).append(int(ci))
     return owner
