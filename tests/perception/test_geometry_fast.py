@@ -114,3 +114,24 @@ def test_inflate_and_halfplanes_many(seed: int, n_polys: int) -> None:
     for p, (a, b) in zip(inflated, halfplanes_many(inflated)):
         ra, rb = halfplanes(p)
         assert a.shape == ra.shape and np.array_equal(a, ra) and np.array_equal(b, rb)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.integers(1, 400), st.integers(0, 2))
+def test_components_match_scipy(seed: int, m: int, kind: int) -> None:
+    """cluster._components labels as scipy's connected_components (order of smallest node)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from services.perception.cluster import _components
+
+    rng = np.random.default_rng(seed)
+    if kind == 0:
+        e = int(rng.integers(0, 2 * m))
+        r, c = rng.integers(0, m, e), rng.integers(0, m, e)
+    else:  # a long path (worst case for the propagation), nodes shuffled
+        perm = rng.permutation(m)
+        r, c = perm[:-1], perm[1:]
+    k, lab = connected_components(coo_matrix((np.ones(r.size, np.int8), (r, c)), shape=(m, m)), directed=False)
+    k2, lab2 = _components(m, r, c)
+    assert k == k2 and np.array_equal(lab, lab2) and lab.dtype == lab2.dtype
