@@ -12,7 +12,7 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, body_point_mask
 from services.perception.cluster import grid_components, split_labels
 from services.perception.config import PerceptionConfig
-from services.perception.geometry import points_in_convex
+from services.perception.geometry import halfplanes, hbar
 from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_areas, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
@@ -76,13 +76,18 @@ class NeighbourData:
 
 
 def area_bounds(areas: list[Area]) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) (n, 2) bounding boxes of the areas' polygons (empty areas: an inverted box)."""
+    """(lo, hi) (n, 2) bounding boxes of the areas' polygons (empty areas: an inverted box).
+
+    One pass over all vertices (segment-wise min / max: the same values as per polygon)."""
     lo = np.full((len(areas), 2), np.inf)
     hi = np.full((len(areas), 2), -np.inf)
-    for i, a in enumerate(areas):
-        if not a.empty:
-            lo[i] = a.polygon_m.min(axis=0)
-            hi[i] = a.polygon_m.max(axis=0)
+    idx = [i for i, a in enumerate(areas) if not a.empty]
+    if idx:
+        polys = [areas[i].polygon_m for i in idx]
+        starts = np.concatenate(([0], np.cumsum([p.shape[0] for p in polys])[:-1]))
+        v = np.concatenate(polys)
+        lo[idx] = np.minimum.reduceat(v, starts, axis=0)
+        hi[idx] = np.maximum.reduceat(v, starts, axis=0)
     return lo, hi
 
 
@@ -163,7 +168,10 @@ def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perceptio
         lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
         near = np.nonzero((c_hi[:, 0] >= lo[0]) & (c_lo[:, 0] <= hi[0])
                           & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
-        for ci in near:
-            if points_in_convex(xy[clusters[ci]], box.footprint_m, tol).any():
+        if near.size == 0:
+            continue
+        a, b = halfplanes(box.footprint_m)  # points_in_convex's half-planes, once per box
+        for ci in near.tolist():
+            if (hbar(xy[clusters[ci]], a, b) <= tol).any():
                 owner.setdefault(bi, []).append(int(ci))
     return owner

@@ -15,9 +15,9 @@ from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighb
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import scan_match
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, region_for_area,
-                                        to_unsafe_polygon, view_polygons)
+                                        to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
-from services.perception.occupied_area import Area, body_area, occupied_area
+from services.perception.occupied_area import Area, body_area, occupied_area, occupied_areas
 from services.perception.pipeline import Perception, perceive
 
 
@@ -40,12 +40,15 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
     U_Ak already built by the perception from the same points (and the same sensor and
     k_sigma: absorb_fragments uses the perception's) is reused."""
     s, xyz = p.sensor, p.sensor_xyz
+    todo = [i for i, b in enumerate(p.boxes)
+            if (i, k_sigma) not in p.box_areas_m and b.indices.size == b.points_m.shape[0]]
+    batch = dict(zip(todo, occupied_areas([(p.boxes[i].points_m, p.column[p.boxes[i].indices], "obstacle", i)
+                                           for i in todo], xyz, s, vehicle_id, k_sigma)))
     boxes = [replace(p.box_areas_m[(i, k_sigma)], source_vehicle=vehicle_id) if (i, k_sigma) in p.box_areas_m else
-             occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma,
-                           columns=p.column[b.indices] if b.indices.size == b.points_m.shape[0] else None)
+             batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma)
              for i, b in enumerate(p.boxes)]
-    res = [occupied_area(p.points_m[c], xyz, s, vehicle_id, "residual", i, k_sigma, columns=p.column[c])
-           for i, c in enumerate(p.residual_clusters)]
+    res = occupied_areas([(p.points_m[c], p.column[c], "residual", i) for i, c in enumerate(p.residual_clusters)],
+                         xyz, s, vehicle_id, k_sigma)
     by_id = {kb.vehicle_id: kb for kb in known}
     bodies = []
     for i, b in enumerate(p.bodies):
@@ -139,7 +142,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
-    unsafe = [to_unsafe_polygon(pc_, config.ego_radius_m) for pc_ in pieces if pc_.polygon_m.shape[0] >= 3]
+    unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec
     cls = frame_class(decisions)

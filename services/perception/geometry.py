@@ -34,29 +34,37 @@ def _monotone_chain(pts: np.ndarray) -> np.ndarray:
 
     Runs on Python floats (no numpy scalar overhead); points sorted by (x, y) as np.unique does.
     """
-    q = sorted(np.asarray(pts, dtype=np.float64).reshape(-1, 2).tolist())
+    q = sorted(pts.tolist())
     if len(q) > 1:
-        q = [q[0]] + [b for a, b in zip(q[:-1], q[1:]) if a != b]
+        q = [q[0]] + [b for a, b in zip(q, q[1:]) if a != b]
     if len(q) <= 2:
         return np.array(q, dtype=np.float64).reshape(-1, 2)
     return np.array(_chain(q), dtype=np.float64)
 
 
+def _half_chain(q) -> list:  # noqa: ANN001
+    """One monotone chain over (x, y)-sorted points (the lower hull; reversed input: the upper).
+
+    A point is popped while the turn (o, a, p) is not strictly left:
+    (a - o) x (p - o) = (ax - ox)(py - oy) - (ay - oy)(px - ox) <= 0.
+    """
+    h: list = []
+    for p in q:
+        x, y = p
+        while len(h) >= 2:
+            ox, oy = h[-2]
+            ax, ay = h[-1]
+            if (ax - ox) * (y - oy) - (ay - oy) * (x - ox) <= 0:
+                h.pop()
+            else:
+                break
+        h.append(p)
+    return h
+
+
 def _chain(q: list) -> list:
     """Monotone chain on (x, y)-sorted distinct Python points: the CCW hull vertices."""
-    lower: list = []
-    for x, y in q:
-        while len(lower) >= 2 and ((lower[-1][0] - lower[-2][0]) * (y - lower[-2][1])
-                                   - (lower[-1][1] - lower[-2][1]) * (x - lower[-2][0])) <= 0:
-            lower.pop()
-        lower.append((x, y))
-    upper: list = []
-    for x, y in reversed(q):
-        while len(upper) >= 2 and ((upper[-1][0] - upper[-2][0]) * (y - upper[-2][1])
-                                   - (upper[-1][1] - upper[-2][1]) * (x - upper[-2][0])) <= 0:
-            upper.pop()
-        upper.append((x, y))
-    return lower[:-1] + upper[:-1]
+    return _half_chain(q)[:-1] + _half_chain(reversed(q))[:-1]
 
 
 _AT_DIRS = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [-1.0, 1.0], [-1.0, 0.0], [-1.0, -1.0], [0.0, -1.0],
@@ -73,10 +81,9 @@ def _hull_candidates(pts: np.ndarray) -> np.ndarray:
     if ext.shape[0] < 3:
         return pts
     e = _nxt(ext) - ext
-    keep = np.zeros(pts.shape[0], dtype=bool)
-    for k in range(ext.shape[0]):  # <= 8 edges
-        keep |= e[k, 0] * (pts[:, 1] - ext[k, 1]) - e[k, 1] * (pts[:, 0] - ext[k, 0]) <= 1e-9
-    return pts[keep]
+    # every point against every (<= 8) edge at once: the same cross products as edge by edge
+    cross = e[None, :, 0] * (pts[:, 1, None] - ext[None, :, 1]) - e[None, :, 1] * (pts[:, 0, None] - ext[None, :, 0])
+    return pts[(cross <= 1e-9).any(axis=1)]
 
 
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:
@@ -143,6 +150,143 @@ def inflate(poly: np.ndarray, radius_m: float) -> np.ndarray:
     if poly.shape[0] >= 3:
         return minkowski_sum(poly, _octagon(radius_m))
     return convex_hull((poly[:, None, :] + _octagon(radius_m)[None, :, :]).reshape(-1, 2))
+
+
+def rings(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(starts, next, previous) vertex indices of polygons stored one after another (cyclic per polygon)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    ends = starts + counts - 1
+    n = int(counts.sum())
+    nxt = np.arange(1, n + 1)
+    prv = np.arange(-1, n - 1)
+    nxt[ends] = starts
+    prv[starts] = ends
+    return starts, nxt, prv
+
+
+def _segment_first_argmax(v: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Per segment (starting at ``starts``) the index of its first maximum, as np.argmax gives it."""
+    g = np.repeat(np.arange(starts.size), np.diff(np.append(starts, v.size)))
+    at_max = v == np.maximum.reduceat(v, starts)[g]
+    return np.minimum.reduceat(np.where(at_max, np.arange(v.size), v.size), starts)
+
+
+def _segment_running_max(v: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """np.maximum.accumulate within each segment (``g``: non-decreasing segment id per element).
+
+    Exact: the running maximum of each element's rank in the sorted values, offset per segment.
+    """
+    n = v.size
+    order = np.argsort(v, kind="stable")
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    run = np.maximum.accumulate(g.astype(np.int64) * n + rank) - g.astype(np.int64) * n
+    return v[order][run]
+
+
+def _edge_angles_many(p: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """_edge_angles of polygons stored one after another: each rotated to start after the wrap
+    of its edge angles, and its non-decreasing edge angles (the same values)."""
+    starts, nxt, prv = rings(counts)
+    e = p[nxt] - p
+    ang = np.arctan2(e[:, 1], e[:, 0]) % (2 * math.pi)
+    k = _segment_first_argmax(ang[prv] - ang, starts) - starts
+    g = np.repeat(np.arange(counts.size), counts)
+    local = np.arange(p.shape[0]) - starts[g]
+    rot = starts[g] + (local + k[g]) % counts[g]
+    return p[rot], _segment_running_max(ang[rot], g)
+
+
+_OCT_ANG = np.arange(8) * (math.pi / 4) + math.pi / 8
+_OCT_COS, _OCT_SIN = np.cos(_OCT_ANG), np.sin(_OCT_ANG)
+
+
+def minkowski_octagons(polys: list[np.ndarray], radii: np.ndarray) -> list[np.ndarray]:
+    """minkowski_sum(P_g, _octagon(r_g)) of several polygons (>= 3 vertices each) at once.
+
+    The same edge merge by angle on all of them stored one after another (a lexsort by
+    polygon, angle and position is each polygon's stable argsort); the same vertices.
+    """
+    n_g = len(polys)
+    cp = np.array([q.shape[0] for q in polys], dtype=np.int64)
+    r = np.asarray(radii, dtype=np.float64) / math.cos(math.pi / 8)
+    oct_ = np.stack([r[:, None] * _OCT_COS[None, :], r[:, None] * _OCT_SIN[None, :]], axis=2).reshape(-1, 2)
+    cq = np.full(n_g, 8, dtype=np.int64)
+    p, ap = _edge_angles_many(np.concatenate(polys), cp)
+    q, aq = _edge_angles_many(oct_, cq)
+    sp = np.concatenate(([0], np.cumsum(cp)[:-1]))
+    cv = cp + 8
+    sv, nxt, prv = rings(cv)
+    g = np.repeat(np.arange(n_g), cv)
+    local = np.arange(g.size) - sv[g]
+    from_p = local < cp[g]
+    # the merged angles in each polygon's order [its edges, the octagon's]
+    ang = np.empty(g.size)
+    ang[from_p] = ap
+    ang[~from_p] = aq
+    order = np.lexsort((local, ang, g))
+    fp = from_p[order].astype(np.int64)
+    ip = np.cumsum(fp) - fp - sp[g]
+    iq = local - ip
+    v = p[sp[g] + ip % cp[g]] + q[8 * g + iq % 8]
+    e_in = v - v[prv]
+    e_out = v[nxt] - v
+    cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+    keep = cross > 1e-12 * np.hypot(*e_in.T) * np.hypot(*e_out.T)
+    out = []
+    for j in range(n_g):
+        s0, c = int(sv[j]), int(cv[j])
+        k = keep[s0:s0 + c]
+        vj = v[s0:s0 + c]
+        out.append(vj[k] if k.sum() >= 3 else convex_hull(vj))
+    return out
+
+
+def inflate_many(polys: list[np.ndarray], radii: list[float]) -> list[np.ndarray]:
+    """inflate(P_g, r_g) of several convex polygons (the same polygons; one batched Minkowski sum)."""
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
+    out = list(ps)
+    big = []
+    for i, (p, r) in enumerate(zip(ps, radii)):
+        if p.shape[0] == 0 or r <= 0:
+            continue
+        if p.shape[0] >= 3:
+            big.append(i)
+        else:
+            out[i] = inflate(p, r)
+    if big:
+        for i, v in zip(big, minkowski_octagons([ps[i] for i in big], np.array([radii[i] for i in big], float))):
+            out[i] = v
+    return out
+
+
+def halfplanes_many(polys: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """halfplanes of several CCW convex polygons (the same values; one pass over all vertices)."""
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
+    out: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros((0, 2)), np.zeros(0))] * len(ps)
+    idx = [i for i, p in enumerate(ps) if p.shape[0] >= 3]
+    if not idx:
+        return out
+    counts = np.array([ps[i].shape[0] for i in idx], dtype=np.int64)
+    starts, nxt, _ = rings(counts)
+    p = np.concatenate([ps[i] for i in idx])
+    e = p[nxt] - p
+    n = np.empty_like(e)
+    n[:, 0] = e[:, 1]
+    n[:, 1] = -e[:, 0]
+    norm = np.hypot(e[:, 0], e[:, 1])
+    keep = norm > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = n / norm[:, None]
+    b = -(a[:, 0] * p[:, 0] + a[:, 1] * p[:, 1])
+    for i, s0, c in zip(idx, starts.tolist(), counts.tolist()):
+        k = keep[s0:s0 + c]
+        if k.all():
+            out[i] = (a[s0:s0 + c], b[s0:s0 + c])
+        else:
+            out[i] = (a[s0:s0 + c][k], b[s0:s0 + c][k])
+    return out
 
 
 def polygon_area(poly: np.ndarray) -> float:
@@ -214,21 +358,46 @@ _NO_CUT_M = 1e-9
 
 
 def _clip_py(s: list, a0: float, a1: float, b: float) -> list:
-    """clip_halfplane on a list of (x, y) Python floats (same formulas, no numpy per-call cost)."""
-    d = [x * a0 + y * a1 + b for x, y in s]
+    """clip_halfplane on a list of (x, y) Python floats (same formulas, no numpy per-call cost).
+
+    Vertex i is kept if d_i = a . s_i + b <= 0; an edge (i, i+1) with d_i, d_{i+1} on
+    either side gives the crossing s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1}),
+    listed right after vertex i. With every vertex inside the result is ``s`` itself; with
+    none, empty. A convex polygon has one run of kept vertices (two crossings): that case is
+    assembled from slices, any other goes vertex by vertex (the same output either way).
+    """
+    ins = [x * a0 + y * a1 + b <= 0 for x, y in s]
+    if all(ins):
+        return s
+    if not any(ins):
+        return []
     n = len(s)
+    if ins[0]:
+        u = ins.index(False)  # first outside vertex: edge (u - 1, u) leaves
+        v = ins.index(True, u) if True in ins[u:] else n  # edge (v - 1, v) enters
+        if v == n or False not in ins[v:]:
+            return s[:u] + [_cross(s, u - 1, n, a0, a1, b), _cross(s, v - 1, n, a0, a1, b)] + s[v:]
+    else:
+        k = ins.index(True)  # edge (k - 1, k) enters
+        m = ins.index(False, k) if False in ins[k:] else n  # edge (m - 1, m) leaves
+        if m == n or True not in ins[m:]:
+            return [_cross(s, k - 1, n, a0, a1, b)] + s[k:m] + [_cross(s, m - 1, n, a0, a1, b)]
     out = []
     for i in range(n):
-        di = d[i]
-        j = i + 1 if i + 1 < n else 0
-        dn = d[j]
-        if di <= 0:
+        if ins[i]:
             out.append(s[i])
-        if (di <= 0) != (dn <= 0):
-            t = di / (di - dn)
-            x, y = s[i]
-            out.append((x + t * (s[j][0] - x), y + t * (s[j][1] - y)))
+        if ins[i] != ins[i + 1 if i + 1 < n else 0]:
+            out.append(_cross(s, i, n, a0, a1, b))
     return out
+
+
+def _cross(s: list, i: int, n: int, a0: float, a1: float, b: float) -> tuple:
+    """Crossing of edge (i, i+1) with the line a . s + b = 0: s_i + t (s_{i+1} - s_i), t = d_i / (d_i - d_{i+1})."""
+    x, y = s[i]
+    u, w = s[i + 1 if i + 1 < n else 0]
+    di = x * a0 + y * a1 + b
+    t = di / (di - (u * a0 + w * a1 + b))
+    return (x + t * (u - x), y + t * (w - y))
 
 
 def _area_py(s: list) -> float:
@@ -237,9 +406,7 @@ def _area_py(s: list) -> float:
     if n < 3:
         return 0.0
     acc = 0.0
-    for i in range(n):
-        x0, y0 = s[i]
-        x1, y1 = s[i + 1 if i + 1 < n else 0]
+    for (x0, y0), (x1, y1) in zip(s, s[1:] + s[:1]):
         acc += x0 * y1 - y0 * x1
     return 0.5 * abs(acc)
 
@@ -260,18 +427,19 @@ def clip_convex(subject: np.ndarray, clip: np.ndarray, clip_halfplanes: tuple[np
     return clip_by_halfplanes(s, a, b)
 
 
-def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
     """clip_convex of convex ``s`` (>= 3 vertices) by the polygon with half-planes (a_l, b_l),
-    once their bounding boxes are known to overlap."""
+    once their bounding boxes are known to overlap. ``h``: s @ a.T + b if already computed."""
     if a.shape[0] == 0:
         return EMPTY
-    h = s @ a.T + b[None, :]
+    if h is None:
+        h = s @ a.T + b[None, :]
     if (h.min(axis=0) > 0).any():  # all of subject outside one edge: empty
         return EMPTY
     cuts = np.nonzero(h.max(axis=0) > -_NO_CUT_M)[0]
     if cuts.size == 0:
         return s if polygon_area(s) > AREA_EPS_M2 else EMPTY
-    q = [tuple(v) for v in s.tolist()]
+    q = s.tolist()
     for a0, a1, bl in zip(a[cuts, 0].tolist(), a[cuts, 1].tolist(), b[cuts].tolist()):
         q = _clip_py(q, a0, a1, bl)
         if not q:
@@ -279,24 +447,26 @@ def clip_by_halfplanes(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarra
     return np.array(q, dtype=np.float64) if _area_py(q) > AREA_EPS_M2 else EMPTY
 
 
-def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
+def subtract_convex(subject: np.ndarray, hole: np.ndarray,
+                    hole_halfplanes: tuple[np.ndarray, np.ndarray] | None = None) -> list[np.ndarray]:
     """Convex pieces covering ``subject`` minus convex ``hole`` (one piece per hole edge).
 
     Piece l is subject cap {outside edge l} cap {inside edges 0..l-1}; their union is exactly
     subject \\ hole (up to the shared boundaries). Edges with all of ``subject`` inside give
-    no piece and leave the rest as it is, so they are skipped.
+    no piece and leave the rest as it is, so they are skipped. ``hole_halfplanes``: the
+    (a_l, b_l) of ``hole`` if already known.
     """
     s = np.asarray(subject, dtype=np.float64).reshape(-1, 2)
     if s.shape[0] < 3:
         return []
     if hole.shape[0] < 3 or not bbox_overlap(s, hole):
         return [s]
-    a, b = halfplanes(hole)
+    a, b = halfplanes(hole) if hole_halfplanes is None else hole_halfplanes
     pieces: list[np.ndarray] = []
     cuts = np.nonzero((s @ a.T + b[None, :]).max(axis=0) > -_NO_CUT_M)[0]
     if cuts.size == 0:
         return pieces
-    rest = [tuple(v) for v in s.tolist()]
+    rest = s.tolist()
     for a0, a1, bl in zip(a[cuts, 0].tolist(), a[cuts, 1].tolist(), b[cuts].tolist()):
         out = _clip_py(rest, -a0, -a1, -bl)
         if len(out) >= 3 and _area_py(out) > AREA_EPS_M2:
@@ -309,8 +479,9 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray) -> list[np.ndarray]:
 
 def bbox_overlap(p: np.ndarray, q: np.ndarray, margin_m: float = 0.0) -> bool:
     """Axis-aligned bounding boxes of two polygons overlap (cheap pre-test)."""
-    return bool((p[:, 0].min() <= q[:, 0].max() + margin_m) and (q[:, 0].min() <= p[:, 0].max() + margin_m)
-                and (p[:, 1].min() <= q[:, 1].max() + margin_m) and (q[:, 1].min() <= p[:, 1].max() + margin_m))
+    (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()
+    (qlx, qly), (qhx, qhy) = q.min(axis=0).tolist(), q.max(axis=0).tolist()
+    return (plx <= qhx + margin_m) and (qlx <= phx + margin_m) and (ply <= qhy + margin_m) and (qly <= phy + margin_m)
 
 
 def regular_polygon(center_xy: np.ndarray, radius_m: float, n: int = 24, outer: bool = False) -> np.ndarray:
