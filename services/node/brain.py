@@ -89,13 +89,20 @@ class OwnFrame:
     """Our frame in flight: the raw scan, what we published, and what we ask about."""
 
     lidar: SimLidar
-    scan_bytes: bytes
+    stored: StoredFrame
     occupied: OccupiedAreas
     occupied_bytes: bytes
     perception: Any
     roi_m: tuple[float, float, float, float] | None
     """What to ask neighbours about; None: nothing to verify this frame."""
     t_received: float = field(default_factory=time.perf_counter)
+    encode_kw: dict = field(default_factory=dict)
+
+    @property
+    def scan_bytes(self) -> bytes:
+        """The full compressed scan as published on ``v2v/v1/veh/<id>/scan`` (encoded on
+        first use: the node sends its queries first, then publishes it while they fly)."""
+        return encode(self.stored.full, **self.encode_kw)
 
 
 @dataclass(frozen=True)
@@ -182,24 +189,28 @@ class VehicleBrain:
         self.static_map = decode(data, SimMap)
 
     def on_lidar(self, data: bytes) -> OwnFrame | None:
-        """Our own scan: store it, encode it for the V2V link, perceive it."""
+        """Our own scan: store it (encoded for the V2V link on first use), perceive it."""
         lidar: SimLidar = decode(data, SimLidar)
         if lidar.vehicle_id != self.vehicle_id:
             raise WireError(f"SimLidar for {lidar.vehicle_id} on {self.vehicle_id}'s key", "params")
         if self.static_map is None:
             self.counters["lidar_before_map"] += 1
             return None
-        full = ScanFrame(self.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, lidar.body_pose, lidar.body,
-                         lidar.sensor, encode_scan(lidar.ranges_m, lidar.extra_points_m, self.config.codec_step_m),
-                         0, lidar.sensor.columns)
-        scan_bytes = encode(full, **self._encode_kw)
-        self.ring.append(StoredFrame(lidar, full))
+        step = self.config.codec_step_m
+
+        def full() -> ScanFrame:
+            return ScanFrame(self.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, lidar.body_pose, lidar.body,
+                             lidar.sensor, encode_scan(lidar.ranges_m, lidar.extra_points_m, step),
+                             0, lidar.sensor.columns)
+        stored = StoredFrame(lidar, full)
+        self.ring.append(stored)
         self._latest_lidar_seq = lidar.seq
         self._latest_stamp_ns = lidar.stamp_ns
         self._body = lidar.body
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
         roi = self._roi(occupied)
-        return OwnFrame(lidar, scan_bytes, occupied, encode(occupied, **self._encode_kw), perception, roi)
+        return OwnFrame(lidar, stored, occupied, encode(occupied, **self._encode_kw), perception, roi,
+                        encode_kw=self._encode_kw)
 
     def _roi(self, occupied: OccupiedAreas) -> tuple[float, float, float, float] | None:
         """World box we ask neighbours about: our occupied areas (obstacles and residual

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 
@@ -62,12 +62,24 @@ def crop(lidar: SimLidar, start: int, count: int) -> tuple[np.ndarray, np.ndarra
     return ranges, extra[keep]
 
 
-@dataclass(frozen=True)
 class StoredFrame:
-    """One of our own frames: the raw scan and, once encoded, the full ScanFrame."""
+    """One of our own frames: the raw scan and its full ScanFrame, encoded on first use
+    (``full`` may be given ready, or as a function that builds it; thread-safe, once)."""
 
-    lidar: SimLidar
-    full: ScanFrame
+    __slots__ = ("lidar", "_full", "_make", "_lock")
+
+    def __init__(self, lidar: SimLidar, full: ScanFrame | Callable[[], ScanFrame]) -> None:
+        self.lidar = lidar
+        self._full, self._make = (None, full) if callable(full) else (full, None)
+        self._lock = threading.Lock()
+
+    @property
+    def full(self) -> ScanFrame:
+        if self._full is None:
+            with self._lock:
+                if self._full is None:
+                    self._full = self._make()
+        return self._full
 
 
 class FrameRing:

@@ -50,6 +50,10 @@ class NodeSettings:
             raise ValueError("inbox_size must be in [8, 100000]")
 
 
+#: Marker in the state queue: replan from the newest state (a new FDII report arrived).
+_REPLAN = object()
+
+
 class VehicleNode:
     """One vehicle process: ``run(stop)`` until ``stop`` is set."""
 
@@ -278,20 +282,33 @@ class VehicleNode:
     def _control_loop(self, pub) -> None:
         """Answer every SimState with a command from the latest unsafe region. In lockstep
         the harness waits for this tick, so wait (bounded) for the FDII of the frame the
-        state names: the distributed run then equals the in-process run."""
+        state names: the distributed run then equals the in-process run. In realtime a new
+        FDII report also replans at once from the newest state (``_REPLAN``): the car reacts
+        to a new unsafe region without waiting for the next control tick."""
+        last: bytes | None = None
         while not self._stop.is_set():
             try:
                 data = self.states.get(timeout=self.settings.poll_s)
             except queue.Empty:
                 continue
+            items = [data]
             while True:  # only the newest state matters
                 try:
-                    data = self.states.get_nowait()
-                    self.counters["state_skipped_behind"] += 1
+                    items.append(self.states.get_nowait())
                 except queue.Empty:
                     break
+            fresh = [d for d in items if d is not _REPLAN]
+            self.counters["state_skipped_behind"] += max(len(fresh) - 1, 0)
+            if fresh:
+                data = last = fresh[-1]
+            elif last is None:
+                continue
+            else:
+                data = last
             try:
                 st = self.brain.peek_state(data)
+                if not fresh and st.lockstep:
+                    continue          # lockstep: exactly one command per state
                 if st.lockstep and st.lidar_seq >= 0:
                     with self._fdii_done:
                         ok = self._fdii_done.wait_for(
@@ -325,8 +342,6 @@ class VehicleNode:
         frame = self.brain.on_lidar(data)
         if frame is None:
             return
-        self._put(pub, "scan", frame.scan_bytes)
-        self._put(pub, "occupied", frame.occupied_bytes)
         replies: queue.Queue = queue.Queue()
         plans = self.brain.plan_queries(frame, sorted(self.alive))
         t0 = time.perf_counter()
@@ -335,6 +350,9 @@ class VehicleNode:
                         handler=lambda r, nb=nb: replies.put((nb, r)),
                         timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode(),
                         priority=self._interactive, express=True)
+        # our own scan and areas go out while the queries fly (off the critical path)
+        self._put(pub, "occupied", frame.occupied_bytes)
+        self._put(pub, "scan", frame.scan_bytes)
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
         deadline = t0 + self.brain.config.query_deadline_s
@@ -362,3 +380,7 @@ class VehicleNode:
         self.counters["frames_processed"] += 1
         with self._fdii_done:
             self._fdii_done.notify_all()
+        try:
+            self.states.put_nowait(_REPLAN)     # replan now with the new unsafe region
+        except queue.Full:
+            pass
