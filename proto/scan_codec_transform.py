@@ -213,11 +213,10 @@ def predict_level(v: np.ndarray, m: np.ndarray, s: int) -> tuple[slice, np.ndarr
 def _edge_cells(pm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Flat indices (column-major: down each column) of the edge cells of ``pm`` (2-D) and,
     for each, whether the previous one lies in the same column."""
-    width = pm.shape[1]
-    idx = np.flatnonzero(pm)  # row-major; a stable sort by column makes it column-major
-    col = idx % width
-    order = np.argsort(col.astype(np.uint16) if width <= 1 << 16 else col, kind="stable")
-    idx, col = idx[order], col[order]
+    channels, width = pm.shape
+    t = np.flatnonzero(pm.T)  # column-major positions col * channels + row, in that order
+    col, row = np.divmod(t, channels)
+    idx = row * width + col  # the same cells as flat row-major indices
     same = np.empty(idx.size, bool)
     same[:1] = False
     np.equal(col[1:], col[:-1], out=same[1:])
