@@ -323,7 +323,9 @@ def hbar(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
     if a.shape[0] == 0:
         return np.full(pts.shape[0], np.inf)
-    return (pts @ a.T + b[None, :]).max(axis=1)
+    h = pts @ a.T
+    h += b[None, :]  # in place: the same sums, one temporary fewer
+    return h.max(axis=1)
 
 
 def points_in_convex(points_xy: np.ndarray, poly: np.ndarray, tol_m: float = 0.0) -> np.ndarray:
