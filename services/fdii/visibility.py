@@ -97,19 +97,21 @@ def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_
     down, g = down[order], g[order]
     ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
     valid = np.isfinite(r[down])  # (k, W) near to far
-    reach = np.zeros(r.shape[1])
-    alive = np.ones(r.shape[1], dtype=bool)
-    prev = np.zeros(r.shape[1])
-    for i in range(g.size):
-        if g[i] > view_m:
+    w = r.shape[1]
+    alive = np.ones(w, dtype=bool)
+    prev = np.zeros(w)  # g of the last accepted return (also the reach: both move together)
+    ok = np.empty(w, dtype=bool)
+    v = np.empty(w, dtype=bool)
+    for i, gi in enumerate(g.tolist()):
+        if gi > view_m:
             break
-        v = valid[i] & alive
-        ok = (prev >= ratio_ok * g[i]) | (i == 0)
-        alive &= ~(valid[i] & ~ok)
-        v &= ok
-        prev = np.where(v, g[i], prev)
-        reach = np.where(v, g[i], reach)
-    return reach
+        np.logical_and(valid[i], alive, out=v)
+        if i:
+            np.greater_equal(prev, ratio_ok * gi, out=ok)
+            alive &= np.less_equal(valid[i], ok)  # dies where a return comes too far after the last
+            v &= ok
+        np.copyto(prev, gi, where=v)
+    return prev
 
 
 def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
