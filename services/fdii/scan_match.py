@@ -8,7 +8,7 @@ import numpy as np
 
 from proto.scan import SensorModel
 from services.fdii.neighbour import NeighbourData, area_bounds
-from services.fdii.visibility import in_free_space, margin_for, on_first_surface
+from services.fdii.visibility import column_of, in_free_space, margin_for, on_first_surface
 from services.perception.geometry import hbar
 from services.perception.occupied_area import Area
 
@@ -125,13 +125,15 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
     xy = points_m[:, :2]
     tol = victim_tolerance(points_m, victim_xyz, victim_sensor, k_sigma)
     ins = inside_any(xy, areas, tol, nb.bounds if areas is nb.areas else None)
-    d_j = np.hypot(xy[:, 0] - nb.sensor_xyz[0], xy[:, 1] - nb.sensor_xyz[1])
+    # j's columns toward the points and their distance d_j (column_of; FreeSpace.sensor_xyz is j's)
+    cols = column_of(nb.free, xy) if xy.shape[0] else None
+    d_j = cols[2] if cols is not None else np.zeros(0)
     margin = margin_for(nb.sensor, d_j, k_sigma) + tol
-    vis = in_free_space(nb.free, xy, margin)
+    vis = in_free_space(nb.free, xy, margin, cols)
     surf = 0
     if surface_depth_m is not None:
         stol = margin + d_j * max(nb.sensor.azimuth_step_rad, nb.sensor.elevation_step_rad)
-        on = on_first_surface(nb.free, xy, surface_depth_m, stol)
+        on = on_first_surface(nb.free, xy, surface_depth_m, stol, cols)
         surf = int(on.sum())
         if surface_confirms:
             ins = ins | on

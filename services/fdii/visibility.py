@@ -125,20 +125,26 @@ def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return c0, (c0 + 1) % fs.sensor.columns, d
 
 
-def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float) -> np.ndarray:
-    """Points whose ground position the sensor's rays passed freely (silence is evidence there)."""
+def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
+                  columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Points whose ground position the sensor's rays passed freely (silence is evidence there).
+
+    ``columns``: column_of(fs, xy) if already computed."""
     if xy.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    c0, c1, d = column_of(fs, xy)
+    c0, c1, d = column_of(fs, xy) if columns is None else columns
     free = np.minimum(fs.free_m[c0], fs.free_m[c1])
     return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
 
 
-def on_first_surface(fs: FreeSpace, xy: np.ndarray, depth_m: float, tol_m: np.ndarray | float) -> np.ndarray:
-    """Points where the sensor's first return toward them lies on them (within depth + tol before, tol after)."""
+def on_first_surface(fs: FreeSpace, xy: np.ndarray, depth_m: float, tol_m: np.ndarray | float,
+                     columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Points where the sensor's first return toward them lies on them (within depth + tol before, tol after).
+
+    ``columns``: column_of(fs, xy) if already computed."""
     if xy.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    c0, c1, d = column_of(fs, xy)
+    c0, c1, d = column_of(fs, xy) if columns is None else columns
     s = np.minimum(fs.first_return_m[c0], fs.first_return_m[c1])
     return (s >= d - depth_m - tol_m) & (s <= d + tol_m)
 
