@@ -103,9 +103,10 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
         ep, en = e[prv], e[nxt]
         den = ep[:, 0] * en[:, 1] - ep[:, 1] * en[:, 0]
         num = e[:, 0] * en[:, 1] - e[:, 1] * en[:, 0]
-        valid = den > 1e-12 * np.hypot(*ep.T) * np.hypot(*en.T)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(valid, num / den, -1.0)
+        he = np.hypot(e[:, 0], e[:, 1])  # |e|; |e_prev| and |e_next| are its shifts
+        valid = den > 1e-12 * he[prv] * he[nxt]
+        s = np.full(p.shape[0], -1.0)
+        np.divide(num, den, out=s, where=valid)
         valid &= s >= 0
         x = p + np.where(valid, s, 0.0)[:, None] * ep
         # h(X) of the polygons still running: their X padded to (G', n_max, 2)
