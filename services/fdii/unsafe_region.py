@@ -370,16 +370,38 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     bounds = 4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))
     # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
     first_lab = np.concatenate(([0], labels.max(axis=1)))
-    p = area.polygon_m
+    pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)])
     for j, k in enumerate(todo):
-        out = []
-        for i in range(int(first_lab[j]), int(first_lab[j + 1])):
-            hull = convex_hull(pts[bounds[i]:bounds[i + 1]])
-            piece = clip_convex(p, hull)
-            if piece.shape[0] >= 3:
-                out.append(piece)
-        res[k] = (out, res[k][1])
+        res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if q.shape[0] >= 3], res[k][1])
     return res
+
+
+def _clip_to(area: Area, hulls: list[np.ndarray]) -> list[np.ndarray]:
+    """[clip_convex(a, hull) for hull in hulls] (the same polygons): the hulls' half-planes in
+    one pass and a's vertices against all of them in one matrix product."""
+    p = area.polygon_m
+    out = [EMPTY] * len(hulls)
+    if p.shape[0] < 3:
+        return out
+    (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()
+    idx = []
+    for i, h in enumerate(hulls):
+        if h.shape[0] >= 3:
+            (qlx, qly), (qhx, qhy) = h.min(axis=0).tolist(), h.max(axis=0).tolist()
+            if plx <= qhx and qlx <= phx and ply <= qhy and qly <= phy:  # bbox_overlap
+                idx.append(i)
+    if not idx:
+        return out
+    planes = halfplanes_many([hulls[i] for i in idx])
+    if min(a.shape[0] for a, _ in planes) < 2:  # a degenerate hull: one clip each
+        for i, (a, b) in zip(idx, planes):
+            out[i] = clip_by_halfplanes(p, a, b)
+        return out
+    cs = np.cumsum([0] + [a.shape[0] for a, _ in planes]).tolist()
+    h_all = p @ np.concatenate([a for a, _ in planes]).T + np.concatenate([b for _, b in planes])[None, :]
+    for j, (i, (a, b)) in enumerate(zip(idx, planes)):
+        out[i] = clip_by_halfplanes(p, a, b, h_all[:, cs[j]:cs[j + 1]])
+    return out
 
 
 def to_unsafe_polygon(piece: Piece, ego_radius_m: float) -> UnsafePolygon:
