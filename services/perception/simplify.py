@@ -37,9 +37,14 @@ def simplify_outer(poly: np.ndarray, eps_m: float, max_vertices: int = 3, max_ro
     ok = norm > 1e-12
     a0 = n0[ok] / norm[ok, None]
     b0 = -np.einsum("ij,ij->i", a0, p[ok])
-    for _ in range(max_rounds):
+    return _rounds(p, a0.T, b0[None, :], eps_m, max(3, max_vertices), max_rounds)
+
+
+def _rounds(p: np.ndarray, at: np.ndarray, bt: np.ndarray, eps_m: float, n_min: int, rounds: int) -> np.ndarray:
+    """simplify_outer's rounds on polygon ``p`` against the original half-planes (at = a.T, bt = b[None, :])."""
+    for _ in range(rounds):
         n = p.shape[0]
-        if n <= max(3, max_vertices):
+        if n <= n_min:
             break
         e = _nxt(p) - p
         ep, en = _prv(e), _nxt(e)
@@ -50,7 +55,7 @@ def simplify_outer(poly: np.ndarray, eps_m: float, max_vertices: int = 3, max_ro
             s = np.where(valid, num / den, -1.0)
         valid &= s >= 0
         x = p + np.where(valid, s, 0.0)[:, None] * ep
-        h = np.where(valid, (x @ a0.T + b0[None, :]).max(axis=1), np.inf)
+        h = np.where(valid, (x @ at + bt).max(axis=1), np.inf)
         cand = h <= eps_m
         if not cand.any():
             break
@@ -94,11 +99,17 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
     m_end = np.cumsum(np.add.reduceat(ok.astype(np.int64), starts)).tolist()
     planes = [(a0[m0:m1].T, b0[m0:m1][None, :]) for m0, m1 in zip([0] + m_end[:-1], m_end)]
     active = np.ones(n_g, dtype=bool)
-    for _ in range(max_rounds):
+    done: dict[int, np.ndarray] = {}
+    for r in range(max_rounds):
         active &= counts > n_min
         if not active.any():
             break
         starts, nxt, prv = rings(counts)
+        if active.sum() <= 2:  # few left: simplify_outer's own rounds are cheaper from here
+            for g in np.nonzero(active)[0].tolist():
+                s0 = int(starts[g])
+                done[g] = _rounds(p[s0:s0 + int(counts[g])], *planes[g], eps_m, n_min, max_rounds - r)
+            break
         e = p[nxt] - p
         ep, en = e[prv], e[nxt]
         den = ep[:, 0] * en[:, 1] - ep[:, 1] * en[:, 0]
@@ -128,5 +139,5 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
         counts = counts - np.where(go, k, 0)
     starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
     for j, i in enumerate(work):
-        out[i] = p[starts[j]:starts[j] + counts[j]]
+        out[i] = done[j] if j in done else p[starts[j]:starts[j] + counts[j]]
     return out
