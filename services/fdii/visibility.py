@@ -97,19 +97,21 @@ def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_
     down, g = down[order], g[order]
     ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
     valid = np.isfinite(r[down])  # (k, W) near to far
-    reach = np.zeros(r.shape[1])
-    alive = np.ones(r.shape[1], dtype=bool)
-    prev = np.zeros(r.shape[1])
-    for i in range(g.size):
-        if g[i] > view_m:
+    w = r.shape[1]
+    alive = np.ones(w, dtype=bool)
+    prev = np.zeros(w)  # g of the last accepted return (also the reach: both move together)
+    ok = np.empty(w, dtype=bool)
+    v = np.empty(w, dtype=bool)
+    for i, gi in enumerate(g.tolist()):
+        if gi > view_m:
             break
-        v = valid[i] & alive
-        ok = (prev >= ratio_ok * g[i]) | (i == 0)
-        alive &= ~(valid[i] & ~ok)
-        v &= ok
-        prev = np.where(v, g[i], prev)
-        reach = np.where(v, g[i], reach)
-    return reach
+        np.logical_and(valid[i], alive, out=v)
+        if i:
+            np.greater_equal(prev, ratio_ok * gi, out=ok)
+            alive &= np.less_equal(valid[i], ok)  # dies where a return comes too far after the last
+            v &= ok
+        np.copyto(prev, gi, where=v)
+    return prev
 
 
 def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -123,20 +125,26 @@ def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return c0, (c0 + 1) % fs.sensor.columns, d
 
 
-def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float) -> np.ndarray:
-    """Points whose ground position the sensor's rays passed freely (silence is evidence there)."""
+def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
+                  columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Points whose ground position the sensor's rays passed freely (silence is evidence there).
+
+    ``columns``: column_of(fs, xy) if already computed."""
     if xy.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    c0, c1, d = column_of(fs, xy)
+    c0, c1, d = column_of(fs, xy) if columns is None else columns
     free = np.minimum(fs.free_m[c0], fs.free_m[c1])
     return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
 
 
-def on_first_surface(fs: FreeSpace, xy: np.ndarray, depth_m: float, tol_m: np.ndarray | float) -> np.ndarray:
-    """Points where the sensor's first return toward them lies on them (within depth + tol before, tol after)."""
+def on_first_surface(fs: FreeSpace, xy: np.ndarray, depth_m: float, tol_m: np.ndarray | float,
+                     columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Points where the sensor's first return toward them lies on them (within depth + tol before, tol after).
+
+    ``columns``: column_of(fs, xy) if already computed."""
     if xy.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    c0, c1, d = column_of(fs, xy)
+    c0, c1, d = column_of(fs, xy) if columns is None else columns
     s = np.minimum(fs.first_return_m[c0], fs.first_return_m[c1])
     return (s >= d - depth_m - tol_m) & (s <= d + tol_m)
 
