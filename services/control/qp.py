@@ -73,6 +73,39 @@ def model_of(cfg: MpcConfig):
     return bicycle(cfg.wheelbase_m, cfg.dt)
 
 
+def _linear_cost(model, T: int, r_diag, x0, xr, wq, wf):
+    """Eq. 5's cost for the linear model in condensed form, collected by weight.
+
+    x[t] = A^t x0 + Gamma_t U, so sum_t (x[t] - x_r)' W_t (x[t] - x_r) + U' R U has
+    H = 2 (R + sum_j w_j M_j) and g = 2 sum_j w_j (P_j x0 - q_j x_r,j) with the constant
+    M_j = sum_t Gamma_t[j]' Gamma_t[j], P_j = sum_t Gamma_t[j]' A^t[j], q_j = sum_t
+    Gamma_t[j]' (stage weights wq over t < T, terminal wf at t = T). The same H and g as
+    summing Gamma_t' W Gamma_t per step, for about a tenth of the operations per solve.
+    """
+    A, B = np.asarray(model.A, float), np.asarray(model.B, float)
+    nx, nu = B.shape
+    nU = nu * T
+    gam = [np.zeros((nx, nU))]
+    At = [np.eye(nx)]
+    for t in range(T):
+        G = A @ gam[-1]
+        G[:, t * nu:(t + 1) * nu] += B
+        gam.append(G)
+        At.append(A @ At[-1])
+    H = ca.SX(ca.DM(np.diag(np.tile(np.asarray(r_diag, float), T))))
+    g = ca.SX.zeros(nU)
+    for w, steps in ((wq, range(1, T)), (wf, (T,))):
+        if len(steps) == 0:
+            continue                                   # T = 1: no stage term
+        for j in range(nx):
+            M = sum(np.outer(gam[t][j], gam[t][j]) for t in steps)
+            P = sum(np.outer(gam[t][j], At[t][j]) for t in steps)
+            q = sum(gam[t][j] for t in steps)
+            H += w[j] * ca.DM(M)
+            g += w[j] * (ca.mtimes(ca.DM(P), x0) - ca.DM(q) * xr[j])
+    return 2.0 * H, 2.0 * g
+
+
 @lru_cache(maxsize=64)
 def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     """Build the QP function for ``cfg`` with exactly ``n_polygons`` unsafe polygons.
@@ -108,14 +141,17 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
         gam.append(G)
         cvec.append(xn - ca.mtimes(G, ubar))
         xb = xn
-    H = ca.SX(ca.diag(ca.DM(np.tile(r_diag, T))))
-    g = ca.SX.zeros(nU)
-    for t in range(1, T + 1):
-        w = wf if t == T else wq
-        GW = gam[t].T * ca.repmat(w.T, nU, 1)
-        H += ca.mtimes(GW, gam[t])
-        g += ca.mtimes(GW, cvec[t] - xr)
-    H, g = 2.0 * H, 2.0 * g
+    if model.linear:
+        H, g = _linear_cost(model, T, r_diag, x0, xr, wq, wf)
+    else:
+        H = ca.SX(ca.diag(ca.DM(np.tile(r_diag, T))))
+        g = ca.SX.zeros(nU)
+        for t in range(1, T + 1):
+            w = wf if t == T else wq
+            GW = gam[t].T * ca.repmat(w.T, nU, 1)
+            H += ca.mtimes(GW, gam[t])
+            g += ca.mtimes(GW, cvec[t] - xr)
+        H, g = 2.0 * H, 2.0 * g
 
     rows, lba, uba = [], [], []
     comp = [j for j in range(nx) if np.isfinite(x_lo[j]) or np.isfinite(x_hi[j])]

@@ -169,3 +169,36 @@ def test_dcbf_step_invariant(px, py, gamma, vx, vy, ux, uy):
     if hl[l0] >= (1 - gamma) * h0:
         assert poly.hbar(a, b, x1[:2]) >= (1 - gamma) * h0 - 1e-12 >= -1e-12
         assert poly.segment_distance(x[:2], x1[:2], poly.regular_polygon((0, 0), 0.8, 7)) >= 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 25), st.integers(0, 2**31 - 1))
+def test_linear_cost_collected_by_weight_equals_per_step_sum(T, seed):
+    """qp._linear_cost (H, g collected by weight) is eq. 5's condensed cost summed step by step."""
+    import casadi as ca
+
+    from services.control import qp as Q
+    from services.control.models import double_integrator
+
+    rng = np.random.default_rng(seed)
+    m = double_integrator(0.03)
+    r = tuple(rng.uniform(0.1, 3.0, 2))
+    syms = [ca.SX.sym(n, 4) for n in ("x0", "xr", "wq", "wf")]
+    f = ca.Function("cost", syms, list(Q._linear_cost(m, T, r, *syms)))
+    x0, xr = rng.normal(size=4) * 10, rng.normal(size=4) * 10
+    wq, wf = rng.uniform(0, 3, 4), rng.uniform(0, 3, 4)
+    H, g = (np.asarray(v) for v in f(x0, xr, wq, wf))
+    nU = 2 * T
+    gam, At = [np.zeros((4, nU))], [np.eye(4)]
+    for t in range(T):
+        G = m.A @ gam[-1]
+        G[:, 2 * t:2 * t + 2] += m.B
+        gam.append(G)
+        At.append(m.A @ At[-1])
+    Hr, gr = np.diag(np.tile(r, T)), np.zeros(nU)
+    for t in range(1, T + 1):
+        W = np.diag(wf if t == T else wq)
+        Hr += gam[t].T @ W @ gam[t]
+        gr += gam[t].T @ W @ (At[t] @ x0 - xr)
+    assert np.allclose(H, 2 * Hr, rtol=1e-12, atol=1e-9)
+    assert np.allclose(g.ravel(), 2 * gr, rtol=1e-12, atol=1e-9)
