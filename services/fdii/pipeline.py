@@ -13,7 +13,7 @@ from services.fdii.config import FdiiConfig
 from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbour
 from services.fdii.report import build_report, explained_verdict, verdict_of
-from services.fdii.scan_match import scan_match
+from services.fdii.scan_match import beam_evidence, scan_match
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, region_for_area,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
@@ -67,7 +67,8 @@ def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> lis
     return out
 
 
-def _box_match(k: int, box, nb: NeighbourData, p: Perception, k_sigma: float, victim_body: int | None):
+def _box_match(k: int, box, nb: NeighbourData, p: Perception, k_sigma: float, victim_body: int | None,
+               passed: np.ndarray | None = None):
     """Lemma 2, first part, for box k and neighbour j: P(O^b_k) against j's occupied areas
     (U_jk with its shadow, and j's other areas: a point in the shadow of another object j
     sees cannot be refuted by j) or j's first returns on the points; j's free space through
@@ -78,7 +79,8 @@ def _box_match(k: int, box, nb: NeighbourData, p: Perception, k_sigma: float, vi
     areas = [a for a in nb.areas if not (a.tag == "body" and a.index == victim_body)]
     xy = box.points_m[:, :2]
     depth = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0)))) if xy.shape[0] else 0.0
-    return scan_match(box.points_m, nb, areas, p.sensor_xyz, p.sensor, k_sigma, depth, surface_confirms=True)
+    return scan_match(box.points_m, nb, areas, p.sensor_xyz, p.sensor, k_sigma, depth, surface_confirms=True,
+                      passed=passed)
 
 
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
@@ -111,14 +113,24 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
         nbs = [prepare_neighbour(n, p, roi, static_map, known_all, pc) for n in neighbours]
     t2, c2 = time.perf_counter(), time.thread_time()
     victim_body = next((i for i, kb in enumerate(known_all) if kb.vehicle_id == victim.vehicle_id), None)
-    box_dec = [decide_box([_box_match(i, b, nb, p, pc.k_sigma, victim_body) for nb in nbs], config)
+    # the neighbours' 3-D beam evidence on every subject's points, one pass per neighbour
+    subj = [b.points_m for b in p.boxes] + [p.points_m[c] for c in p.residual_clusters]
+    cuts = np.cumsum([0] + [q.shape[0] for q in subj])
+    allp = np.concatenate(subj) if subj else np.zeros((0, 3))
+    passed = {}
+    for nb in nbs:
+        ev = beam_evidence(allp, nb, p.sensor_xyz, p.sensor, pc.k_sigma)
+        passed[nb.vehicle_id] = [ev[lo:hi] for lo, hi in zip(cuts[:-1], cuts[1:])]
+    box_dec = [decide_box([_box_match(i, b, nb, p, pc.k_sigma, victim_body, passed[nb.vehicle_id][i])
+                           for nb in nbs], config)
                for i, b in enumerate(p.boxes)]
     res_dec: list[Decision] = []
-    for c in p.residual_clusters:
+    for r, c in enumerate(p.residual_clusters):
         q = p.points_m[c]
         depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
         res_dec.append(decide_residual([scan_match(q, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma, depth,
-                                                   witness_cell_m=pc.cluster_cell_m)
+                                                   witness_cell_m=pc.cluster_cell_m,
+                                                   passed=passed[nb.vehicle_id][len(p.boxes) + r])
                                         for nb in nbs], config))
     t3, c3 = time.perf_counter(), time.thread_time()
     views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}

@@ -135,9 +135,24 @@ def witness_returns(xy: np.ndarray, tol_m: float, nb: NeighbourData, k_sigma: fl
     return int(points_in_convex(near, hull, tol).sum())
 
 
+def beam_evidence(points_m: np.ndarray, nb: NeighbourData, victim_xyz: np.ndarray, victim_sensor: SensorModel,
+                  k_sigma: float) -> np.ndarray:
+    """visibility.beams_pass for the victim's points with scan_match's tolerance (the
+    victim's bound plus j's visibility margin without its column gap: the beam window
+    covers the gap). Pointwise, so all subjects' points of a frame can go in one call."""
+    if points_m.shape[0] == 0 or not nb.beam_range_m.size:
+        return np.zeros(points_m.shape[0], dtype=bool)
+    tol = victim_tolerance(points_m, victim_xyz, victim_sensor, k_sigma)
+    d_j = np.hypot(points_m[:, 0] - nb.sensor_xyz[0], points_m[:, 1] - nb.sensor_xyz[1])
+    margin = margin_for(nb.sensor, d_j, k_sigma) + tol
+    return beams_pass(nb.beam_range_m, nb.sensor, nb.sensor_xyz, nb.free.yaw_rad, points_m,
+                      margin - d_j * nb.sensor.azimuth_step_rad)
+
+
 def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victim_xyz: np.ndarray,
                victim_sensor: SensorModel, k_sigma: float, surface_depth_m: float | None = None,
-               surface_confirms: bool = False, witness_cell_m: float | None = None) -> MatchEvidence:
+               surface_confirms: bool = False, witness_cell_m: float | None = None,
+               passed: np.ndarray | None = None) -> MatchEvidence:
     """Lemma 2 for one subject: count the victim's points in U_j, in j's free space, or unseen.
 
     With ``surface_depth_m``, also count the points where j's first return toward them lies
@@ -154,13 +169,12 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
     d_j = cols[2] if cols is not None else np.zeros(0)
     margin = margin_for(nb.sensor, d_j, k_sigma) + tol
     vis = in_free_space(nb.free, xy, margin, cols)
-    passed = np.zeros(xy.shape[0], dtype=bool)
-    if nb.beam_range_m.size:
-        # 3-D free space: every beam of j around p returned beyond it (at p's own height, also
-        # beyond the ground-density reach and inside the inflation/shadow of U_j): p is no
-        # surface j could have missed, whatever area it lies in
-        passed = beams_pass(nb.beam_range_m, nb.sensor, nb.sensor_xyz, nb.free.yaw_rad, points_m,
-                            margin - d_j * nb.sensor.azimuth_step_rad)
+    # 3-D free space: every beam of j around p returned beyond it (at p's own height, also
+    # beyond the ground-density reach and inside the inflation/shadow of U_j): p is no
+    # surface j could have missed, whatever area it lies in (``passed``: beam_evidence, if
+    # computed for several subjects at once)
+    if passed is None:
+        passed = beam_evidence(points_m, nb, victim_xyz, victim_sensor, k_sigma)
     surf = 0
     if surface_depth_m is not None:
         stol = margin + d_j * max(nb.sensor.azimuth_step_rad, nb.sensor.elevation_step_rad)

@@ -259,8 +259,9 @@ def beams_pass(beam_range_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.nda
     k = np.nonzero(ok)[0]
     if k.size == 0:
         return out
-    cho = np.arange(BEAM_WINDOW[0])
-    colo = np.arange(BEAM_WINDOW[1])
+    # the widest window actually needed by these points (not BEAM_WINDOW): a few beams each
+    cho = np.arange(int((ch_hi[k] - ch_lo[k]).max()) + 1)
+    colo = np.arange(int((col_hi[k] - col_lo[k]).max()) + 1)
     ch = ch_lo[k, None].astype(np.int64) + cho[None, :]                      # (m, wc)
     ch_ok = ch <= ch_hi[k, None]
     col = col_lo[k, None].astype(np.int64) + colo[None, :]                   # (m, wa)
