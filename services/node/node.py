@@ -350,9 +350,6 @@ class VehicleNode:
                         handler=lambda r, nb=nb: replies.put((nb, r)),
                         timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode(),
                         priority=self._interactive, express=True)
-        # our own scan and areas go out while the queries fly (off the critical path)
-        self._put(pub, "occupied", frame.occupied_bytes)
-        self._put(pub, "scan", frame.scan_bytes)
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
         deadline = t0 + self.brain.config.query_deadline_s
@@ -375,12 +372,15 @@ class VehicleNode:
         for nb in errors:
             self.counters["neighbour_refused"] += 1
         report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
-        self._put(pub, "fdii", report.data)
-        self.frame_ms.append((time.perf_counter() - frame.t_received) * 1e3)
-        self.counters["frames_processed"] += 1
         with self._fdii_done:
             self._fdii_done.notify_all()
         try:
             self.states.put_nowait(_REPLAN)     # replan now with the new unsafe region
         except queue.Full:
             pass
+        self._put(pub, "fdii", report.data)
+        self.frame_ms.append((time.perf_counter() - frame.t_received) * 1e3)
+        self.counters["frames_processed"] += 1
+        # our own areas and full scan (for observers and pose tracking) off the critical path
+        self._put(pub, "occupied", frame.occupied_bytes)
+        self._put(pub, "scan", frame.scan_bytes)
