@@ -141,6 +141,12 @@ class VisibilityPlanner:
         if self._goal_key is not A or A.flags.writeable or not np.array_equal(self._goal, goal):
             self._goal_key, self._goal = A, goal.copy()
             self._h_goal = A @ goal + B                                       # h_l(goal)
+        # both ends outside one face of every polygon: the segment is (exactly) clear
+        mg = margin[:, None]
+        clear = (h0 >= mg) & (self._h_goal >= mg)
+        if clear.any(axis=1).all():
+            self._prev = None
+            return goal, False
         # a_l . (goal - s0) = h_l(goal) - h_l(s0): no product per step
         if self._visible(goal[None], s0, A, num, (self._h_goal - h0)[None])[0]:  # the goal first
             self._prev = None
