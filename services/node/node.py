@@ -131,10 +131,7 @@ class VehicleNode:
                 payload = self.brain.answer_query(
                     str(q.parameters),
                     wait_s=self.settings.query_wait_fraction * self.brain.config.query_deadline_s)
-                # DROP, never BLOCK: a reply stuck behind a saturated link must not stall the
-                # query worker (the asker's deadline then makes the area UNVERIFIED)
-                q.reply(q.key_expr, payload, priority=self._interactive, express=True,
-                        congestion_control=self._drop)
+                q.reply(q.key_expr, payload, priority=self._interactive, express=True)
                 self.counters["queries_answered"] += 1
                 self.bytes_sent["scan_reply"] += len(payload)
             except QueryRefused as e:
@@ -190,7 +187,6 @@ class VehicleNode:
 
         vid = self.brain.vehicle_id
         self._interactive = zenoh.Priority.INTERACTIVE_HIGH
-        self._drop = zenoh.CongestionControl.DROP
         session = self._open(self.settings.zenoh)
         # the sensor bus: the harness's world, on-board in a real car (same session if unset)
         sim = session if self.settings.sim_zenoh is None else self._open(self.settings.sim_zenoh)
@@ -353,11 +349,7 @@ class VehicleNode:
             session.get(f"{keys.vehicle_key(nb, 'scan')}?{params}",
                         handler=lambda r, nb=nb: replies.put((nb, r)),
                         timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode(),
-                        priority=self._interactive, express=True,
-                        # zenoh's default for queries is BLOCK: on a saturated link (a 6 Mbit/s
-                        # cap) that stalls this loop for up to wait_before_close; a dropped
-                        # query is a late neighbour, i.e. UNVERIFIED (fail-safe)
-                        congestion_control=self._drop)
+                        priority=self._interactive, express=True)
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
         deadline = t0 + self.brain.config.query_deadline_s
