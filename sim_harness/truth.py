@@ -104,6 +104,21 @@ def visible_fraction(scene: CastScene, sensor_xyz: np.ndarray, cfg: LidarConfig,
     return float(seen.mean())
 
 
+def _perception_config():
+    """The vehicles' PerceptionConfig (its zeta^z and count prior define what a detector can
+    see), or None when services.perception is not importable."""
+    try:
+        from services.perception import PerceptionConfig
+    except ImportError:
+        return None
+    return PerceptionConfig()
+
+
+def _zeta_z() -> float:
+    cfg = _perception_config()
+    return 0.2 if cfg is None else cfg.zeta_z_m
+
+
 def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np.ndarray, float, object]]) -> float:
     """Largest share, over the neighbours, of the (fake) points above zeta^z that the neighbour's
     actual beams pass (one neighbour decides, services.fdii.decision): in the column nearest to
@@ -113,12 +128,7 @@ def beam_visible_fraction(points_m: np.ndarray, scans: list[tuple[np.ndarray, np
     per neighbour. Line of sight alone is not enough: between two beams a neighbour sees nothing.
     """
     p = np.asarray(points_m, dtype=float).reshape(-1, 3)
-    try:
-        from services.perception import PerceptionConfig
-        zeta_z = PerceptionConfig().zeta_z_m
-    except ImportError:
-        zeta_z = 0.2
-    p = p[p[:, 2] > zeta_z]                      # o^z <= zeta^z is ground for every detector
+    p = p[p[:, 2] > _zeta_z()]                      # o^z <= zeta^z is ground for every detector
     if p.shape[0] == 0:
         return 0.0
     best = 0.0
@@ -148,21 +158,14 @@ def ao_min_returns() -> int:
     """Fewest returns on the adversarial object for AO to be a detector failure: the
     detector's own count prior (``PerceptionConfig.min_box_points``). With fewer, no
     detector could box it (below its resolution): not an attack on that vehicle."""
-    try:
-        from services.perception import PerceptionConfig
-    except ImportError:
-        return 8
-    return int(PerceptionConfig().min_box_points)
+    cfg = _perception_config()
+    return 8 if cfg is None else int(cfg.min_box_points)
 
 
 def returns_above_ground(ranges_m: np.ndarray, mask: np.ndarray, elevation_rad: np.ndarray, height_m: float) -> int:
     """Returns in ``mask`` above zeta^z (the paper's ground threshold): a detector on the
     paper's pipeline sees only those (o^z <= zeta^z is ground)."""
-    try:
-        from services.perception import PerceptionConfig
-        zeta_z = PerceptionConfig().zeta_z_m
-    except ImportError:
-        zeta_z = 0.2
+    zeta_z = _zeta_z()
     r = np.where(mask, ranges_m, np.nan)
     with np.errstate(invalid="ignore"):
         z = height_m + r * np.sin(np.asarray(elevation_rad))[:, None]

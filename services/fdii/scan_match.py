@@ -10,7 +10,7 @@ from proto.scan import SensorModel
 from services.fdii.neighbour import NeighbourData, area_bounds
 from services.fdii.visibility import beams_pass, column_of, in_free_space, margin_for, on_first_surface
 from services.perception.geometry import convex_hull, hbar, points_in_convex
-from services.perception.occupied_area import Area
+from services.perception.occupied_area import Area, point_bound
 
 
 @dataclass(frozen=True)
@@ -109,9 +109,7 @@ def _inside_any_sliced(xy: np.ndarray, areas: list[Area], tol_m: np.ndarray | fl
 def victim_tolerance(points_m: np.ndarray, victim_xyz: np.ndarray, victim_sensor: SensorModel,
                      k_sigma: float) -> np.ndarray:
     """Per-point bound on the victim's own error: zeta_n^A + pose term of A at each point's distance."""
-    d = np.hypot(points_m[:, 0] - victim_xyz[0], points_m[:, 1] - victim_xyz[1])
-    return victim_sensor.noise_bound_m + k_sigma * (victim_sensor.pose_position_stddev_m
-                                                    + victim_sensor.pose_yaw_stddev_rad * d)
+    return point_bound(points_m, victim_xyz, victim_sensor, k_sigma)
 
 
 def witness_returns(xy: np.ndarray, tol_m: float, nb: NeighbourData, k_sigma: float, cell_m: float) -> int:

@@ -46,6 +46,13 @@ def zeta_pose(distance_m: float, sensor: SensorModel, k_sigma: float) -> float:
     return k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * float(distance_m))
 
 
+def point_bound(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_sigma: float) -> np.ndarray:
+    """Per point, the bound on where a return lands in the world frame: zeta_n plus the pose
+    term k (sigma_pos + sigma_yaw d) at the point's horizontal distance d from the sensor."""
+    d = np.hypot(points_m[:, 0] - sensor_xyz[0], points_m[:, 1] - sensor_xyz[1])
+    return sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * d)
+
+
 def zeta_h(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_sigma: float,
            with_pose: bool = True) -> float:
     """zeta_h = zeta_n + zeta_r (+ pose term) for the points of one obstacle seen from one sensor.

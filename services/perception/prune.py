@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from proto.sim import SimMap
+from services.perception.occupied_area import point_bound
 
 
 def ground_mask(points_m: np.ndarray, zeta_z_m: float) -> np.ndarray:
@@ -16,8 +17,7 @@ def map_margin(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor, base_m: flo
     """Per point, how far off a wall a return of the wall may land in the world frame: the map
     margin and zeta_n plus the stated pose bound at the point's distance, k (sigma_pos +
     sigma_yaw d): the scan is placed on the map with the vehicle's own (uncertain) pose."""
-    d = np.hypot(points_m[:, 0] - sensor_xyz[0], points_m[:, 1] - sensor_xyz[1])
-    return base_m + sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * d)
+    return base_m + point_bound(points_m, sensor_xyz, sensor, k_sigma)
 
 
 def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float | np.ndarray) -> np.ndarray:
