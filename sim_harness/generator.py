@@ -16,7 +16,8 @@ A candidate is kept only if it is valid and solvable: it passes :func:`parse_sce
 (no overlaps, angular limits), and a full run of :class:`Simulation` labels it as the
 ``expect:`` block says on every frame (and the victim's detector misses the AO object);
 for PRA1/PRA2 the best-placed neighbour must be in communication range and have the
-spoof area within its LiDAR range. Otherwise it is redrawn (bounded attempts).
+spoof area within its LiDAR range; a NEO / PRA spoof cylinder must lie in free space
+(FAKE_CLEARANCE_M from every real object). Otherwise it is redrawn (bounded attempts).
 """
 
 from __future__ import annotations
@@ -154,11 +155,30 @@ AO_HEIGHT_M = (0.5, 0.65)
 #: AO scenes: a neighbour must have at least this many returns above zeta^z on the object (AO is told
 #: apart from PRA3 only by a neighbour's own returns on it; without them it is "PRA3 or AO").
 AO_MIN_WITNESS_RETURNS = 3
+#: NEO / PRA scenes: the spoof cylinder lies in free space, at least this far from every real
+#: object's footprint (vehicles and obstacles) on every attacked frame. Fake points that fall
+#: on or next to a real object are within that object's explaining tolerance (a reported
+#: vehicle's body, or its occupied area): nothing can call them non-existing, and the "attack"
+#: only repeats an object that is there. The paper's NEO and PRA areas are in free space.
+FAKE_CLEARANCE_M = 0.5
+
+
+def fake_area_blocked(attack, footprints: dict[str, np.ndarray]) -> str | None:
+    """The first real object whose footprint comes within FAKE_CLEARANCE_M of the spoof
+    cylinder (NEO / PRA), or None if the cylinder lies in free space."""
+    from sim_harness.geometry import circle_footprint, convex_overlap
+
+    disc = circle_footprint(attack.center[0], attack.center[1], attack.radius)
+    for name, fp in footprints.items():
+        if convex_overlap(disc, fp, FAKE_CLEARANCE_M):
+            return name
+    return None
 
 
 def verify(d: dict) -> str | None:
     """None if the scene is valid, plays as its ``expect:`` says, and its attack is
-    observable by a neighbour (NEO_MIN_VISIBLE, AO_MIN_WITNESS_RETURNS); else the reason."""
+    observable by a neighbour (NEO_MIN_VISIBLE, AO_MIN_WITNESS_RETURNS) and a fake area lies in
+    free space (FAKE_CLEARANCE_M); else the reason."""
     from sim_harness.engine import Simulation
 
     try:
@@ -177,6 +197,10 @@ def verify(d: dict) -> str | None:
                     return f"spoof area out of {nb.id}'s LiDAR range"
         if obs.truth is not None and sc.attack is not None and sc.attack.active(obs.stamp_ns / 1e9):
             vt = obs.truth.vehicles[sc.attack.victim]
+            if sc.attack.kind in ("NEO", "PRA"):
+                blocked = fake_area_blocked(sc.attack, obs.truth.footprints)
+                if blocked:
+                    return f"the {sc.attack.kind} spoof area is within {FAKE_CLEARANCE_M} m of {blocked}"
             if sc.attack.kind == "NEO" and (vt.neo_beam_visible_fraction or 0.0) < NEO_MIN_VISIBLE:
                 return (f"only {vt.neo_beam_visible_fraction or 0.0:.0%} of the fake object's points are passed "
                         "by a neighbour's beam")

@@ -61,3 +61,36 @@ def test_cli_generate_and_validate(tmp_path):
     bad.write_text(files[0].read_text().replace("duration_s:", "duraton_s:"))
     r = subprocess.run([str(BIN / "v2v"), "scenario", "validate", str(bad)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and str(bad) in r.stdout and "duraton_s" in r.stdout
+
+
+def test_spoof_area_must_lie_in_free_space():
+    """A NEO / PRA cylinder on or next to a real object is rejected (its points would be that
+    object's); one clear of every footprint by FAKE_CLEARANCE_M is kept."""
+    import numpy as np
+
+    from sim_harness.geometry import rect_footprint
+    from sim_harness.scenario import AttackConfig
+
+    car = rect_footprint(10.0, 0.0, 0.0, 4.5, 1.8)           # x in [7.75, 12.25], y in [-0.9, 0.9]
+    near = AttackConfig(kind="NEO", victim="A", center=(10.0, 2.2), radius=0.8, height=1.5)
+    clear = AttackConfig(kind="NEO", victim="A", center=(10.0, 2.3 + generator.FAKE_CLEARANCE_M), radius=0.8,
+                         height=1.5)
+    assert generator.fake_area_blocked(near, {"D": car}) == "D"
+    assert generator.fake_area_blocked(clear, {"D": car}) is None
+    assert generator.fake_area_blocked(clear, {"D": car, "ped": rect_footprint(10.0, 3.3, 0.0, 0.5, 0.5)}) == "ped"
+
+
+def test_generated_spoof_areas_are_clear(tmp_path):
+    """Every generated NEO scene keeps its fake cylinder clear of every real object."""
+    import numpy as np
+
+    from sim_harness.engine import Simulation
+
+    for d in generator.generate("NEO", 3, 7):
+        sc = generator.parse_scenario(d, d["name"])
+        sim = Simulation(sc, np.random.default_rng(sc.seed))
+        while not sim.done:
+            obs = sim.observe()
+            if obs.truth is not None and sc.attack.active(obs.stamp_ns / 1e9):
+                assert generator.fake_area_blocked(sc.attack, obs.truth.footprints) is None
+            sim.step({})
