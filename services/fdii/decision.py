@@ -7,8 +7,9 @@ Per neighbour j with a view (it saw at least ``min_visible_fraction`` and
   U_j in j's free space -> FAKE (NEO); else REAL.
 - residual cluster (second part): outside share <= outlier_fraction -> inside U_j: AO if
   j's own returns lie on the points (``surface_fraction``), else PRA3 (the area is in j's
-  shadow and j has no returns there); inside share <= outlier_fraction -> PRA1 (disjoint);
-  else PRA2 (partly seen).
+  shadow and j has no returns there) unless j's rays still passed ``min_evidence_points``
+  of them (the area is partly observed: PRA2); inside share <= outlier_fraction -> PRA1
+  (disjoint); else PRA2 (partly seen).
 
 Several neighbours: a box is FAKE if a neighbour sees free space through it and no other
 neighbour sees its own returns on it (then DISAGREE), else REAL.
@@ -69,6 +70,11 @@ def residual_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
     if ev.outside <= cfg.outlier_fraction * ev.seen:
         if ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1) or ev.witness >= cfg.min_evidence_points:
             return "AO"
+        if ev.outside >= cfg.min_evidence_points:
+            # P(O^u_A) \ U^u_j is not empty: j's rays passed part of the area (each such point
+            # is positive evidence, its tolerance already covers the noise and pose bounds;
+            # the outlier share guards the other side). Partly observed: PRA2, not PRA3
+            return "PRA2"
         return "PRA3"
     if ev.inside <= cfg.outlier_fraction * ev.seen:
         return "PRA1"

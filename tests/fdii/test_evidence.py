@@ -4,6 +4,7 @@
   surface the neighbour's beams hit, claims a point every nearby beam passed beyond;
 - the detector's count prior: residual clusters below it are clutter in every branch;
 - PRA3 vs AO: a neighbour's own returns on the cluster outrank another neighbour's shadow;
+- PRA3 vs PRA2: seen-through points (positive evidence) make a shadowed cluster partly observed;
 - map pruning with the vehicle's own pose bound (prune.map_margin);
 - the harness's beam-level observability of a fake (truth.beam_visible_fraction).
 """
@@ -80,6 +81,21 @@ def test_small_residual_clusters_are_clutter_in_every_branch() -> None:
     m = cfg.perception.min_box_points
     assert residual_outcome(_ev(m, m, 0), cfg) == "PRA3"
     assert residual_outcome(_ev(m, 0, m), cfg) == "PRA1"
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(8, 400), st.data())
+def test_seen_through_points_make_a_shadowed_cluster_partly_observed(total: int, data) -> None:
+    """Inside-dominated cluster without j's returns on it: PRA3 only while fewer than
+    min_evidence_points of its points were seen through (P(O^u) minus U_j empty up to the
+    evidence count); with that many it is partly observed (PRA2), and AO evidence still wins."""
+    cfg = FdiiConfig()
+    k = cfg.min_evidence_points
+    cap = int(cfg.outlier_fraction * total)                    # the inside branch allows this many outside
+    out = data.draw(st.integers(0, cap))
+    ev = _ev(total, total - out, out)
+    assert residual_outcome(ev, cfg) == ("PRA2" if out >= k else "PRA3")
+    assert residual_outcome(_ev(total, total - out, out, witness=k), cfg) == "AO"
 
 
 def test_returns_on_the_cluster_outrank_a_shadow() -> None:
