@@ -10,7 +10,7 @@ from proto.scan import SensorModel
 from services.fdii.neighbour import NeighbourData, area_bounds
 from services.fdii.visibility import beams_pass, column_of, in_free_space, margin_for, on_first_surface
 from services.perception.geometry import convex_hull, hbar, points_in_convex
-from services.perception.occupied_area import Area, point_bound
+from services.perception.occupied_area import Area, angular_step, point_bound
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
         passed = beam_evidence(points_m, nb, victim_xyz, victim_sensor, k_sigma)
     surf = 0
     if surface_depth_m is not None:
-        stol = margin + d_j * max(nb.sensor.azimuth_step_rad, nb.sensor.elevation_step_rad)
+        stol = margin + d_j * angular_step(nb.sensor)
         on = on_first_surface(nb.free, xy, surface_depth_m, stol, cols) & ~passed
         surf = int(on.sum())
         if surface_confirms:

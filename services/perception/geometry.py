@@ -13,6 +13,11 @@ import math
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+try:  # scipy's qhull wrapper, without ConvexHull's simplices, equations, volume and area
+    from scipy.spatial._qhull import _Qhull
+except ImportError:  # pragma: no cover - a scipy without the private wrapper
+    _Qhull = None
+
 EMPTY = np.zeros((0, 2), dtype=np.float64)
 #: Polygons below this area [m^2] count as empty (numerical slivers of a clip).
 AREA_EPS_M2 = 1e-9
@@ -96,10 +101,24 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     if pts.shape[0] <= 64:
         return _monotone_chain(pts)
     try:
-        hull = ConvexHull(pts)
+        vertices = _qhull_vertices(pts)
     except QhullError:  # collinear or coincident points
         return _monotone_chain(pts)
-    return pts[hull.vertices]  # qhull returns 2-D hulls counter-clockwise
+    return pts[vertices]  # qhull returns 2-D hulls counter-clockwise
+
+
+def _qhull_vertices(pts: np.ndarray) -> np.ndarray:
+    """ConvexHull(pts).vertices (2-D: CCW): the same qhull run (options "i", required "Qt",
+    triangulated) and the same extremes, without the facet arrays, volume and area
+    ConvexHull also builds. Raises QhullError as ConvexHull does."""
+    if _Qhull is None:
+        return ConvexHull(pts).vertices
+    qh = _Qhull(b"i", np.ascontiguousarray(pts, dtype=np.double), b"", required_options=b"Qt")
+    try:
+        qh.triangulate()
+        return qh.get_extremes_2d()
+    finally:
+        qh.close()
 
 
 def _octagon(radius_m: float) -> np.ndarray:

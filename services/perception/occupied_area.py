@@ -36,9 +36,28 @@ class Area:
         return self.polygon_m.shape[0] < 3
 
 
+#: angular_step per sensor by id (each entry holds its sensor, so the id stays its own).
+_ANGULAR_STEP: dict[int, tuple[SensorModel, float]] = {}
+
+
+def angular_step(sensor: SensorModel) -> float:
+    """max(azimuth step, elevation step) [rad]: the coarser angular resolution of zeta_r.
+
+    SensorModel.elevation_step_rad sorts the channel elevations on every access; the value
+    is computed once per sensor object (the same float)."""
+    hit = _ANGULAR_STEP.get(id(sensor))
+    if hit is not None and hit[0] is sensor:
+        return hit[1]
+    if len(_ANGULAR_STEP) > 256:
+        _ANGULAR_STEP.clear()
+    step = max(sensor.azimuth_step_rad, sensor.elevation_step_rad)
+    _ANGULAR_STEP[id(sensor)] = (sensor, step)
+    return step
+
+
 def zeta_r(distance_m: float, sensor: SensorModel) -> float:
     """zeta_r: bound on the gap between neighbouring samples at ``distance_m`` (angular resolution)."""
-    return float(distance_m) * max(sensor.azimuth_step_rad, sensor.elevation_step_rad)
+    return float(distance_m) * angular_step(sensor)
 
 
 def zeta_pose(distance_m: float, sensor: SensorModel, k_sigma: float) -> float:
