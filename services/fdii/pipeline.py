@@ -42,13 +42,15 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
     s, xyz = p.sensor, p.sensor_xyz
     todo = [i for i, b in enumerate(p.boxes)
             if (i, k_sigma) not in p.box_areas_m and b.indices.size == b.points_m.shape[0]]
-    batch = dict(zip(todo, occupied_areas([(p.boxes[i].points_m, p.column[p.boxes[i].indices], "obstacle", i)
-                                           for i in todo], xyz, s, vehicle_id, k_sigma)))
+    # the boxes still to build and every residual cluster U^u_A in one batch (the same areas)
+    built = occupied_areas([(p.boxes[i].points_m, p.column[p.boxes[i].indices], "obstacle", i) for i in todo]
+                           + [(p.points_m[c], p.column[c], "residual", i) for i, c in enumerate(p.residual_clusters)],
+                           xyz, s, vehicle_id, k_sigma)
+    batch = dict(zip(todo, built[:len(todo)]))
+    res = built[len(todo):]
     boxes = [replace(p.box_areas_m[(i, k_sigma)], source_vehicle=vehicle_id) if (i, k_sigma) in p.box_areas_m else
              batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma)
              for i, b in enumerate(p.boxes)]
-    res = occupied_areas([(p.points_m[c], p.column[c], "residual", i) for i, c in enumerate(p.residual_clusters)],
-                         xyz, s, vehicle_id, k_sigma)
     by_id = {kb.vehicle_id: kb for kb in known}
     bodies = []
     for i, b in enumerate(p.bodies):

@@ -13,7 +13,7 @@ from services.perception.config import PerceptionConfig
 from services.perception.detector import Box, Detector, detect_with_fits, fit_box, geometric_detector
 from services.perception.geometry import points_in_convex
 from services.perception.observation import Observation, observe, observe_above
-from services.perception.occupied_area import occupied_area, zeta_pose, zeta_r
+from services.perception.occupied_area import occupied_area, occupied_areas, zeta_pose, zeta_r
 from services.perception.prune import ground_mask, map_margin, map_mask
 
 
@@ -83,14 +83,23 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
         return res_idx
     if columns is None:
         columns = np.full(pts.shape[0], -1, np.int32)
-    areas: dict[int, object] = {}
     grown = set() if grown is None else grown
     b_lo = [pts[bi, :2].min(axis=0) for bi in box_idx]
     b_hi = [pts[bi, :2].max(axis=0) for bi in box_idx]
+    c_lo = [pts[c, :2].min(axis=0) for c in res_idx]
+    c_hi = [pts[c, :2].max(axis=0) for c in res_idx]
+    # U_Ak is only ever asked for while box k has absorbed nothing (its first test comes
+    # before any absorption), i.e. of its original points and bounding box: every box that
+    # some fragment's box test can reach gets its area in one batch (the same areas)
+    reach = ~((np.array(b_lo)[:, None, :] > np.array(c_hi)[None, :, :] + 3.0).any(axis=2)
+              | (np.array(b_hi)[:, None, :] < np.array(c_lo)[None, :, :] - 3.0).any(axis=2))
+    need = np.nonzero(reach.any(axis=1))[0].tolist()
+    areas: dict[int, object] = dict(zip(need, occupied_areas(
+        [(pts[box_idx[k]], columns[box_idx[k]], "obstacle", k) for k in need], sensor_xyz, sensor, "self",
+        config.k_sigma)))
     left: list[np.ndarray] = []
-    for c in res_idx:
+    for c, lo, hi in zip(res_idx, c_lo, c_hi):
         q = pts[c]
-        lo, hi = q[:, :2].min(axis=0), q[:, :2].max(axis=0)
         for k, bi in enumerate(box_idx):
             if (b_lo[k] > hi + 3.0).any() or (b_hi[k] < lo - 3.0).any():
                 continue
