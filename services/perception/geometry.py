@@ -81,14 +81,17 @@ def _hull_candidates(pts: np.ndarray) -> np.ndarray:
 
     Every hull vertex survives (a point strictly inside a polygon of input points is never one).
     """
-    proj = pts @ _AT_DIRS.T
-    ext = pts[np.unique(proj.argmax(axis=0))]  # CCW by construction (directions are CCW)
+    # the extremes in index order (np.unique's sorted indices; a set of <= 8 ints is cheaper)
+    ext = pts[sorted(set((pts @ _AT_DIRS.T).argmax(axis=0).tolist()))]
     if ext.shape[0] < 3:
         return pts
     e = _nxt(ext) - ext
-    # every point against every (<= 8) edge at once: the same cross products as edge by edge
-    cross = e[None, :, 0] * (pts[:, 1, None] - ext[None, :, 1]) - e[None, :, 1] * (pts[:, 0, None] - ext[None, :, 0])
-    return pts[(cross <= 1e-9).any(axis=1)]
+    # every point against every (<= 8) edge at once: the same cross products as edge by edge,
+    # e_x (p_y - v_y) - e_y (p_x - v_x), the subtraction done in place
+    cross = e[:, 0] * (pts[:, 1, None] - ext[:, 1])
+    cross -= e[:, 1] * (pts[:, 0, None] - ext[:, 0])
+    keep = (cross <= 1e-9).any(axis=1)
+    return pts if keep.all() else pts[keep]
 
 
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:

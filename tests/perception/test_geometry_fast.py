@@ -135,3 +135,118 @@ def test_components_match_scipy(seed: int, m: int, kind: int) -> None:
     k, lab = connected_components(coo_matrix((np.ones(r.size, np.int8), (r, c)), shape=(m, m)), directed=False)
     k2, lab2 = _components(m, r, c)
     assert k == k2 and np.array_equal(lab, lab2) and lab.dtype == lab2.dtype
+
+
+def _ref_hull_candidates(pts: np.ndarray) -> np.ndarray:
+    """The original Akl-Toussaint filter (reference)."""
+    from services.perception.geometry import _AT_DIRS, _nxt
+
+    proj = pts @ _AT_DIRS.T
+    ext = pts[np.unique(proj.argmax(axis=0))]
+    if ext.shape[0] < 3:
+        return pts
+    e = _nxt(ext) - ext
+    cross = e[None, :, 0] * (pts[:, 1, None] - ext[None, :, 1]) - e[None, :, 1] * (pts[:, 0, None] - ext[None, :, 0])
+    return pts[(cross <= 1e-9).any(axis=1)]
+
+
+@settings(max_examples=200, deadline=None)
+@given(seeds, st.integers(3, 400))
+def test_hull_candidates_match_reference(seed: int, n: int) -> None:
+    """_hull_candidates keeps the same points, in the same order, as the original filter."""
+    from services.perception.geometry import _hull_candidates
+
+    p = _blob(np.random.default_rng(seed), n)
+    assert np.array_equal(_hull_candidates(p), _ref_hull_candidates(p))
+
+
+@settings(max_examples=200, deadline=None)
+@given(seeds, st.integers(3, 400))
+def test_qhull_vertices_match_convexhull(seed: int, n: int) -> None:
+    """_qhull_vertices: ConvexHull(pts).vertices (or the same QhullError)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    from services.perception.geometry import _qhull_vertices
+
+    p = _blob(np.random.default_rng(seed), n)
+    try:
+        ref = ConvexHull(p).vertices
+    except QhullError:
+        ref = None
+    try:
+        got = _qhull_vertices(p)
+    except QhullError:
+        got = None
+    assert (ref is None and got is None) or (ref is not None and got is not None and np.array_equal(ref, got))
+
+
+def _ref_absorb(pts, box_idx, res_idx, sensor, sensor_xyz, config, columns):  # noqa: ANN001, ANN202
+    """The original absorb_fragments (each U_Ak built on first need, one call each): reference."""
+    from services.perception.geometry import points_in_convex
+    from services.perception.occupied_area import occupied_area
+
+    areas: dict = {}
+    grown: set = set()
+    b_lo = [pts[bi, :2].min(axis=0) for bi in box_idx]
+    b_hi = [pts[bi, :2].max(axis=0) for bi in box_idx]
+    left = []
+    for c in res_idx:
+        q = pts[c]
+        lo, hi = q[:, :2].min(axis=0), q[:, :2].max(axis=0)
+        for k, bi in enumerate(box_idx):
+            if (b_lo[k] > hi + 3.0).any() or (b_hi[k] < lo - 3.0).any():
+                continue
+            if k not in areas:
+                areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k, config.k_sigma,
+                                         columns=columns[bi])
+            if points_in_convex(q[:, :2], areas[k].polygon_m, config.cluster_cell_m).all():
+                box_idx[k] = np.concatenate([box_idx[k], c])
+                b_lo[k], b_hi[k] = np.minimum(b_lo[k], lo), np.maximum(b_hi[k], hi)
+                grown.add(k)
+                break
+        else:
+            left.append(c)
+    return left, {k: a for k, a in areas.items() if k not in grown}, grown
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds, st.integers(1, 5), st.integers(1, 8))
+def test_absorb_fragments_batch_matches_reference(seed: int, n_box: int, n_res: int) -> None:
+    """absorb_fragments with its areas built in one batch: the same boxes, residual clusters
+    and (for every box the reference built) the same U_Ak; extra prebuilt areas are the
+    boxes' own U_Ak as occupied_area gives them."""
+    from services.perception.config import PerceptionConfig
+    from services.perception.occupied_area import occupied_area
+    from services.perception.pipeline import absorb_fragments
+    from tests.perception.scenes import sensor as make_sensor
+
+    rng = np.random.default_rng(seed)
+    s = make_sensor()
+    cfg = PerceptionConfig()
+    xyz = np.array([0.0, 0.0, 1.8])
+    chunks, cols, box_idx, res_idx, n = [], [], [], [], 0
+    for k in range(n_box + n_res):
+        m = int(rng.integers(3, 60))
+        c = rng.uniform(-25, 25, 2)
+        q = np.column_stack([c + rng.normal(scale=rng.uniform(0.2, 1.5), size=(m, 2)), rng.uniform(0.3, 2.0, m)])
+        chunks.append(q)
+        az = np.arctan2(q[:, 1] - xyz[1], q[:, 0] - xyz[0])
+        col = np.round((az - s.azimuth_start_rad) / s.azimuth_step_rad).astype(np.int64) % s.columns
+        cols.append(np.where(rng.random(m) < 0.1, -1, col))
+        (box_idx if k < n_box else res_idx).append(np.arange(n, n + m))
+        n += m
+    pts, columns = np.concatenate(chunks), np.concatenate(cols).astype(np.int32)
+    ref_boxes = [b.copy() for b in box_idx]
+    ref_left, ref_built, ref_grown = _ref_absorb(pts, ref_boxes, list(res_idx), s, xyz, cfg, columns)
+    built: dict = {}
+    grown: set = set()
+    left = absorb_fragments(pts, box_idx, list(res_idx), s, xyz, cfg, columns, built, grown)
+    assert grown == ref_grown
+    assert len(left) == len(ref_left) and all(np.array_equal(a, b) for a, b in zip(left, ref_left))
+    assert all(np.array_equal(a, b) for a, b in zip(box_idx, ref_boxes))
+    assert set(ref_built) <= set(built) and not set(built) & grown
+    for k, a in built.items():
+        r = ref_built.get(k) or occupied_area(pts[box_idx[k]], xyz, s, "self", "obstacle", k, cfg.k_sigma,
+                                              columns=columns[box_idx[k]])
+        assert np.array_equal(a.polygon_m, r.polygon_m) and np.array_equal(a.a_l, r.a_l)
+        assert np.array_equal(a.b_l, r.b_l) and a.inflation_m == r.inflation_m
