@@ -13,6 +13,11 @@ import math
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+try:  # scipy's qhull wrapper, without ConvexHull's simplices, equations, volume and area
+    from scipy.spatial._qhull import _Qhull
+except ImportError:  # pragma: no cover - a scipy without the private wrapper
+    _Qhull = None
+
 EMPTY = np.zeros((0, 2), dtype=np.float64)
 #: Polygons below this area [m^2] count as empty (numerical slivers of a clip).
 AREA_EPS_M2 = 1e-9
@@ -76,14 +81,17 @@ def _hull_candidates(pts: np.ndarray) -> np.ndarray:
 
     Every hull vertex survives (a point strictly inside a polygon of input points is never one).
     """
-    proj = pts @ _AT_DIRS.T
-    ext = pts[np.unique(proj.argmax(axis=0))]  # CCW by construction (directions are CCW)
+    # the extremes in index order (np.unique's sorted indices; a set of <= 8 ints is cheaper)
+    ext = pts[sorted(set((pts @ _AT_DIRS.T).argmax(axis=0).tolist()))]
     if ext.shape[0] < 3:
         return pts
     e = _nxt(ext) - ext
-    # every point against every (<= 8) edge at once: the same cross products as edge by edge
-    cross = e[None, :, 0] * (pts[:, 1, None] - ext[None, :, 1]) - e[None, :, 1] * (pts[:, 0, None] - ext[None, :, 0])
-    return pts[(cross <= 1e-9).any(axis=1)]
+    # every point against every (<= 8) edge at once: the same cross products as edge by edge,
+    # e_x (p_y - v_y) - e_y (p_x - v_x), the subtraction done in place
+    cross = e[:, 0] * (pts[:, 1, None] - ext[:, 1])
+    cross -= e[:, 1] * (pts[:, 0, None] - ext[:, 0])
+    keep = (cross <= 1e-9).any(axis=1)
+    return pts if keep.all() else pts[keep]
 
 
 def convex_hull(points_xy: np.ndarray) -> np.ndarray:
@@ -96,10 +104,24 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     if pts.shape[0] <= 64:
         return _monotone_chain(pts)
     try:
-        hull = ConvexHull(pts)
+        vertices = _qhull_vertices(pts)
     except QhullError:  # collinear or coincident points
         return _monotone_chain(pts)
-    return pts[hull.vertices]  # qhull returns 2-D hulls counter-clockwise
+    return pts[vertices]  # qhull returns 2-D hulls counter-clockwise
+
+
+def _qhull_vertices(pts: np.ndarray) -> np.ndarray:
+    """ConvexHull(pts).vertices (2-D: CCW): the same qhull run (options "i", required "Qt",
+    triangulated) and the same extremes, without the facet arrays, volume and area
+    ConvexHull also builds. Raises QhullError as ConvexHull does."""
+    if _Qhull is None:
+        return ConvexHull(pts).vertices
+    qh = _Qhull(b"i", np.ascontiguousarray(pts, dtype=np.double), b"", required_options=b"Qt")
+    try:
+        qh.triangulate()
+        return qh.get_extremes_2d()
+    finally:
+        qh.close()
 
 
 def _octagon(radius_m: float) -> np.ndarray:
