@@ -4,9 +4,15 @@ Per neighbour j with a view (it saw at least ``min_visible_fraction`` and
 ``min_evidence_points`` of the subject's points; otherwise no evidence):
 
 - box k (Lemma 2, first part): more than ``outlier_fraction`` of the seen points outside
-  U_j in j's free space -> FAKE (NEO); else REAL.
+  U_j in j's free space -> FAKE (NEO); else REAL. A neighbour with a partial view (below
+  ``min_visible_fraction``) still counts when its rays passed more than ``outlier_fraction``
+  of all the box's points (:func:`sees_through`).
 - residual cluster (second part): outside share <= outlier_fraction -> inside U_j: AO if
-  j's own returns lie on the points (``surface_fraction``), else PRA3 (the area is in j's
+  j's own obstacle returns lie on the cluster's footprint (``MatchEvidence.witness`` >=
+  ``min_evidence_points``, or j's first returns lie on the points (``surface_fraction``) and
+  at least one of them on the footprint itself; a first return merely somewhere in front of
+  the points along j's ray is no such evidence: it may be the hidden object behind a PRA),
+  else PRA3 (the area is in j's
   shadow and j has no returns there) unless j's rays still passed ``min_evidence_points``
   of them (the area is partly observed: PRA2); inside share <= outlier_fraction -> PRA1
   (disjoint); else PRA2 (partly seen).
@@ -45,6 +51,15 @@ def has_view(ev: MatchEvidence, cfg: FdiiConfig) -> bool:
     return ev.seen >= max(cfg.min_evidence_points, 1) and ev.visible_fraction >= cfg.min_visible_fraction
 
 
+def sees_through(ev: MatchEvidence, cfg: FdiiConfig) -> bool:
+    """j's rays passed through more than ``outlier_fraction`` of *all* the box's points (and
+    at least ``min_evidence_points``): evidence of a fake even when j saw less than
+    ``min_visible_fraction`` of the box (|P(O^b_k) \\ U_jk| exceeds the outlier share of the
+    whole box, not only of the part j saw). A real surface stops j's rays, so a partial view
+    of a real box gives no such points; the rest of the box is no evidence either way."""
+    return ev.outside >= max(cfg.min_evidence_points, 1) and ev.outside > cfg.outlier_fraction * ev.total
+
+
 def box_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
     """Lemma 2, boxes: P(O^b_k) \\ U_jk non-empty (beyond the outlier share) -> FAKE; else REAL,
     ``REAL_SEEN`` when j's own first returns lie on the points (j sees the object itself),
@@ -57,7 +72,8 @@ def box_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
 def residual_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
     """Lemma 2, residual: PRA1 / PRA2 (outside U^u_j) or PRA3 / AO (inside).
 
-    Inside and on j's surface is a real object the victim's detector did not box. It is an
+    Inside, with j's own returns on its footprint (the witness count), is a real object the
+    victim's detector did not box. It is an
     adversarial object only if the detector could have boxed it by its count prior
     (``PerceptionConfig.min_box_points``, the detector's minimum points per object); fewer is clutter
     below the detector's resolution: REAL, no attack (it stays in the unsafe region).
@@ -68,7 +84,8 @@ def residual_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
     if ev.total < cfg.perception.min_box_points:
         return "CLUTTER"
     if ev.outside <= cfg.outlier_fraction * ev.seen:
-        if ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1) or ev.witness >= cfg.min_evidence_points:
+        if ev.witness >= cfg.min_evidence_points or (
+                ev.witness >= 1 and ev.on_surface >= cfg.surface_fraction * max(ev.inside, 1)):
             return "AO"
         if ev.outside >= cfg.min_evidence_points:
             # P(O^u_A) \ U^u_j is not empty: j's rays passed part of the area (each such point
@@ -90,7 +107,7 @@ def decide_box(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
     refute (the points lie in its occupied area, e.g. a shadow) does not outvote one that
     sees through them.
     """
-    seen = [e for e in evs if has_view(e, cfg)]
+    seen = [e for e in evs if has_view(e, cfg) or sees_through(e, cfg)]
     if not seen:
         return Decision("UNVERIFIED", "UNVERIFIED", (), max(evs, key=lambda e: e.seen) if evs else None)
     outs = {e.neighbour: box_outcome(e, cfg) for e in seen}

@@ -98,6 +98,44 @@ def test_seen_through_points_make_a_shadowed_cluster_partly_observed(total: int,
     assert residual_outcome(_ev(total, total - out, out, witness=k), cfg) == "AO"
 
 
+def test_first_returns_in_front_are_no_ao_evidence() -> None:
+    """j's first returns within the cluster's depth in front of its points (e.g. the hidden
+    pedestrian behind a PRA cylinder, seen from the far side) do not make the cluster real:
+    without witness returns on its footprint it stays PRA3, and it does not contradict a
+    neighbour that sees free space through it (PRA1, no DISAGREE)."""
+    cfg = FdiiConfig()
+    in_front = _ev(200, 200, 0, surf=200, who="D")
+    assert residual_outcome(in_front, cfg) == "PRA3"
+    d = decide_residual([_ev(200, 0, 200, who="B"), in_front], cfg)
+    assert (d.verdict, d.attack_class) == ("FAKE", "PRA1")
+    on_it = _ev(200, 200, 0, surf=200, witness=cfg.min_evidence_points, who="D")
+    assert decide_residual([_ev(200, 0, 200, who="B"), on_it], cfg).verdict == "DISAGREE"
+    # a low object: few of j's returns above the ground threshold, but its first returns on
+    # the points and one of them on the footprint: the surface j sees is the object's
+    assert residual_outcome(_ev(200, 200, 0, surf=200, witness=1, who="D"), cfg) == "AO"
+    assert residual_outcome(_ev(200, 200, 0, surf=50, witness=1, who="D"), cfg) == "PRA3"
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(20, 400), st.data())
+def test_a_partial_view_that_sees_through_a_box_calls_it_fake(total: int, data) -> None:
+    """A neighbour that saw only part of a box (below min_visible_fraction) is no evidence,
+    unless its rays passed more than outlier_fraction of all the box's points: FAKE (NEO);
+    a neighbour whose own returns are on the box then contradicts it (DISAGREE)."""
+    from services.fdii.decision import decide_box, sees_through
+
+    cfg = FdiiConfig()
+    seen_max = max(int(cfg.min_visible_fraction * total) - 1, 0)
+    out = data.draw(st.integers(0, seen_max))
+    ev = _ev(total, 0, out)
+    fake = out >= cfg.min_evidence_points and out > cfg.outlier_fraction * total
+    assert sees_through(ev, cfg) == fake
+    assert decide_box([ev], cfg).attack_class == ("NEO" if fake else "UNVERIFIED")
+    if fake:
+        real = _ev(total, total, 0, surf=total, who="C")
+        assert decide_box([ev, real], cfg).verdict == "DISAGREE"
+
+
 def test_returns_on_the_cluster_outrank_a_shadow() -> None:
     cfg = FdiiConfig()
     shadow = _ev(40, 40, 0, who="B")
