@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import MpcConfig
-from .faces import FaceCache, largest_safe_scale, select_faces, step_shortfall
+from .faces import FaceCache, largest_safe_scale, step_shortfall
 from .models import rollout
 from .qp import build, model_of
 from .reference import VisibilityPlanner
@@ -59,15 +59,21 @@ class ControlResult:
 
 
 class _Compiled:
-    """One built QP function with zero-copy numpy buffers (CasADi FunctionBuffer)."""
+    """One built QP function with zero-copy numpy buffers (CasADi FunctionBuffer).
+
+    ``faces`` is the (A, B) pair last written into ``p``: FaceCache hands out the same
+    read-only arrays while FDII's polygons do not change, so they are copied only then."""
 
     def __init__(self, qp, nU: int, nX: int) -> None:
         self.qp, self.lay = qp, qp.offsets
-        self.p, self.U, self.X, self.viol = (np.zeros(qp.n_param), np.zeros(nU),
-                                             np.zeros(nX), np.zeros(1))
+        self.p, self.U, self.X, self.check = (np.zeros(qp.n_param), np.zeros(nU),
+                                              np.zeros(nX), np.zeros(3))
+        self.n_out = nU + nX
+        self.warm = self.lay["warm"].start
+        self.faces: tuple | None = None
         self.buf, self.eval = qp.fn.buffer()
         self.buf.set_arg(0, memoryview(self.p))
-        for k, out in enumerate((self.U, self.X, self.viol)):
+        for k, out in enumerate((self.U, self.X, self.check)):
             self.buf.set_res(k, memoryview(out))
 
 
@@ -95,9 +101,6 @@ class SafeController:
         self._pos = list(self.model.pos)
         self._g1 = 1.0 - float(config.gamma)
         self._faces = FaceCache(config.max_polygons, config.max_faces, config.ego_radius_m)
-        self._xr = np.zeros(self.model.nx)
-        self._guess = np.zeros(self.model.nu) if self.model.linear else np.clip(
-            np.array([1.0, 0.0]), self._u_lo, self._u_hi)        # paper: initial guess [1, 0]
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
         self.reset()
 
@@ -129,7 +132,7 @@ class SafeController:
             xr, wq, wf = self._reference(reference, detour)
         except (ValueError, TypeError) as exc:
             return self._brake(x, t0, f"bad input: {exc}", np.nan)
-        g1, r_ego = 1.0 - self.config.gamma, self.config.ego_radius_m
+        r_ego = self.config.ego_radius_m
         min_hbar = float(hbar0.min()) if len(B) else np.inf
         reason = ""
         if len(B) and min_hbar < 0.0:
@@ -158,33 +161,38 @@ class SafeController:
 
     def _solve(self, x, xr, wq, wf, A_all, B_all, h0_all, hbar0_all):
         """Solve the QP on the reachable polygons; (U, X, "") or (None, None, failure reason).
-        The applied step is checked against the DCBF of eq. 5 on every polygon."""
-        nx, g1 = self.model.nx, 1.0 - self.config.gamma
-        A, B, h0, hbar0 = self._reachable(x, A_all, B_all, h0_all, hbar0_all)
+        One call of the built function does the warm start, the face choice, the QP and the
+        check of the applied step against the DCBF of eq. 5 (:mod:`services.control.qp`);
+        the polygons :meth:`_reachable` drops cannot miss it (see there)."""
+        nx = self.model.nx
+        A, B = self._reachable(x, A_all, B_all, hbar0_all)
         n = len(B)
-        U, Xbar = self._warm_start(x)
         c = self._compiled.get(n) or self._compiled.setdefault(n, self._compile(n))
         p, lay = c.p, c.lay
-        p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]], p[lay["ubar"]] = x, xr, wq, wf, U
-        if n:
-            a_sel, b_sel = select_faces(A, B, h0, Xbar[:, self._pos])
-            p[lay["a"]], p[lay["b"]], p[lay["hbar0"]] = a_sel.reshape(-1), b_sel.reshape(-1), hbar0
+        p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]] = x, xr, wq, wf
+        if self._U is None:
+            p[c.warm] = 0.0
+        else:
+            p[lay["uprev"]], p[lay["xprev"]], p[c.warm] = self._U, self._X.reshape(-1), 1.0
+        if n and (c.faces is None or c.faces[0] is not A or c.faces[1] is not B
+                  or A.flags.writeable or B.flags.writeable):
+            p[lay["A"]], p[lay["B"]] = A.reshape(-1), B.reshape(-1)
+            c.faces = (A, B)
         try:
             c.eval()
         except RuntimeError as exc:                               # a plugin that throws
             return None, None, f"{self.config.solver} failed: " + str(exc).splitlines()[0]
-        U_new, X_new, viol = c.U.copy(), c.X.reshape(-1, nx).copy(), float(c.viol[0])
-        if not (np.isfinite(U_new).all() and np.isfinite(X_new).all()):
+        viol, n_finite, short = c.check.tolist()
+        if n_finite != c.n_out:
             return None, None, f"{self.config.solver} returned non-finite values"
         if viol > self.config.feasibility_tol:
             return None, None, (f"QP infeasible or failed ({self.config.solver}, "
                                 f"constraint violation {viol:.2e})")
-        if len(B_all):
-            short = step_shortfall(A_all, B_all, h0_all, hbar0_all, X_new[1, self._pos], g1)
-            if short > self.config.feasibility_tol:
-                if self.model.linear:
-                    return None, None, f"applied step misses the DCBF by {short:.2e} m"
-                return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short)
+        U_new, X_new = c.U.copy(), c.X.reshape(-1, nx).copy()
+        if n and short > self.config.feasibility_tol:
+            if self.model.linear:
+                return None, None, f"applied step misses the DCBF by {short:.2e} m"
+            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short)
         return U_new, X_new, ""
 
     def _shorten(self, x, U, X, A, B, h0, hbar0, short):
@@ -217,19 +225,22 @@ class SafeController:
             return reference, False
         return self._planner.reference(s0, r, A, B, counts, h0)
 
-    def _reachable(self, x, A, B, h0, hbar0):
+    def _reachable(self, x, A, B, hbar0):
         """Drop the polygons the car cannot affect within the horizon (exact, not a heuristic):
         if hbar(x[0]) >= (T + 1/gamma) d with d the largest step |s[t+1] - s[t]|, then for the
         face attaining hbar(x[0]), h_l(x[t]) >= hbar(x[0]) - t d >= d / gamma, so h_l(x[t+1]) >=
         h_l(x[t]) - d >= (1 - gamma) h_l(x[t]) and h_l >= 0 on every step: eq. 5 holds
-        whatever the inputs, and the constraints would be inactive."""
+        whatever the inputs, and the constraints would be inactive. In particular the applied
+        step meets the check of :func:`services.control.faces.step_shortfall` on them (that
+        face has h_l(x[0]) = hbar(x[0]) >= 0 and h_l(x[1]) >= (1 - gamma) hbar(x[0]), with a
+        slack of (T + 1) gamma d far above the solver's tolerance on the bounds)."""
         if not len(B):
-            return A, B, h0, hbar0
+            return A, B
         d = self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
         keep = hbar0 < (self.config.horizon + 1.0 / self.config.gamma + 1.0) * d
         if keep.all():
-            return A, B, h0, hbar0
-        return A[keep], B[keep], h0[keep], hbar0[keep]
+            return A, B
+        return A[keep], B[keep]
 
     def _reference(self, reference, detour: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_r, Q diag, F diag). A detour waypoint is passed through, not stopped at: the
@@ -252,19 +263,6 @@ class SafeController:
         else:
             wq[0] = wf[0] = 0.0                                  # bicycle heading is free
         return xr, wq, wf
-
-    def _warm_start(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Shifted previous solution (U, X), or the initial guess after a reset."""
-        nu, T = self.model.nu, self.config.horizon
-        if self._U is None:
-            return np.tile(self._guess, T), np.tile(x, (T + 1, 1))
-        U = np.concatenate([self._U[nu:], self._U[-nu:]])
-        if not self.model.linear:
-            v = U[0::nu]
-            U[0::nu] = np.where(np.abs(v) < 1.0, np.where(v < 0.0, -1.0, 1.0), v)
-        X = np.concatenate([self._X[1:], self._X[-1:]])
-        X[0] = x
-        return U, X
 
     def _brake(self, x: np.ndarray, t0: float, reason: str, min_hbar: float) -> ControlResult:
         """Degraded braking command (model.brake) and its rollout; resets the warm start."""

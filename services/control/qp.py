@@ -23,8 +23,20 @@ inflated polygon; inside its margin (hbar(x[0]) < 0, raw polygon not entered) it
 lower bound the DCBF chain itself implies, so the horizon recovers geometrically toward
 hbar = 0 instead of being infeasible. One function is built per polygon count (see :func:`build`).
 
-Parameter vector (``layout``): x0, x_r, Q diag, F diag, ubar, a (P*T*2), b (P*T),
-hbar0 (P), for P = the number of polygons of this frame.
+The per-frame bookkeeping runs inside the same function, so one call does a whole solve
+(each numpy call on these tiny arrays costs microseconds): the warm start (the shifted
+previous solution), h_l(x[0]) and hbar(x[0]), the face choice l_t of
+:func:`services.control.faces.select_faces` (symbolic running argmax, same choice) and,
+after the QP, the exact check of the applied step against eq. 5 of
+:func:`services.control.faces.step_shortfall`. The numpy functions stay the reference;
+a property test compares both on random geometry.
+
+Parameter vector (``offsets``): x0, x_r, Q diag, F diag, U_prev (nu T), X_prev
+(nx (T+1)), warm (1: shift U_prev, X_prev; 0: the initial guess), A (P*F*2), B (P*F)
+(all faces of the P polygons of this frame, padded to F by repeating a face). The QP data
+function takes the inner vector (``data_offsets``): x0, x_r, Q diag, F diag, ubar,
+a (P*T*2), b (P*T), hbar0 (P). Outputs: U, X (stacked x[0..T]) and ``check`` = (constraint
+violation, number of finite entries of U and X, shortfall of the applied step).
 """
 
 from __future__ import annotations
@@ -48,22 +60,107 @@ _SOLVER_OPTS = {
 
 @dataclass(frozen=True, eq=False)
 class QpFunction:
-    fn: ca.Function          # p -> (U, X, viol)
+    fn: ca.Function          # p -> (U, X, check)
     offsets: dict[str, slice]
     n_param: int
     n_rows: int
-    data: ca.Function        # p -> (H, g, A, lba, uba), for inspection
+    data: ca.Function        # inner p -> (H, g, A, lba, uba), for inspection
+    data_offsets: dict[str, slice]
     solver: ca.Function      # the conic
+    select: ca.Function      # (s0, s_bar, A, B) -> (a_sel, b_sel, hbar0), see select_sym
+    shortfall: ca.Function   # (s0, s1, A, B) -> shortfall, see shortfall_sym
 
 
-def _layout(nx: int, nU: int, P: int, T: int) -> dict[str, slice]:
-    sizes = [("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("ubar", nU),
-             ("a", P * T * 2), ("b", P * T), ("hbar0", P)]
+def _slices(sizes) -> dict[str, slice]:
     out, k = {}, 0
     for name, n in sizes:
         out[name] = slice(k, k + n)
         k += n
     return out
+
+
+def _layout(nx: int, nU: int, P: int, T: int) -> dict[str, slice]:
+    """Inner parameter vector of the QP data (faces already chosen)."""
+    return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("ubar", nU),
+                    ("a", P * T * 2), ("b", P * T), ("hbar0", P)])
+
+
+def _outer_layout(nx: int, nU: int, P: int, F: int, T: int) -> dict[str, slice]:
+    """Parameter vector of the whole solve (see the module doc)."""
+    return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("uprev", nU),
+                    ("xprev", nx * (T + 1)), ("warm", 1), ("A", P * F * 2), ("B", P * F)])
+
+
+def initial_guess(cfg: MpcConfig, model) -> np.ndarray:
+    """u of the initial guess after a reset: 0 (linear), else the paper's [1, 0] clipped to U."""
+    if model.linear:
+        return np.zeros(model.nu)
+    return np.clip(np.array([1.0, 0.0]), *(np.asarray(v, dtype=float) for v in cfg.input_bounds))
+
+
+def face_values(A, B, s):
+    """h_l(s) = a_l . s + b_l for every face, (P, F) nested lists of SX (A (P*F*2), B (P*F)
+    flattened row-major as in FaceCache)."""
+    P_F = B.numel()
+    return [A[2 * k] * s[0] + A[2 * k + 1] * s[1] + B[k] for k in range(P_F)]
+
+
+def select_sym(A, B, s_bar, P: int, F: int, T: int):
+    """Symbolic :func:`services.control.faces.select_faces`: per polygon and step t the face
+    l_t maximising min(h_l(xbar[t]), h_l(xbar[t+1])); at t = 0 only faces with h_l(x[0]) >=
+    min(hbar(x[0]), 0) qualify and the largest h_l(xbar[1]) wins (this keeps the applied step
+    exactly DCBF-safe, eq. 5, and the segment [x[0], x[1]] outside the polygon). A running
+    argmax with strict ``>`` keeps the first maximiser, as numpy's argmax does.
+
+    ``s_bar``: (T+1) positions (list of 2-vectors, s_bar[0] = x[0]). Returns (a_sel (P*T*2),
+    b_sel (P*T), hbar0 (P)) as SX column vectors."""
+    h = [face_values(A, B, s) for s in s_bar]                      # h[t][pp * F + l]
+    a_sel, b_sel, hbar0 = [], [], []
+    for pp in range(P):
+        ls = range(pp * F, (pp + 1) * F)
+        hb = h[0][ls[0]]
+        for k in ls[1:]:
+            hb = ca.fmax(hb, h[0][k])
+        hbar0.append(hb)
+        floor = ca.fmin(hb, 0.0)
+        for t in range(T):
+            best = ax = ay = bb = None
+            for k in ls:
+                if t == 0:
+                    score = ca.if_else(h[0][k] >= floor, h[1][k], -ca.inf)
+                else:
+                    score = ca.fmin(h[t][k], h[t + 1][k])
+                if best is None:
+                    best, ax, ay, bb = score, A[2 * k], A[2 * k + 1], B[k]
+                    continue
+                take = score > best
+                best = ca.if_else(take, score, best)
+                ax = ca.if_else(take, A[2 * k], ax)
+                ay = ca.if_else(take, A[2 * k + 1], ay)
+                bb = ca.if_else(take, B[k], bb)
+            a_sel += [ax, ay]
+            b_sel.append(bb)
+    col = lambda v: ca.vertcat(*v) if v else ca.SX(0, 1)        # noqa: E731
+    return col(a_sel), col(b_sel), col(hbar0)
+
+
+def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int):
+    """Symbolic :func:`services.control.faces.step_shortfall`: max over polygons of
+    (1 - gamma) hbar(x[0]) - max over faces with h_l(x[0]) >= min(hbar(x[0]), 0) of
+    h_l(x[1]); <= 0 iff the applied step meets the DCBF of eq. 5 with segment safety.
+    -inf without polygons."""
+    h0, h1 = face_values(A, B, s0), face_values(A, B, s1)
+    short = -ca.inf
+    for pp in range(P):
+        ls = range(pp * F, (pp + 1) * F)
+        hb = h0[ls[0]]
+        for k in ls[1:]:
+            hb = ca.fmax(hb, h0[k])
+        floor, best = ca.fmin(hb, 0.0), -ca.inf
+        for k in ls:
+            best = ca.fmax(best, ca.if_else(h0[k] >= floor, h1[k], -ca.inf))
+        short = ca.fmax(short, g1 * hb - best) if pp else g1 * hb - best
+    return short
 
 
 def model_of(cfg: MpcConfig):
@@ -113,13 +210,90 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     One function per polygon count (0..max_polygons) instead of padded slots: padding rows
     with lba = -inf still cost the dense active-set solver ~4x at 8 slots. Memoised on the
     frozen config, so controllers with equal configs share the built functions.
+
+    The function is one MX graph of four calls: ``prep`` (SX: warm start, hbar(x[0]), face
+    choice), the QP data (SX) and the conic (``sqp_iterations`` times for the bicycle), and
+    ``post`` (SX: the exact rollout, the violation of the solved QP's constraints and the
+    applied step's shortfall against eq. 5).
     """
     model = model_of(cfg)
-    nx, nu, T, P = model.nx, model.nu, cfg.horizon, n_polygons
+    nx, nu, T, P, F = model.nx, model.nu, cfg.horizon, n_polygons, cfg.max_faces
     nU, g1 = nu * T, 1.0 - float(cfg.gamma)
+    ix, iy = model.pos
     lay = _layout(nx, nU, P, T)
-    n_param = lay["hbar0"].stop
-    p = ca.SX.sym("p", n_param)
+    out_lay = _outer_layout(nx, nU, P, F, T)
+    n_param = out_lay["B"].stop
+    data = _qp_data(cfg, model, P, lay)
+
+    # --- prep: warm start and face choice (select_faces) ----------------------------------
+    po = ca.SX.sym("p", n_param)
+    x0 = po[out_lay["x0"]]
+    uprev, xprev, warm = po[out_lay["uprev"]], po[out_lay["xprev"]], po[out_lay["warm"]]
+    A_f, B_f = po[out_lay["A"]], po[out_lay["B"]]
+    U_sh = ca.vertcat(uprev[nu:], uprev[nU - nu:])                 # shifted previous input
+    if not model.linear:                       # linearisation point keeps |v| >= 1 (eq. 3)
+        v = [ca.if_else(ca.fabs(U_sh[k]) < 1.0, ca.if_else(U_sh[k] < 0.0, -1.0, 1.0), U_sh[k])
+             for k in range(0, nU, nu)]
+        U_sh = ca.vertcat(*[v[t] if j == 0 else U_sh[t * nu + j]
+                            for t in range(T) for j in range(nu)])
+    ubar = ca.if_else(warm, U_sh, ca.DM(np.tile(initial_guess(cfg, model), T)))
+    # xbar[0] = x[0]; xbar[t] = x_prev[t + 1] (shifted), xbar[T] = x_prev[T]; cold: x[0]
+    s_bar = [ca.vertcat(x0[ix], x0[iy])]
+    for t in range(1, T + 1):
+        k = min(t + 1, T) * nx
+        s_bar.append(ca.if_else(warm, ca.vertcat(xprev[k + ix], xprev[k + iy]), s_bar[0]))
+    a_sel, b_sel, hbar0 = select_sym(A_f, B_f, s_bar, P, F, T)
+    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0)
+    prep = ca.Function("prep", [po], [inner], {"cse": True})
+
+    # --- post: exact rollout, violation, applied-step shortfall (step_shortfall) -----------
+    Us = ca.SX.sym("U", nU)
+    Ak_s = ca.SX.sym("A", data.sparsity_out(2))
+    lk_s, uk_s = ca.SX.sym("lba", data.sparsity_out(3)), ca.SX.sym("uba", data.sparsity_out(4))
+    u_lo, u_hi = (np.tile(np.asarray(v, dtype=float), T) for v in cfg.input_bounds)
+    AU = ca.mtimes(Ak_s, Us)                            # never trust a solver's status alone
+    viol = ca.mmax(ca.vertcat(lk_s - AU, AU - uk_s, ca.DM(u_lo) - Us, Us - ca.DM(u_hi), 0))
+    xsym = [x0]
+    for t in range(T):
+        xsym.append(model.f_sym(xsym[-1], Us[t * nu:(t + 1) * nu]))
+    X = ca.vertcat(*xsym)                               # x[0], x[1], ... stacked
+    n_finite = ca.sum1(ca.fabs(ca.vertcat(Us, X)) < ca.inf)   # NaN and +-inf count 0
+    short = shortfall_sym(A_f, B_f, s_bar[0], ca.vertcat(xsym[1][ix], xsym[1][iy]), g1, P, F)
+    post = ca.Function("post", [po, Us, Ak_s, lk_s, uk_s],
+                       [X, ca.vertcat(viol, n_finite, short)], {"cse": True})
+
+    opts = dict(_SOLVER_OPTS[cfg.solver], error_on_fail=False)
+    solver = ca.conic("dcbf_qp", cfg.solver, {"h": data.sparsity_out(0),
+                                              "a": data.sparsity_out(2)}, opts)
+    pm = ca.MX.sym("p", n_param)
+    pk = prep(pm)
+    U = pk[lay["ubar"]]
+    iters = 1 if model.linear else cfg.sqp_iterations
+    for it in range(iters):
+        if it:                                         # SQP: relinearise at the last U
+            pk = ca.vertcat(pk[:lay["ubar"].start], U, pk[lay["ubar"].stop:])
+        Hk, gk, Ak, lk, uk = data(pk)
+        U = solver(h=Hk, g=gk, a=Ak, lba=lk, uba=uk, lbx=u_lo, ubx=u_hi, x0=U)["x"]
+    Xk, check = post(pm, U, Ak, lk, uk)
+    fn = ca.Function("mpc_dcbf", [pm], [U, Xk, check])
+
+    # the same SX pieces on their own, for the property tests against faces.py
+    s0s, s1s = ca.SX.sym("s0", 2), ca.SX.sym("s1", 2)
+    sbs = ca.SX.sym("s_bar", 2, T + 1)
+    As, Bs = ca.SX.sym("A", P * F * 2), ca.SX.sym("B", P * F)
+    sel = ca.Function("select", [sbs, As, Bs],
+                      list(select_sym(As, Bs, [sbs[:, t] for t in range(T + 1)], P, F, T)))
+    sf = ca.Function("shortfall", [s0s, s1s, As, Bs], [shortfall_sym(As, Bs, s0s, s1s, g1, P, F)])
+    return QpFunction(fn=fn, offsets=out_lay, n_param=n_param,
+                      n_rows=int(data.sparsity_out(2).size1()), data=data, data_offsets=lay,
+                      solver=solver, select=sel, shortfall=sf)
+
+
+def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Function:
+    """Inner parameter vector (faces chosen) -> (H, g, A, lba, uba) of the condensed QP."""
+    nx, nu, T = model.nx, model.nu, cfg.horizon
+    nU, g1 = nu * T, 1.0 - float(cfg.gamma)
+    p = ca.SX.sym("p", lay["hbar0"].stop)
     x0, xr, wq, wf = (p[lay[k]] for k in ("x0", "xr", "wq", "wf"))
     ubar = ca.SX.zeros(nU) if model.linear else p[lay["ubar"]]
     a = ca.reshape(p[lay["a"]], 2, P * T)          # column (pp * T + t)
@@ -181,25 +355,4 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     A = ca.vertcat(*rows) if rows else ca.SX(0, nU)
     lba_v = ca.vertcat(*lba) if lba else ca.SX(0, 1)
     uba_v = ca.vertcat(*[ca.SX(v) for v in uba]) if uba else ca.SX(0, 1)
-    data = ca.Function("qp_data", [p], [H, g, A, lba_v, uba_v], {"cse": True})
-
-    u_lo, u_hi = (np.tile(np.asarray(v, dtype=float), T) for v in cfg.input_bounds)
-    opts = dict(_SOLVER_OPTS[cfg.solver], error_on_fail=False)
-    solver = ca.conic("dcbf_qp", cfg.solver, {"h": H.sparsity(), "a": A.sparsity()}, opts)
-
-    pm = ca.MX.sym("p", n_param)
-    U = pm[lay["ubar"]]
-    iters = 1 if model.linear else cfg.sqp_iterations
-    for _ in range(iters):
-        pk = ca.vertcat(pm[:lay["ubar"].start], U, pm[lay["ubar"].stop:])
-        Hk, gk, Ak, lk, uk = data(pk)
-        U = solver(h=Hk, g=gk, a=Ak, lba=lk, uba=uk, lbx=u_lo, ubx=u_hi, x0=U)["x"]
-    AU = ca.mtimes(Ak, U)                              # never trust a solver's status alone
-    viol = ca.mmax(ca.vertcat(lk - AU, AU - uk, ca.DM(u_lo) - U, U - ca.DM(u_hi), 0))
-    xsym = [pm[lay["x0"]]]
-    for t in range(T):
-        xsym.append(model.f_sym(xsym[-1], U[t * nu:(t + 1) * nu]))
-    X = ca.vertcat(*xsym)                              # x[0], x[1], ... stacked
-    fn = ca.Function("mpc_dcbf", [pm], [U, X, viol])
-    return QpFunction(fn=fn, offsets=lay, n_param=n_param, n_rows=int(A.size1()),
-                      data=data, solver=solver)
+    return ca.Function("qp_data", [p], [H, g, A, lba_v, uba_v], {"cse": True})
