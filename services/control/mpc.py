@@ -99,6 +99,11 @@ class SafeController:
         q, _, f = config.weights()
         self._q, self._f = np.asarray(q), np.asarray(f)
         self._pos = list(self.model.pos)
+        i = self.model.pos[0]
+        if list(self.model.pos) != [i, i + 1]:
+            raise ValueError("the model's position (x, y) must be adjacent state components")
+        self._s = slice(i, i + 2)                                 # s = x[pos], as a view
+        self._reach = self.config.horizon + 1.0 / self.config.gamma + 1.0   # _reachable
         self._g1 = 1.0 - float(config.gamma)
         self._faces = FaceCache(config.max_polygons, config.max_faces, config.ego_radius_m)
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
@@ -123,33 +128,38 @@ class SafeController:
         if x.shape != (nx,) or not np.isfinite(x).all():
             x = np.zeros(nx) if x.shape != (nx,) else np.nan_to_num(x)
             return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
-        s0 = x[self._pos]
+        s0 = x[self._s]
         try:
             A, B, counts = self._faces(polygons, s0)
             h0 = A @ s0 + B                                       # h_l(s0)  (n, F)
             hbar0 = h0.max(axis=1)
-            reference, detour = self._plan(reference, s0, A, B, counts, h0)
-            xr, wq, wf = self._reference(reference, detour)
+            r = np.asarray(reference, dtype=float).reshape(-1)
+            if not np.isfinite(r).all():
+                raise ValueError("reference must be finite")
+            r, detour = self._plan(r, s0, A, B, counts, h0, hbar0)
+            xr, wq, wf = self._reference(r, detour)
         except (ValueError, TypeError) as exc:
             return self._brake(x, t0, f"bad input: {exc}", np.nan)
         r_ego = self.config.ego_radius_m
-        min_hbar = float(hbar0.min()) if len(B) else np.inf
+        hbar_list = hbar0.tolist()
+        min_hbar = min(hbar_list) if hbar_list else np.inf
         reason = ""
-        if len(B) and min_hbar < 0.0:
-            k = int(np.argmin(hbar0))
+        if hbar_list and min_hbar < 0.0:
+            k = hbar_list.index(min_hbar)
             if min_hbar < -r_ego:
                 return self._brake(x, t0, f"inside unsafe polygon {k} (raw polygon entered, "
                                    f"hbar={min_hbar:.3f} m)", min_hbar)
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
-        U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B, h0, hbar0)
-        if fail and len(B) and -r_ego <= min_hbar < 0.0:
+        U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B, h0, hbar0, hbar_list)
+        if fail and hbar_list and -r_ego <= min_hbar < 0.0:
             # exact recovery infeasible from here (e.g. the double integrator at rest cannot
             # gain gamma |hbar| in one step): re-base the margin at the current depth, i.e.
             # the DCBF of eq. 5 on the polygon inflated by r + hbar(x0) (still >= the raw
             # polygon): the depth may not grow, the raw polygon is never entered
             shift = np.minimum(hbar0, 0.0)
+            hbar_s = hbar0 - shift
             U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B - shift[:, None],
-                                             h0 - shift[:, None], hbar0 - shift)
+                                             h0 - shift[:, None], hbar_s, hbar_s.tolist())
             reason += " (exact recovery infeasible, margin re-based: depth held)"
         if fail:
             return self._brake(x, t0, fail, min_hbar)
@@ -157,15 +167,15 @@ class SafeController:
         return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=reason,
                              solve_ms=(time.perf_counter() - t0) * 1e3,
                              predicted_states=X_new, min_hbar=min_hbar,
-                             reference_point=xr[self._pos].copy())
+                             reference_point=xr[self._s].copy())
 
-    def _solve(self, x, xr, wq, wf, A_all, B_all, h0_all, hbar0_all):
+    def _solve(self, x, xr, wq, wf, A_all, B_all, h0_all, hbar0_all, hbar_list):
         """Solve the QP on the reachable polygons; (U, X, "") or (None, None, failure reason).
         One call of the built function does the warm start, the face choice, the QP and the
         check of the applied step against the DCBF of eq. 5 (:mod:`services.control.qp`);
         the polygons :meth:`_reachable` drops cannot miss it (see there)."""
         nx = self.model.nx
-        A, B = self._reachable(x, A_all, B_all, hbar0_all)
+        A, B = self._reachable(x, A_all, B_all, hbar_list)
         n = len(B)
         c = self._compiled.get(n) or self._compiled.setdefault(n, self._compile(n))
         p, lay = c.p, c.lay
@@ -216,16 +226,14 @@ class SafeController:
         return None, None, (f"applied step misses the DCBF by {short:.2e} m "
                             "(linearisation error) and no shorter step meets it")
 
-    def _plan(self, reference, s0, A, B, counts, h0):
-        """A goal position (2,) -> (the detour waypoint while the straight line is blocked,
-        True), else (reference, False)."""
-        r = np.asarray(reference, dtype=float).reshape(-1)
-        if not self.config.reference_planner or len(B) == 0 or r.shape != (2,) \
-                or not np.isfinite(r).all():
-            return reference, False
-        return self._planner.reference(s0, r, A, B, counts, h0)
+    def _plan(self, r, s0, A, B, counts, h0, hbar0):
+        """A goal position r (2,) -> (the detour waypoint while the straight line is blocked,
+        True), else (r, False)."""
+        if not self.config.reference_planner or len(B) == 0 or r.shape != (2,):
+            return r, False
+        return self._planner.reference(s0, r, A, B, counts, h0, hbar0)
 
-    def _reachable(self, x, A, B, hbar0):
+    def _reachable(self, x, A, B, hbar_list):
         """Drop the polygons the car cannot affect within the horizon (exact, not a heuristic):
         if hbar(x[0]) >= (T + 1/gamma) d with d the largest step |s[t+1] - s[t]|, then for the
         face attaining hbar(x[0]), h_l(x[t]) >= hbar(x[0]) - t d >= d / gamma, so h_l(x[t+1]) >=
@@ -234,27 +242,25 @@ class SafeController:
         step meets the check of :func:`services.control.faces.step_shortfall` on them (that
         face has h_l(x[0]) = hbar(x[0]) >= 0 and h_l(x[1]) >= (1 - gamma) hbar(x[0]), with a
         slack of (T + 1) gamma d far above the solver's tolerance on the bounds)."""
-        if not len(B):
+        if not hbar_list:
             return A, B
-        d = self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
-        keep = hbar0 < (self.config.horizon + 1.0 / self.config.gamma + 1.0) * d
-        if keep.all():
+        reach = self._reach * self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
+        keep = [h < reach for h in hbar_list]
+        if all(keep):
             return A, B
         return A[keep], B[keep]
 
-    def _reference(self, reference, detour: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x_r, Q diag, F diag). A detour waypoint is passed through, not stopped at: the
-        double integrator's velocity weights are 0 there."""
-        r = np.asarray(reference, dtype=float).reshape(-1)
+    def _reference(self, r: np.ndarray, detour: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_r, Q diag, F diag) for a finite reference r: a state (nx,) or a position (2,).
+        A detour waypoint is passed through, not stopped at: the double integrator's
+        velocity weights are 0 there."""
         nx = self.model.nx
-        if not np.isfinite(r).all():
-            raise ValueError("reference must be finite")
         if r.shape == (nx,):
             return r, self._q, self._f
         if r.shape != (2,):
             raise ValueError(f"reference must have {nx} or 2 entries, got {r.shape}")
         xr = np.zeros(nx)
-        xr[self._pos] = r
+        xr[self._s] = r
         if self.model.linear and not detour:
             return xr, self._q, self._f
         wq, wf = self._q.copy(), self._f.copy()

@@ -98,50 +98,50 @@ def initial_guess(cfg: MpcConfig, model) -> np.ndarray:
     return np.clip(np.array([1.0, 0.0]), *(np.asarray(v, dtype=float) for v in cfg.input_bounds))
 
 
-def face_values(A, B, s):
-    """h_l(s) = a_l . s + b_l for every face, (P, F) nested lists of SX (A (P*F*2), B (P*F)
-    flattened row-major as in FaceCache)."""
-    P_F = B.numel()
-    return [A[2 * k] * s[0] + A[2 * k + 1] * s[1] + B[k] for k in range(P_F)]
+def face_values(A, B, S, P: int, F: int):
+    """h_l(s) = a_l . s + b_l of every face at the positions S (2, K): (P*F, K), row
+    pp * F + l (A (P*F*2), B (P*F) flattened row-major as FaceCache's arrays)."""
+    return ca.mtimes(ca.reshape(A, 2, P * F).T, S) + ca.repmat(B, 1, S.size2())
 
 
-def select_sym(A, B, s_bar, P: int, F: int, T: int):
+def _faces_of(H, l: int, F: int):
+    """Rows of face l of every polygon of H (P*F, K) -> (P, K)."""
+    return H[l::F, :]
+
+
+def select_sym(A, B, S_bar, P: int, F: int, T: int):
     """Symbolic :func:`services.control.faces.select_faces`: per polygon and step t the face
     l_t maximising min(h_l(xbar[t]), h_l(xbar[t+1])); at t = 0 only faces with h_l(x[0]) >=
     min(hbar(x[0]), 0) qualify and the largest h_l(xbar[1]) wins (this keeps the applied step
     exactly DCBF-safe, eq. 5, and the segment [x[0], x[1]] outside the polygon). A running
-    argmax with strict ``>`` keeps the first maximiser, as numpy's argmax does.
+    argmax with strict ``>`` over l = 0..F-1 keeps the first maximiser, as numpy's argmax.
 
-    ``s_bar``: (T+1) positions (list of 2-vectors, s_bar[0] = x[0]). Returns (a_sel (P*T*2),
-    b_sel (P*T), hbar0 (P)) as SX column vectors."""
-    h = [face_values(A, B, s) for s in s_bar]                      # h[t][pp * F + l]
-    a_sel, b_sel, hbar0 = [], [], []
-    for pp in range(P):
-        ls = range(pp * F, (pp + 1) * F)
-        hb = h[0][ls[0]]
-        for k in ls[1:]:
-            hb = ca.fmax(hb, h[0][k])
-        hbar0.append(hb)
-        floor = ca.fmin(hb, 0.0)
-        for t in range(T):
-            best = ax = ay = bb = None
-            for k in ls:
-                if t == 0:
-                    score = ca.if_else(h[0][k] >= floor, h[1][k], -ca.inf)
-                else:
-                    score = ca.fmin(h[t][k], h[t + 1][k])
-                if best is None:
-                    best, ax, ay, bb = score, A[2 * k], A[2 * k + 1], B[k]
-                    continue
-                take = score > best
-                best = ca.if_else(take, score, best)
-                ax = ca.if_else(take, A[2 * k], ax)
-                ay = ca.if_else(take, A[2 * k + 1], ay)
-                bb = ca.if_else(take, B[k], bb)
-            a_sel += [ax, ay]
-            b_sel.append(bb)
-    col = lambda v: ca.vertcat(*v) if v else ca.SX(0, 1)        # noqa: E731
-    return col(a_sel), col(b_sel), col(hbar0)
+    ``S_bar``: (2, T+1) predicted positions, column 0 = x[0]. Returns (a_sel (P*T*2), b_sel
+    (P*T), hbar0 (P)) as SX column vectors, in the inner layout of the QP data."""
+    if P == 0:
+        return ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 1)
+    H = face_values(A, B, S_bar, P, F)                             # (P*F, T+1)
+    A2 = ca.reshape(A, 2, P * F)
+    hbar0 = _faces_of(H, 0, F)[:, 0]
+    for l in range(1, F):
+        hbar0 = ca.fmax(hbar0, _faces_of(H, l, F)[:, 0])
+    floor = ca.fmin(hbar0, 0.0)                                    # (P, 1)
+    best = ax = ay = bb = None
+    for l in range(F):
+        Hl = _faces_of(H, l, F)                                    # (P, T+1)
+        s0 = ca.if_else(Hl[:, 0] >= floor, Hl[:, 1], -ca.inf)
+        score = ca.horzcat(s0, ca.fmin(Hl[:, 1:T], Hl[:, 2:T + 1])) if T > 1 else s0
+        al = [ca.repmat(A2[k, l::F].T, 1, T) for k in (0, 1)]
+        bl = ca.repmat(B[l::F], 1, T)
+        if best is None:
+            best, ax, ay, bb = score, al[0], al[1], bl
+            continue
+        take = score > best
+        best = ca.if_else(take, score, best)
+        ax, ay, bb = (ca.if_else(take, new, old) for new, old in ((al[0], ax), (al[1], ay), (bl, bb)))
+    a_sel = ca.reshape(ca.vertcat(ca.reshape(ax.T, 1, P * T), ca.reshape(ay.T, 1, P * T)),
+                       2 * P * T, 1)                               # (pp * T + t) * 2 + k
+    return a_sel, ca.reshape(bb.T, P * T, 1), hbar0
 
 
 def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int):
@@ -149,18 +149,18 @@ def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int):
     (1 - gamma) hbar(x[0]) - max over faces with h_l(x[0]) >= min(hbar(x[0]), 0) of
     h_l(x[1]); <= 0 iff the applied step meets the DCBF of eq. 5 with segment safety.
     -inf without polygons."""
-    h0, h1 = face_values(A, B, s0), face_values(A, B, s1)
-    short = -ca.inf
-    for pp in range(P):
-        ls = range(pp * F, (pp + 1) * F)
-        hb = h0[ls[0]]
-        for k in ls[1:]:
-            hb = ca.fmax(hb, h0[k])
-        floor, best = ca.fmin(hb, 0.0), -ca.inf
-        for k in ls:
-            best = ca.fmax(best, ca.if_else(h0[k] >= floor, h1[k], -ca.inf))
-        short = ca.fmax(short, g1 * hb - best) if pp else g1 * hb - best
-    return short
+    if P == 0:
+        return ca.SX(-ca.inf)
+    H = face_values(A, B, ca.horzcat(s0, s1), P, F)                # (P*F, 2)
+    hbar0 = _faces_of(H, 0, F)[:, 0]
+    for l in range(1, F):
+        hbar0 = ca.fmax(hbar0, _faces_of(H, l, F)[:, 0])
+    floor, best = ca.fmin(hbar0, 0.0), None
+    for l in range(F):
+        Hl = _faces_of(H, l, F)
+        cand = ca.if_else(Hl[:, 0] >= floor, Hl[:, 1], -ca.inf)
+        best = cand if best is None else ca.fmax(best, cand)
+    return ca.mmax(g1 * hbar0 - best)
 
 
 def model_of(cfg: MpcConfig):
@@ -224,6 +224,13 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     out_lay = _outer_layout(nx, nU, P, F, T)
     n_param = out_lay["B"].stop
     data = _qp_data(cfg, model, P, lay)
+    # the face choice and the applied-step check as SX functions of their own (the property
+    # tests call them; the solve calls them symbolically, i.e. inlined)
+    S_s, A_s, B_s = ca.SX.sym("s_bar", 2, T + 1), ca.SX.sym("A", P * F * 2), ca.SX.sym("B", P * F)
+    s0_s, s1_s = ca.SX.sym("s0", 2), ca.SX.sym("s1", 2)
+    sel = ca.Function("select", [S_s, A_s, B_s], list(select_sym(A_s, B_s, S_s, P, F, T)))
+    sf = ca.Function("shortfall", [s0_s, s1_s, A_s, B_s],
+                     [shortfall_sym(A_s, B_s, s0_s, s1_s, g1, P, F)])
 
     # --- prep: warm start and face choice (select_faces) ----------------------------------
     po = ca.SX.sym("p", n_param)
@@ -238,13 +245,13 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
                             for t in range(T) for j in range(nu)])
     ubar = ca.if_else(warm, U_sh, ca.DM(np.tile(initial_guess(cfg, model), T)))
     # xbar[0] = x[0]; xbar[t] = x_prev[t + 1] (shifted), xbar[T] = x_prev[T]; cold: x[0]
-    s_bar = [ca.vertcat(x0[ix], x0[iy])]
-    for t in range(1, T + 1):
-        k = min(t + 1, T) * nx
-        s_bar.append(ca.if_else(warm, ca.vertcat(xprev[k + ix], xprev[k + iy]), s_bar[0]))
-    a_sel, b_sel, hbar0 = select_sym(A_f, B_f, s_bar, P, F, T)
+    s_x0 = ca.vertcat(x0[ix], x0[iy])
+    cols = [s_x0] + [ca.if_else(warm, ca.vertcat(xprev[min(t + 1, T) * nx + ix],
+                                                 xprev[min(t + 1, T) * nx + iy]), s_x0)
+                     for t in range(1, T + 1)]
+    a_sel, b_sel, hbar0 = sel(ca.horzcat(*cols), A_f, B_f)
     inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0)
-    prep = ca.Function("prep", [po], [inner], {"cse": True})
+    prep = ca.Function("prep", [po], [inner])
 
     # --- post: exact rollout, violation, applied-step shortfall (step_shortfall) -----------
     Us = ca.SX.sym("U", nU)
@@ -258,9 +265,9 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
         xsym.append(model.f_sym(xsym[-1], Us[t * nu:(t + 1) * nu]))
     X = ca.vertcat(*xsym)                               # x[0], x[1], ... stacked
     n_finite = ca.sum1(ca.fabs(ca.vertcat(Us, X)) < ca.inf)   # NaN and +-inf count 0
-    short = shortfall_sym(A_f, B_f, s_bar[0], ca.vertcat(xsym[1][ix], xsym[1][iy]), g1, P, F)
+    short = sf(s_x0, ca.vertcat(xsym[1][ix], xsym[1][iy]), A_f, B_f)
     post = ca.Function("post", [po, Us, Ak_s, lk_s, uk_s],
-                       [X, ca.vertcat(viol, n_finite, short)], {"cse": True})
+                       [X, ca.vertcat(viol, n_finite, short)])
 
     opts = dict(_SOLVER_OPTS[cfg.solver], error_on_fail=False)
     solver = ca.conic("dcbf_qp", cfg.solver, {"h": data.sparsity_out(0),
@@ -277,13 +284,6 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     Xk, check = post(pm, U, Ak, lk, uk)
     fn = ca.Function("mpc_dcbf", [pm], [U, Xk, check])
 
-    # the same SX pieces on their own, for the property tests against faces.py
-    s0s, s1s = ca.SX.sym("s0", 2), ca.SX.sym("s1", 2)
-    sbs = ca.SX.sym("s_bar", 2, T + 1)
-    As, Bs = ca.SX.sym("A", P * F * 2), ca.SX.sym("B", P * F)
-    sel = ca.Function("select", [sbs, As, Bs],
-                      list(select_sym(As, Bs, [sbs[:, t] for t in range(T + 1)], P, F, T)))
-    sf = ca.Function("shortfall", [s0s, s1s, As, Bs], [shortfall_sym(As, Bs, s0s, s1s, g1, P, F)])
     return QpFunction(fn=fn, offsets=out_lay, n_param=n_param,
                       n_rows=int(data.sparsity_out(2).size1()), data=data, data_offsets=lay,
                       solver=solver, select=sel, shortfall=sf)

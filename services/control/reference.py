@@ -77,7 +77,8 @@ class VisibilityPlanner:
         # h_l(goal) for the goal-visibility test, kept while the face arrays (FaceCache
         # returns the same read-only object while the polygons do not change) and goal do
         self._goal_key: np.ndarray | None = None
-        self._goal = np.full(2, np.nan)
+        self._goal_b: np.ndarray | None = None
+        self._goal_bytes = b""
         self._h_goal = np.zeros((0, 0))
 
     # --- graph (cached per polygon set and goal) ---------------------------------------
@@ -129,24 +130,29 @@ class VisibilityPlanner:
 
     # --- per step -------------------------------------------------------------------------
     def reference(self, s0: np.ndarray, goal: np.ndarray, A: np.ndarray, B: np.ndarray,
-                  counts: np.ndarray, h0: np.ndarray) -> tuple[np.ndarray, bool]:
+                  counts: np.ndarray, h0: np.ndarray,
+                  hbar0: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """(reference position, detour?) for the ego at ``s0``. ``A``, ``B``, ``counts``: the
-        ego-inflated half-planes (padded) and face counts; ``h0``: h_l(s0) (P, F).
+        ego-inflated half-planes (padded) and face counts; ``h0``: h_l(s0) (P, F); ``hbar0``:
+        its row maxima hbar(s0) if the caller has them.
 
         The ego's own segments must keep ``clearance_m / 2`` from every inflated polygon (no
         grazing at hbar ~ 0 where the DCBF only lets the car creep), or the ego's current
         hbar if it is already closer (inside a margin it is not blocked by that layer)."""
-        margin = np.minimum(h0.max(axis=1), 0.5 * self.clearance_m)            # (P,)
-        num = (h0 - margin[:, None])[None] + _TOL                             # (1, P, F)
-        if self._goal_key is not A or A.flags.writeable or not np.array_equal(self._goal, goal):
-            self._goal_key, self._goal = A, goal.copy()
+        if hbar0 is None:
+            hbar0 = h0.max(axis=1)
+        margin = np.minimum(hbar0, 0.5 * self.clearance_m)                    # (P,)
+        goal_bytes = goal.tobytes()
+        if self._goal_key is not A or self._goal_b is not B or A.flags.writeable \
+                or B.flags.writeable or goal_bytes != self._goal_bytes:
+            self._goal_key, self._goal_b, self._goal_bytes = A, B, goal_bytes
             self._h_goal = A @ goal + B                                       # h_l(goal)
         # both ends outside one face of every polygon: the segment is (exactly) clear
         mg = margin[:, None]
-        clear = (h0 >= mg) & (self._h_goal >= mg)
-        if clear.any(axis=1).all():
+        if (np.minimum(h0, self._h_goal) >= mg).any(axis=1).all():
             self._prev = None
             return goal, False
+        num = (h0 - mg)[None] + _TOL                                         # (1, P, F)
         # a_l . (goal - s0) = h_l(goal) - h_l(s0): no product per step
         if self._visible(goal[None], s0, A, num, (self._h_goal - h0)[None])[0]:  # the goal first
             self._prev = None
