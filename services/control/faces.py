@@ -4,6 +4,13 @@ and step, and the exact check of the applied step against the DCBF of eq. 5.
 
 Notation as in :mod:`services.control.polygons`: h_l(s) = a_l . s + b_l (<= 0 inside),
 hbar = max_l h_l, the DCBF of eq. 5 on the applied step hbar(x[1]) >= (1 - gamma) hbar(x[0]).
+
+:func:`select_faces` and :func:`step_shortfall` are the reference implementations: the
+controller evaluates the same choice and check symbolically inside its one CasADi call
+(:func:`services.control.qp.select_sym`, :func:`services.control.qp.shortfall_sym`;
+tests/control/test_symbolic_faces.py compares them on random geometry).
+:func:`step_shortfall` and :func:`largest_safe_scale` still run here on the bicycle's rare
+shortened-step path.
 """
 
 from __future__ import annotations
