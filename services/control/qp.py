@@ -138,7 +138,8 @@ def select_sym(A, B, S_bar, P: int, F: int, T: int):
             continue
         take = score > best
         best = ca.if_else(take, score, best)
-        ax, ay, bb = (ca.if_else(take, new, old) for new, old in ((al[0], ax), (al[1], ay), (bl, bb)))
+        ax, ay, bb = (ca.if_else(take, new, old)
+                      for new, old in ((al[0], ax), (al[1], ay), (bl, bb)))
     a_sel = ca.reshape(ca.vertcat(ca.reshape(ax.T, 1, P * T), ca.reshape(ay.T, 1, P * T)),
                        2 * P * T, 1)                               # (pp * T + t) * 2 + k
     return a_sel, ca.reshape(bb.T, P * T, 1), hbar0
