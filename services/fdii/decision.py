@@ -23,7 +23,8 @@ A residual cluster takes the best view (the largest seen-outside share, as the P
 split is defined by how much of the area an uncompromised LiDAR observes; between PRA3 and
 AO, a neighbour whose own returns are on the cluster outranks one in whose shadow it lies), except that a
 neighbour seeing returns on the points (AO) against one seeing free space through them
-(PRA1) is a contradiction: DISAGREE. No neighbour with a view: UNVERIFIED.
+(PRA1, or through part of them: PRA2) is a contradiction: DISAGREE (one of them may be
+lying, and a FAKE verdict would let the free-space view shrink the area of a real object). No neighbour with a view: UNVERIFIED.
 """
 
 from __future__ import annotations
@@ -122,12 +123,12 @@ def decide_box(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
 
 
 def decide_residual(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
-    """Verdict of one victim residual cluster over all neighbours (best view; AO vs PRA1 disagree)."""
+    """Verdict of one victim residual cluster over all neighbours (best view; AO vs PRA1/PRA2 disagree)."""
     seen = [e for e in evs if has_view(e, cfg)]
     if not seen:
         return Decision("UNVERIFIED", "UNVERIFIED", (), max(evs, key=lambda e: e.seen) if evs else None)
     outs = {e.neighbour: residual_outcome(e, cfg) for e in seen}
-    if "AO" in outs.values() and "PRA1" in outs.values():
+    if "AO" in outs.values() and ("PRA1" in outs.values() or "PRA2" in outs.values()):
         return Decision("DISAGREE", "UNVERIFIED", tuple(outs), max(seen, key=lambda e: e.seen))
     best = max(seen, key=lambda e: (e.outside / e.seen, e.seen))
     cls = outs[best.neighbour]

@@ -136,6 +136,17 @@ def test_a_partial_view_that_sees_through_a_box_calls_it_fake(total: int, data) 
         assert decide_box([ev, real], cfg).verdict == "DISAGREE"
 
 
+def test_returns_on_a_cluster_against_free_space_through_part_of_it_disagree() -> None:
+    """One neighbour's own returns on the cluster (AO) against another's rays through part of
+    it (PRA2): a contradiction, DISAGREE (the area stays unsafe), never FAKE."""
+    cfg = FdiiConfig()
+    ao = _ev(60, 60, 0, witness=40, who="B")
+    part = _ev(60, 40, 20, who="C")
+    assert residual_outcome(part, cfg) == "PRA2"
+    d = decide_residual([ao, part], cfg)
+    assert (d.verdict, d.attack_class) == ("DISAGREE", "UNVERIFIED")
+
+
 def test_returns_on_the_cluster_outrank_a_shadow() -> None:
     cfg = FdiiConfig()
     shadow = _ev(40, 40, 0, who="B")
