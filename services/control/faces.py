@@ -66,6 +66,10 @@ class FaceCache:
             n = len(b)
             A[k, :n], B[k, :n] = a, b
             A[k, n:], B[k, n:] = a[0], b[0]      # repeat a face: harmless padding
+        if not (np.isfinite(A).all() and np.isfinite(B).all()):
+            # finite but huge vertices (e.g. 1e308) overflow into NaN normals: a polygon the
+            # controller cannot bound is bad input (the caller brakes), never a silent skip
+            raise ValueError("unsafe polygon half-planes are not finite (vertex overflow)")
         for arr in (A, B, counts):
             arr.setflags(write=False)
         self._key, self._out = key, (A, B, counts)

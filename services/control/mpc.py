@@ -195,11 +195,11 @@ class SafeController:
         viol, n_finite, short = c.check.tolist()
         if n_finite != c.n_out:
             return None, None, f"{self.config.solver} returned non-finite values"
-        if viol > self.config.feasibility_tol:
+        if not viol <= self.config.feasibility_tol:                # NaN fails too
             return None, None, (f"QP infeasible or failed ({self.config.solver}, "
                                 f"constraint violation {viol:.2e})")
         U_new, X_new = c.U.copy(), c.X.reshape(-1, nx).copy()
-        if n and short > self.config.feasibility_tol:
+        if n and not short <= self.config.feasibility_tol:         # NaN fails too
             if self.model.linear:
                 return None, None, f"applied step misses the DCBF by {short:.2e} m"
             return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short)

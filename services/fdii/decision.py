@@ -18,13 +18,17 @@ Per neighbour j with a view (it saw at least ``min_visible_fraction`` and
   (disjoint); else PRA2 (partly seen).
 
 Several neighbours: a box is FAKE if a neighbour sees free space through it and no other
-neighbour sees its own returns on it (then DISAGREE), else REAL.
+neighbour sees its own returns on it (then DISAGREE; a partial view counts both ways,
+:func:`sees_through` and :func:`sees_surface`), else REAL.
 A residual cluster takes the best view (the largest seen-outside share, as the PRA1/2/3
 split is defined by how much of the area an uncompromised LiDAR observes; between PRA3 and
 AO, a neighbour whose own returns are on the cluster outranks one in whose shadow it lies), except that a
 neighbour seeing returns on the points (AO) against one seeing free space through them
 (PRA1, or through part of them: PRA2) is a contradiction: DISAGREE (one of them may be
-lying, and a FAKE verdict would let the free-space view shrink the area of a real object). No neighbour with a view: UNVERIFIED.
+lying, and a FAKE verdict would let the free-space view shrink the area of a real object).
+A PRA2 from the shadow-dominated branch (a few seen-through points, the rest in j's
+shadow) is too weak to contradict returns on the cluster: there AO outranks it, as it
+outranks PRA3. No neighbour with a view: UNVERIFIED.
 """
 
 from __future__ import annotations
@@ -59,6 +63,13 @@ def sees_through(ev: MatchEvidence, cfg: FdiiConfig) -> bool:
     whole box, not only of the part j saw). A real surface stops j's rays, so a partial view
     of a real box gives no such points; the rest of the box is no evidence either way."""
     return ev.outside >= max(cfg.min_evidence_points, 1) and ev.outside > cfg.outlier_fraction * ev.total
+
+
+def sees_surface(ev: MatchEvidence, cfg: FdiiConfig) -> bool:
+    """The mirror of :func:`sees_through` for a partial view: j's own first returns lie on
+    more than ``outlier_fraction`` of all the box's points (and at least
+    ``min_evidence_points``): j sees the object there. Used only to contradict a fake."""
+    return ev.on_surface >= max(cfg.min_evidence_points, 1) and ev.on_surface > cfg.outlier_fraction * ev.total
 
 
 def box_outcome(ev: MatchEvidence, cfg: FdiiConfig) -> str:
@@ -114,8 +125,11 @@ def decide_box(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
     outs = {e.neighbour: box_outcome(e, cfg) for e in seen}
     vals = set(outs.values())
     best = max(seen, key=lambda e: e.seen)
-    if "FAKE" in vals and "REAL_SEEN" in vals:
-        return Decision("DISAGREE", "UNVERIFIED", tuple(outs), best)
+    # a partial view counts for a contradiction both ways: as its rays through the box may
+    # call it fake (sees_through), its own returns on the box may refute that (sees_surface)
+    surface = [e.neighbour for e in evs if e.neighbour not in outs and sees_surface(e, cfg)]
+    if "FAKE" in vals and ("REAL_SEEN" in vals or surface):
+        return Decision("DISAGREE", "UNVERIFIED", tuple(outs) + tuple(surface), best)
     if "FAKE" in vals:
         fake = tuple(n for n, v in outs.items() if v == "FAKE")
         return Decision("FAKE", "NEO", fake, max((e for e in seen if e.neighbour in fake), key=lambda e: e.outside))
@@ -128,12 +142,18 @@ def decide_residual(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
     if not seen:
         return Decision("UNVERIFIED", "UNVERIFIED", (), max(evs, key=lambda e: e.seen) if evs else None)
     outs = {e.neighbour: residual_outcome(e, cfg) for e in seen}
-    if "AO" in outs.values() and ("PRA1" in outs.values() or "PRA2" in outs.values()):
+    # PRA2 from the inside-dominated branch (a few seen-through points, the rest in j's
+    # shadow) is weak: it does not contradict a neighbour's returns on the cluster
+    shadowed = {e.neighbour for e in seen
+                if outs[e.neighbour] == "PRA3" or (outs[e.neighbour] == "PRA2"
+                                                    and e.outside <= cfg.outlier_fraction * e.seen)}
+    strong_free = any(v == "PRA1" or (v == "PRA2" and n not in shadowed) for n, v in outs.items())
+    if "AO" in outs.values() and strong_free:
         return Decision("DISAGREE", "UNVERIFIED", tuple(outs), max(seen, key=lambda e: e.seen))
     best = max(seen, key=lambda e: (e.outside / e.seen, e.seen))
     cls = outs[best.neighbour]
-    if cls == "PRA3" and "AO" in outs.values():
-        # the best view only cannot refute (the cluster lies in its shadow); another
+    if best.neighbour in shadowed and "AO" in outs.values():
+        # the best view (nearly) cannot refute (the cluster lies in its shadow); another
         # neighbour's own returns are on it: the object is physically there
         best = max((e for e in seen if outs[e.neighbour] == "AO"), key=lambda e: e.seen)
         cls = "AO"

@@ -121,6 +121,12 @@ def test_failed_solve_gives_degraded_braking():
     assert bad.degraded and "bad state" in bad.reason
     bad = ctrl.step(np.r_[START, 0, 0], [np.zeros((2, 3))], GOAL)
     assert bad.degraded and "bad input" in bad.reason
+    # finite vertices whose half-planes overflow (NaN normals): bad input, braking, never a
+    # polygon silently dropped from the constraints
+    huge = np.array([[1e308, 0.0], [-1e308, 1e308], [-1e308, -1e308]])
+    with np.errstate(over="ignore", invalid="ignore"):
+        bad = ctrl.step(np.r_[START, 0, 0], [PAPER_POLY, huge], GOAL)
+    assert bad.degraded and "bad input" in bad.reason
 
 
 def test_bicycle_steps_are_safe_and_fast_enough():

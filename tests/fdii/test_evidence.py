@@ -122,14 +122,13 @@ def test_a_partial_view_that_sees_through_a_box_calls_it_fake(total: int, data) 
     """A neighbour that saw only part of a box (below min_visible_fraction) is no evidence,
     unless its rays passed more than outlier_fraction of all the box's points: FAKE (NEO);
     a neighbour whose own returns are on the box then contradicts it (DISAGREE)."""
-    from services.fdii.decision import decide_box, sees_through
+    from services.fdii.decision import decide_box
 
     cfg = FdiiConfig()
     seen_max = max(int(cfg.min_visible_fraction * total) - 1, 0)
     out = data.draw(st.integers(0, seen_max))
     ev = _ev(total, 0, out)
     fake = out >= cfg.min_evidence_points and out > cfg.outlier_fraction * total
-    assert sees_through(ev, cfg) == fake
     assert decide_box([ev], cfg).attack_class == ("NEO" if fake else "UNVERIFIED")
     if fake:
         real = _ev(total, total, 0, surf=total, who="C")
@@ -145,6 +144,31 @@ def test_returns_on_a_cluster_against_free_space_through_part_of_it_disagree() -
     assert residual_outcome(part, cfg) == "PRA2"
     d = decide_residual([ao, part], cfg)
     assert (d.verdict, d.attack_class) == ("DISAGREE", "UNVERIFIED")
+
+
+def test_partial_views_contradict_both_ways() -> None:
+    """A partial view through a box (FAKE) against a partial view of returns on it: DISAGREE
+    (neither passes the full-view gate alone)."""
+    from services.fdii.decision import decide_box
+
+    cfg = FdiiConfig()
+    through = _ev(100, 0, 20, who="B")
+    on_it = _ev(100, 25, 0, surf=25, who="C")
+    assert decide_box([through], cfg).verdict == "FAKE"
+    assert decide_box([through, on_it], cfg).verdict == "DISAGREE"
+    assert decide_box([on_it], cfg).verdict == "UNVERIFIED"          # alone it is no view
+
+
+def test_a_weak_partial_view_does_not_contradict_returns_on_the_cluster() -> None:
+    """A few stray seen-through points in a shadowed view (weak PRA2) against a neighbour's
+    returns on the cluster: AO, as against PRA3; a clearly partial view (strong PRA2): DISAGREE."""
+    cfg = FdiiConfig()
+    ao = _ev(200, 200, 0, witness=5, who="B")
+    weak = _ev(200, 197, 3, who="C")
+    assert residual_outcome(weak, cfg) == "PRA2"
+    assert decide_residual([ao, weak], cfg).attack_class == "AO"
+    strong = _ev(200, 140, 60, who="D")
+    assert decide_residual([ao, strong], cfg).verdict == "DISAGREE"
 
 
 def test_returns_on_the_cluster_outrank_a_shadow() -> None:

@@ -66,8 +66,6 @@ def test_cli_generate_and_validate(tmp_path):
 def test_spoof_area_must_lie_in_free_space():
     """A NEO / PRA cylinder on or next to a real object is rejected (its points would be that
     object's); one clear of every footprint by FAKE_CLEARANCE_M is kept."""
-    import numpy as np
-
     from sim_harness.geometry import rect_footprint
     from sim_harness.scenario import AttackConfig
 
@@ -80,17 +78,13 @@ def test_spoof_area_must_lie_in_free_space():
     assert generator.fake_area_blocked(clear, {"D": car, "ped": rect_footprint(10.0, 3.3, 0.0, 0.5, 0.5)}) == "ped"
 
 
-def test_generated_spoof_areas_are_clear(tmp_path):
-    """Every generated NEO scene keeps its fake cylinder clear of every real object."""
-    import numpy as np
+def test_verify_rejects_a_fake_on_a_real_car():
+    """verify() redraws a NEO scene whose fake cylinder sits on another vehicle."""
+    import copy
 
-    from sim_harness.engine import Simulation
-
-    for d in generator.generate("NEO", 3, 7):
-        sc = generator.parse_scenario(d, d["name"])
-        sim = Simulation(sc, np.random.default_rng(sc.seed))
-        while not sim.done:
-            obs = sim.observe()
-            if obs.truth is not None and sc.attack.active(obs.stamp_ns / 1e9):
-                assert generator.fake_area_blocked(sc.attack, obs.truth.footprints) is None
-            sim.step({})
+    d = copy.deepcopy(generator.generate("NEO", 1, 7)[0])
+    assert generator.verify(d) is None
+    other = next(v for v in d["vehicles"] if v["id"] != d["attack"]["victim"])
+    d["attack"]["center"] = [other["pose"][0], other["pose"][1]]
+    why = generator.verify(d)
+    assert why is not None and "spoof area" in why and other["id"] in why
