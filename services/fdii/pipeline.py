@@ -14,7 +14,7 @@ from services.fdii.decision import Decision, decide_box, decide_residual, frame_
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbour
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import beam_evidence, scan_match
-from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, region_for_area,
+from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
 from services.perception.occupied_area import Area, body_area, occupied_area, occupied_areas
@@ -148,9 +148,10 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
             evidence[k][nb.vehicle_id] = ev
     pieces: list[Piece] = []
     verdicts = []
-    for k, (kind, i, a, d) in enumerate(subjects):
-        ps, ov = region_for_area(a, d.verdict, nbs, views, config.sample_spacing_m, pc.k_sigma, cells.get(k),
-                                 evidence.get(k))
+    # every area's pieces, their exact clips run in one batch (the same as area by area)
+    plans = [(a, d.verdict, cells.get(k), evidence.get(k)) for k, (_, _, a, d) in enumerate(subjects)]
+    regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
+    for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
         pieces += ps
         verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):

@@ -21,9 +21,10 @@ from proto.fdii import UnsafePolygon
 from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
-from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
-                                          halfplanes, halfplanes_many, hbar, inflate, inflate_many, points_in_convex,
-                                          polygon_area, regular_polygon, sample_polygon, subtract_convex)
+from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_by_halfplanes_many, clip_convex,
+                                          convex_hull, halfplanes, halfplanes_many, hbar, inflate,
+                                          inflate_many, points_in_convex, polygon_area, regular_polygon, sample_polygon,
+                                          subtract_convex)
 from services.perception.occupied_area import Area
 
 
@@ -33,6 +34,44 @@ class Piece:
 
     polygon_m: np.ndarray
     source: str
+
+
+@dataclass(frozen=True)
+class _Pending:
+    """A clip of a ClipBatch not run yet (its job number)."""
+
+    job: int
+
+
+class ClipBatch:
+    """The exact clips of a frame's unsafe region (a cap U_jm, a cap unseen hull), collected
+    while the pieces are planned and then run together (clip_by_halfplanes_many: the same
+    polygons as one clip_by_halfplanes each). ``immediate``: each clip runs when it is added
+    (the reference, area by area)."""
+
+    def __init__(self, immediate: bool = False) -> None:  # noqa: D107
+        self.immediate = immediate
+        self._jobs: list[tuple] = []
+        self._out: list[np.ndarray] = []
+
+    def add(self, s: np.ndarray, a: np.ndarray, b: np.ndarray, h: np.ndarray | None = None
+            ) -> np.ndarray | _Pending:
+        """clip_by_halfplanes(s, a, b, h), now (immediate) or as a pending job."""
+        if self.immediate:
+            return clip_by_halfplanes(s, a, b, h)
+        self._jobs.append((s, a, b, h))
+        return _Pending(len(self._jobs) - 1)
+
+    def run(self) -> None:
+        self._out = clip_by_halfplanes_many(self._jobs)
+
+    def polygon(self, q: np.ndarray | _Pending) -> np.ndarray:
+        return self._out[q.job] if isinstance(q, _Pending) else q
+
+
+def _kept(q: np.ndarray | _Pending) -> bool:
+    """A clip result that may be a piece (>= 3 vertices; a pending clip is judged when run)."""
+    return isinstance(q, _Pending) or q.shape[0] >= 3
 
 
 def view_polygons(nb: NeighbourData, sides: int, k_sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -217,13 +256,15 @@ def _intersect_overlapping(a: Area, u: Area, ea: np.ndarray | None = None, eu: n
     return clip_by_halfplanes(pu, a.a_l, a.b_l)
 
 
-def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray) -> list[Piece]:
+def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray,
+               batch: ClipBatch | None = None) -> list[Piece]:
     """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j.
 
     Only the U_jm whose bounding box meets a's are intersected (one vectorised test); the
     separating-edge tests of all of them, and the h_l each clip starts from, come from two
     matrix products (a's vertices against every near U_jm's half-planes, every near U_jm's
-    vertices against a's): the same values as _intersect_overlapping computes pair by pair."""
+    vertices against a's): the same values as _intersect_overlapping computes pair by pair.
+    ``batch``: where the clips a cap U_jm go (pending pieces until it runs; default: now)."""
     p = area.polygon_m
     out: list[Piece] = []
     if nb.areas:
@@ -232,7 +273,8 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
         near = np.nonzero((a_lo[:, 0] <= hi[0]) & (lo[0] <= a_hi[:, 0]) & (a_lo[:, 1] <= hi[1])
                           & (lo[1] <= a_hi[:, 1]))[0]
         if near.size:
-            out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near])
+            out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near],
+                                    batch)
     out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
     nb_blind = clip_convex(p, blind_j, _view_halfplanes(blind_j))
     if nb_blind.shape[0] >= 3:
@@ -240,10 +282,13 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
     return out
 
 
-def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray) -> list[Piece]:
+def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray, batch: ClipBatch | None = None
+                     ) -> list[Piece]:
     """[a cap U_jm for the U_jm in ``us``] (non-empty ones), as _intersect_overlapping gives them.
 
-    ``ea``/``eus``: the bounding-box extents of a and of each U_jm."""
+    ``ea``/``eus``: the bounding-box extents of a and of each U_jm; ``batch``: where the
+    clips go (default: run now)."""
+    batch = ClipBatch(immediate=True) if batch is None else batch
     pa = a.polygon_m
     if pa.shape[0] < 3:
         return []
@@ -267,10 +312,10 @@ def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray) -
     for k in np.nonzero(~(sep_u | sep_a))[0].tolist():
         u = us[k]
         if small_a[k]:
-            q = clip_by_halfplanes(pa, u.a_l, u.b_l, ha[:, cs[k]:cs[k + 1]])
+            q = batch.add(pa, u.a_l, u.b_l, ha[:, cs[k]:cs[k + 1]])
         else:
-            q = clip_by_halfplanes(u.polygon_m, a.a_l, a.b_l, hu[rs[k]:rs[k + 1]])
-        if q.shape[0] >= 3:
+            q = batch.add(u.polygon_m, a.a_l, a.b_l, hu[rs[k]:rs[k + 1]])
+        if _kept(q):
             out.append(Piece(q, "verified"))
     return out
 
@@ -303,10 +348,42 @@ def region_for_area(area: Area, verdict: str, neighbours: list[NeighbourData], v
 
     ``cells`` (area_cells of a) and ``evidence`` (cell_evidence of them per neighbour id) may
     be given when they were computed for several areas at once."""
+    batch = ClipBatch(immediate=True)
+    return _finish_region(_plan_region(area, verdict, neighbours, views, spacing_m, k_sigma, cells, evidence,
+                                       batch), batch)
+
+
+def regions_for_areas(subjects: list[tuple[Area, str, AreaCells | None, dict | None]],
+                      neighbours: list[NeighbourData], views: dict[str, tuple], spacing_m: float, k_sigma: float
+                      ) -> list[tuple[list[Piece], float]]:
+    """[region_for_area(a, verdict, ..., cells, evidence) for (a, verdict, cells, evidence) in
+    subjects]: the same pieces in the same order. Every exact clip of the frame (a cap U_jm
+    of all areas and neighbours, a cap the hulls of unseen cells) is planned first and run in
+    one batch (ClipBatch, clip_by_halfplanes_many)."""
+    batch = ClipBatch()
+    plans = [_plan_region(a, v, neighbours, views, spacing_m, k_sigma, c, e, batch) for a, v, c, e in subjects]
+    batch.run()
+    return [_finish_region(p, batch) for p in plans]
+
+
+def _finish_region(plan: tuple[list[Piece], bool], batch: ClipBatch) -> tuple[list[Piece], float]:
+    """(pieces with the batch's clips filled in and empty ones dropped, their verified area)."""
+    pieces, final = plan
+    if final:
+        return pieces, 0.0
+    out = [Piece(q, p.source) for p in pieces for q in (batch.polygon(p.polygon_m),) if q.shape[0] >= 3]
+    return out, float(sum(polygon_area(p.polygon_m) for p in out if p.source == "verified"))
+
+
+def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], views: dict[str, tuple],
+                 spacing_m: float, k_sigma: float, cells: AreaCells | None, evidence: dict | None,
+                 batch: ClipBatch) -> tuple[list[Piece], bool]:
+    """region_for_area's pieces, the clips sent to ``batch`` (pending pieces); and whether
+    they are final (a whole or empty area: overlap 0)."""
     if area.empty:
-        return [], 0.0
+        return [], True
     if verdict in ("UNVERIFIED", "DISAGREE"):
-        return [Piece(area.polygon_m, "unverified" if verdict == "UNVERIFIED" else "disagree")], 0.0
+        return [Piece(area.polygon_m, "unverified" if verdict == "UNVERIFIED" else "disagree")], True
     pieces: list[Piece] = []
     used = False
     if cells is None:
@@ -318,16 +395,16 @@ def region_for_area(area: Area, verdict: str, neighbours: list[NeighbourData], v
             i_j, blind_j = views[nb.vehicle_id]
             ev = cell_evidence([cells], nb, i_j, blind_j, k_sigma)[0]
         evs.append(ev)
-    for nb, (unseen, any_seen) in zip(neighbours, _unseen_pieces_many(area, cells, evs)):
+    for nb, (unseen, any_seen) in zip(neighbours, _unseen_pieces_many(area, cells, evs, batch)):
         if not any_seen:
             continue  # j had no view of a: its silence is no evidence
         used = True
         i_j, blind_j = views[nb.vehicle_id]
-        pieces += pieces_for(area, nb, i_j, blind_j)
+        pieces += pieces_for(area, nb, i_j, blind_j, batch)
         pieces += [Piece(q, "unverified") for q in unseen]
     if not used:
-        return [Piece(area.polygon_m, "unverified")], 0.0
-    return pieces, float(sum(polygon_area(p.polygon_m) for p in pieces if p.source == "verified"))
+        return [Piece(area.polygon_m, "unverified")], True
+    return pieces, False
 
 
 #: 8-connectivity within each plane of a stack of grids, none across planes.
@@ -335,14 +412,15 @@ _PLANAR_8 = np.zeros((3, 3, 3), dtype=int)
 _PLANAR_8[1] = 1
 
 
-def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarray, np.ndarray]]
-                        ) -> list[tuple[list[np.ndarray], bool]]:
+def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarray, np.ndarray]],
+                        batch: ClipBatch | None = None) -> list[tuple[list[np.ndarray], bool]]:
     """unseen_pieces of one area for several neighbours (their cell ``evidence``) at once.
 
     The unseen grids of all neighbours are labelled as one stack (8-connected within each
     grid: the same groups, numbered on in the same order), and the row ends of all groups
     found in one sort; each group's piece is then the hull of its cells' corners clipped to
-    a, exactly as unseen_pieces builds it."""
+    a, exactly as unseen_pieces builds it. ``batch``: where the clips go (default: run now;
+    otherwise the pieces are pending until it runs)."""
     res: list[tuple[list[np.ndarray], bool]] = [([], bool(seen.any())) for _, seen in evidence]
     unseen = [judged & ~seen for judged, seen in evidence]
     todo = [k for k, u in enumerate(unseen) if u.any()]
@@ -370,15 +448,17 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     bounds = 4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))
     # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
     first_lab = np.concatenate(([0], labels.max(axis=1)))
-    pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)])
+    pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)], batch)
     for j, k in enumerate(todo):
-        res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if q.shape[0] >= 3], res[k][1])
+        res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if _kept(q)], res[k][1])
     return res
 
 
-def _clip_to(area: Area, hulls: list[np.ndarray]) -> list[np.ndarray]:
+def _clip_to(area: Area, hulls: list[np.ndarray], batch: ClipBatch | None = None) -> list[np.ndarray]:
     """[clip_convex(a, hull) for hull in hulls] (the same polygons): the hulls' half-planes in
-    one pass and a's vertices against all of them in one matrix product."""
+    one pass and a's vertices against all of them in one matrix product. ``batch``: where the
+    clips go (default: run now)."""
+    batch = ClipBatch(immediate=True) if batch is None else batch
     p = area.polygon_m
     out = [EMPTY] * len(hulls)
     if p.shape[0] < 3:
@@ -395,12 +475,12 @@ def _clip_to(area: Area, hulls: list[np.ndarray]) -> list[np.ndarray]:
     planes = halfplanes_many([hulls[i] for i in idx])
     if min(a.shape[0] for a, _ in planes) < 2:  # a degenerate hull: one clip each
         for i, (a, b) in zip(idx, planes):
-            out[i] = clip_by_halfplanes(p, a, b)
+            out[i] = batch.add(p, a, b)
         return out
     cs = np.cumsum([0] + [a.shape[0] for a, _ in planes]).tolist()
     h_all = p @ np.concatenate([a for a, _ in planes]).T + np.concatenate([b for _, b in planes])[None, :]
     for j, (i, (a, b)) in enumerate(zip(idx, planes)):
-        out[i] = clip_by_halfplanes(p, a, b, h_all[:, cs[j]:cs[j + 1]])
+        out[i] = batch.add(p, a, b, h_all[:, cs[j]:cs[j + 1]])
     return out
 
 

@@ -547,3 +547,110 @@ def sample_polygon(poly: np.ndarray, spacing_m: float, max_samples: int = 600) -
     c = p.mean(axis=0)
     edge = np.concatenate([p, mids]) * (1 - 1e-6) + c * 1e-6
     return np.concatenate([edge, grid])
+
+
+def _ring_next(counts: np.ndarray, n: int) -> np.ndarray:
+    """Index of the next vertex (cyclic per polygon) of ``n`` vertices of polygons stored one
+    after another with ``counts`` vertices each."""
+    starts = np.cumsum(counts) - counts
+    nxt = np.arange(1, n + 1)
+    full = counts > 0
+    nxt[(starts + counts - 1)[full]] = starts[full]
+    return nxt
+
+
+def _interleave(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """[p_0, q_0, p_1, q_1, ...] of two equally long 1-D arrays."""
+    out = np.empty(2 * p.size, dtype=p.dtype)
+    out[0::2] = p
+    out[1::2] = q
+    return out
+
+
+#: Below this many clips clip_by_halfplanes_many clips one by one (the lockstep's fixed cost).
+_MANY_MIN = 48
+
+
+def clip_by_halfplanes_many(jobs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]
+                            ) -> list[np.ndarray]:
+    """[clip_by_halfplanes(s, a, b, h) for (s, a, b, h) in jobs]: the same polygons, bit for bit.
+
+    The exact clips a cap U_jm of Theorem 1 of a whole frame at once. The tests before
+    clipping (an edge with every vertex outside: empty; the edges that may cut) come from
+    all jobs' h = s a^T + b padded into one array. Then all Sutherland-Hodgman steps run in
+    lockstep on the jobs' vertices stored one after another (step k clips every job still
+    running by its k-th cutting half-plane). Each step is _clip_py's vertex-by-vertex rule
+    on all vertices at once -- vertex i kept if d_i = a0 x_i + a1 y_i + b <= 0, the
+    crossing x_i + t (x_{i+1} - x_i), t = d_i / (d_i - d_{i+1}), listed right after it --
+    with the same float operations in the same order, so the vertices are the same; the
+    final area test is _area_py's sequential shoelace sum (a cumulative sum along each row).
+    """
+    if len(jobs) < _MANY_MIN:
+        return [clip_by_halfplanes(*job) for job in jobs]
+    out: list[np.ndarray] = [EMPTY] * len(jobs)
+    idx = [j for j, job in enumerate(jobs) if job[1].shape[0]]
+    if not idx:
+        return out
+    n_j = len(idx)
+    n = np.array([jobs[j][0].shape[0] for j in idx], dtype=np.int64)
+    m = np.array([jobs[j][1].shape[0] for j in idx], dtype=np.int64)
+    width, m_max = int(n.max()), int(m.max())
+    # h of every job, its rows padded with copies of its first row (the same minima and maxima)
+    hh = np.zeros((n_j, width, m_max))
+    ab = np.zeros((n_j, m_max, 3))
+    for r, j in enumerate(idx):
+        s, a, b, h = jobs[j]
+        h = s @ a.T + b[None, :] if h is None else h
+        hh[r, :s.shape[0], :a.shape[0]] = h
+        hh[r, s.shape[0]:, :a.shape[0]] = h[0]
+        ab[r, :a.shape[0], :2] = a
+        ab[r, :a.shape[0], 2] = b
+    plane_ok = np.arange(m_max)[None, :] < m[:, None]
+    empty = ((hh.min(axis=1) > 0) & plane_ok).any(axis=1)  # all of subject outside one edge: empty
+    cut = (hh.max(axis=1) > -_NO_CUT_M) & plane_ok
+    for r in np.nonzero(~empty & ~cut.any(axis=1))[0].tolist():
+        s = jobs[idx[r]][0]
+        out[idx[r]] = s if polygon_area(s) > AREA_EPS_M2 else EMPTY
+    rows_run = np.nonzero(~empty & cut.any(axis=1))[0]
+    if rows_run.size == 0:
+        return out
+    # each running job's cutting half-planes, in order, packed to the left
+    cut = cut[rows_run]
+    k_r = cut.sum(axis=1)
+    planes = np.zeros((rows_run.size, int(k_r.max()), 3))
+    rr, cc = np.nonzero(cut)
+    planes[rr, np.cumsum(cut, axis=1)[rr, cc] - 1] = ab[rows_run[rr], cc]
+    n_run = rows_run.size
+    cnt = n[rows_run]
+    v = np.concatenate([jobs[idx[r]][0] for r in rows_run.tolist()])
+    x, y = v[:, 0].copy(), v[:, 1].copy()
+    g = np.repeat(np.arange(n_run), cnt)
+    for k in range(planes.shape[1]):
+        live = (k < k_r) & (cnt > 0)
+        if not live.any():
+            break
+        on = live[g]
+        pk = planes[:, k][g]
+        d = x * pk[:, 0] + y * pk[:, 1] + pk[:, 2]
+        ins = (d <= 0) | ~on
+        nxt = _ring_next(cnt, x.size)
+        dn = d[nxt]
+        cross = on & (ins != ins[nxt])
+        t = np.zeros_like(d)
+        np.divide(d, d - dn, out=t, where=cross)
+        # per vertex: the vertex if inside, then the crossing on edge (i, i+1) if any
+        keep = _interleave(ins, cross)
+        x = _interleave(x, x + t * (x[nxt] - x))[keep]
+        y = _interleave(y, y + t * (y[nxt] - y))[keep]
+        g = _interleave(g, g)[keep]
+        cnt = np.bincount(g, minlength=n_run)
+    # _area_py: acc += x_i y_{i+1} - y_i x_{i+1}, i = 0 .. n-1 in order, per row of a padded array
+    starts = np.cumsum(cnt) - cnt
+    nxt = _ring_next(cnt, x.size)
+    term = np.zeros((n_run, int(cnt.max()) if x.size else 1))
+    term[g, np.arange(x.size) - starts[g]] = x * y[nxt] - y * x[nxt]
+    area = 0.5 * np.abs(np.cumsum(term, axis=1)[:, -1])
+    res = np.stack([x, y], axis=1)
+    for r in np.nonzero((cnt >= 3) & (area > AREA_EPS_M2))[0].tolist():
+        out[idx[int(rows_run[r])]] = res[starts[r]:starts[r] + cnt[r]]
+    return out

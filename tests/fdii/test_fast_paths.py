@@ -123,3 +123,39 @@ def test_angular_columns_matches_loop(seed: int, n_poly: int) -> None:
     xyz = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), 1.8])
     yaw = float(rng.uniform(-4, 4))
     assert np.array_equal(angular_columns(s, xyz, yaw, polys), _ref_angular_columns(s, xyz, yaw, polys))
+
+
+@settings(max_examples=4, deadline=None)
+@given(st.integers(0, 1000), st.integers(1, 3))
+def test_regions_for_areas_is_region_for_area(seed: int, n_nb: int) -> None:
+    """The frame's unsafe region with all exact clips in one batch == area by area (clip by clip)."""
+    import services.fdii.pipeline as pipeline
+    import services.perception.geometry as geo
+    from services.bench.fdii import frames
+    from services.fdii import FdiiConfig, NeighbourView, run_fdii
+    from services.fdii.unsafe_region import region_for_area
+    from services.node.fdii_adapter import neighbour_view
+
+    (me, replies), = frames(16, 512, n_nb, n_scans=1, seed=seed)[0]
+    victim = NeighbourView(me.vehicle_id, me.ranges_m, me.sensor, me.pose, me.body_pose, me.body, me.extra_points_m)
+
+    def unsafe():  # noqa: ANN202
+        nbs = [neighbour_view(sf) for sf in replies]
+        return run_fdii(victim, nbs, FdiiConfig(), None, 0, 0).unsafe_region
+
+    saved = geo._MANY_MIN
+    try:
+        geo._MANY_MIN = 0  # the lockstep clips even for a small frame
+        got = unsafe()
+    finally:
+        geo._MANY_MIN = saved
+    batched = pipeline.regions_for_areas
+    try:
+        pipeline.regions_for_areas = lambda subjects, nbs, views, sp, ks: [
+            region_for_area(a, v, nbs, views, sp, ks, c, e) for a, v, c, e in subjects]
+        ref = unsafe()
+    finally:
+        pipeline.regions_for_areas = batched
+    assert ref and len(got) == len(ref)
+    for g, r in zip(got, ref):
+        assert g.source == r.source and np.array_equal(g.vertices_m, r.vertices_m)

@@ -250,3 +250,47 @@ def test_absorb_fragments_batch_matches_reference(seed: int, n_box: int, n_res: 
                                               columns=columns[box_idx[k]])
         assert np.array_equal(a.polygon_m, r.polygon_m) and np.array_equal(a.a_l, r.a_l)
         assert np.array_equal(a.b_l, r.b_l) and a.inflation_m == r.inflation_m
+
+
+def _clip_jobs(rng: np.random.Generator, n_jobs: int) -> list:
+    """Random clips of convex polygons: overlapping, nested, disjoint, identical, touching."""
+    from services.perception.geometry import regular_polygon
+
+    jobs = []
+    for _ in range(n_jobs):
+        kind = int(rng.integers(0, 5))
+        s = convex_hull(rng.normal(size=(int(rng.integers(3, 25)), 2)) * rng.uniform(0.3, 3.0, 2))
+        if kind == 0:
+            c = convex_hull(rng.normal(size=(int(rng.integers(3, 25)), 2)) + rng.normal(size=2))
+        elif kind == 1:
+            c = s.copy()
+        elif kind == 2:
+            c = s * rng.uniform(0.2, 1.5) + rng.normal(size=2) * 0.01
+        elif kind == 3:
+            c = s + np.array([np.ptp(s[:, 0]), 0.0])  # touching along x
+        else:
+            c = regular_polygon(rng.normal(size=2), float(rng.uniform(0.1, 3.0)), int(rng.integers(3, 40)))
+        if s.shape[0] < 3 or c.shape[0] < 3:
+            continue
+        a, b = halfplanes(c)
+        jobs.append((s, a, b, None if rng.random() < 0.5 else s @ a.T + b[None, :]))
+    return jobs
+
+
+@settings(max_examples=120, deadline=None)
+@given(seeds, st.integers(1, 150))
+def test_clip_by_halfplanes_many_is_clip_by_halfplanes(seed: int, n_jobs: int) -> None:
+    """The lockstep clips of a frame == one clip_by_halfplanes each (below _MANY_MIN too)."""
+    import services.perception.geometry as geo
+
+    jobs = _clip_jobs(np.random.default_rng(seed), n_jobs)
+    ref = [geo.clip_by_halfplanes(*j) for j in jobs]
+    saved = geo._MANY_MIN
+    try:
+        geo._MANY_MIN = 0
+        got = geo.clip_by_halfplanes_many(jobs)
+    finally:
+        geo._MANY_MIN = saved
+    assert len(got) == len(ref)
+    for g, r in zip(got, ref):
+        assert g.shape == r.shape and np.array_equal(g, r)
