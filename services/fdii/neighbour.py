@@ -14,7 +14,7 @@ from services.perception.cluster import grid_components, split_labels
 from services.perception.config import PerceptionConfig
 from services.perception.geometry import halfplanes, hbar
 from services.perception.observation import observe_above
-from services.perception.occupied_area import Area, occupied_areas, zeta_pose
+from services.perception.occupied_area import Area, occupied_areas_many, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
 from services.perception.prune import map_margin, map_mask
 from services.fdii.visibility import FreeSpace, angular_columns, beam_range_image, free_space
@@ -100,6 +100,47 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
     clusters make U^u_j; points on reported bodies (the victim's own included) make body
     areas (they still shadow). All from j's sensor position, inflated by j's zeta_h + pose term.
     """
+    return prepare_neighbours([nb], victim, roi_polygons, static_map, known_bodies, config)[0]
+
+
+def prepare_neighbours(nbs: list[NeighbourView], victim: Perception, roi_polygons: list[np.ndarray],
+                       static_map: SimMap | None, known_bodies: list[KnownBody], config: PerceptionConfig
+                       ) -> list[NeighbourData]:
+    """[prepare_neighbour(nb, ...) for nb in nbs]: each neighbour's groups (bodies, O^b_k,
+    residual clusters) as prepare_neighbour finds them, then the occupied areas U_j of all
+    neighbours in one batch (occupied_areas_many: the same areas as one batch each)."""
+    parts = [_neighbour_groups(nb, victim, roi_polygons, static_map, known_bodies, config) for nb in nbs]
+    areas = occupied_areas_many([(p.groups, p.sensor_xyz, nb.sensor, nb.vehicle_id) for nb, p in zip(nbs, parts)],
+                                config.k_sigma)
+    out = []
+    for nb, p, ar in zip(nbs, parts, areas):
+        box_areas = {g[3]: a for g, a in zip(p.groups[p.n_body:p.n_box], ar[p.n_body:p.n_box])}
+        r = p.ranges_m
+        out.append(NeighbourData(nb.vehicle_id, nb.sensor, p.sensor_xyz, box_areas, ar[p.n_box:], ar[:p.n_body],
+                                 p.free, p.n_points, np.ascontiguousarray(p.rest_xy, dtype=np.float64),
+                                 beam_range_image(r, nb.sensor, nb.column_start) if r.ndim == 2
+                                 else np.zeros((0, 0), np.float32)))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Groups:
+    """prepare_neighbour before the occupied areas: j's point groups (bodies first, then the
+    O^b_k, then the residual clusters) and what NeighbourData keeps besides U_j."""
+
+    sensor_xyz: np.ndarray
+    ranges_m: np.ndarray
+    free: FreeSpace
+    groups: list[tuple[np.ndarray, np.ndarray, str, int]]
+    n_body: int
+    n_box: int
+    n_points: int
+    rest_xy: np.ndarray
+
+
+def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[np.ndarray],
+                      static_map: SimMap | None, known_bodies: list[KnownBody], config: PerceptionConfig) -> _Groups:
+    """prepare_neighbour's groups of j's points (see there)."""
     s = nb.sensor
     pose = nb.pose
     sensor_xyz = np.array([pose.x_m, pose.y_m, pose.z_m])
@@ -138,14 +179,7 @@ def prepare_neighbour(nb: NeighbourView, victim: Perception, roi_polygons: list[
         groups.append((rest[ix], rest_col[ix], "obstacle", bi))
     n_box = len(groups)
     groups += [(rest[c], rest_col[c], "residual", ci) for ci, c in enumerate(clusters) if not claimed[ci]]
-    # every U_j of this neighbour in one batch (the same areas as one occupied_area call each)
-    areas = occupied_areas(groups, sensor_xyz, s, nb.vehicle_id, config.k_sigma)
-    body_areas = areas[:n_body]
-    box_areas = {g[3]: a for g, a in zip(groups[n_body:n_box], areas[n_body:n_box])}
-    residual_areas = areas[n_box:]
-    return NeighbourData(nb.vehicle_id, s, sensor_xyz, box_areas, residual_areas, body_areas, fs, int(pts.shape[0]),
-                         np.ascontiguousarray(rest[:, :2], dtype=np.float64),
-                         beam_range_image(r, s, nb.column_start) if r.ndim == 2 else np.zeros((0, 0), np.float32))
+    return _Groups(sensor_xyz, r, fs, groups, n_body, n_box, int(pts.shape[0]), rest[:, :2])
 
 
 def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perception, sensor: SensorModel,

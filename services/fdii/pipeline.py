@@ -11,7 +11,7 @@ from proto.fdii import FdiiReport
 from proto.sim import SimMap
 from services.fdii.config import FdiiConfig
 from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
-from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbour
+from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import beam_evidence, scan_match
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
@@ -112,7 +112,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     roi = [a.polygon_m for a in va.boxes + va.residual]
     nbs: list[NeighbourData] = []
     if roi:
-        nbs = [prepare_neighbour(n, p, roi, static_map, known_all, pc) for n in neighbours]
+        nbs = prepare_neighbours(neighbours, p, roi, static_map, known_all, pc)
     t2, c2 = time.perf_counter(), time.thread_time()
     victim_body = next((i for i, kb in enumerate(known_all) if kb.vehicle_id == victim.vehicle_id), None)
     # the neighbours' 3-D beam evidence on every subject's points, one pass per neighbour

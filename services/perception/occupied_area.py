@@ -201,6 +201,28 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
     zeta_h in one vectorised pass over all of them, keyed by (group, column); the rest, and
     the hull, simplification and inflation of every group, go through occupied_area's steps.
     """
+    return occupied_areas_many([(groups, sensor_xyz, sensor, source_vehicle)], k_sigma)[0]
+
+
+def occupied_areas_many(batches: list[tuple[list, np.ndarray, SensorModel, str]], k_sigma: float
+                        ) -> list[list[Area]]:
+    """[occupied_areas(groups, sensor_xyz, sensor, source_vehicle, k_sigma) for each batch]:
+    the obstacles of several sensors (e.g. every neighbour j's U_j of a frame). The hull
+    candidates and zeta_h are per sensor; the hull, outer simplification, inflation by zeta_h
+    and half-planes of all groups of all sensors then run as one batch (the same areas)."""
+    outs, hull_in = [], {}
+    for bi, (groups, sensor_xyz, sensor, source_vehicle) in enumerate(batches):
+        out, hin = _hull_inputs_many(groups, sensor_xyz, sensor, source_vehicle, k_sigma)
+        outs.append(out)
+        hull_in.update({(bi, g): v for g, v in hin.items()})
+    _finish_areas([b[0] for b in batches], outs, hull_in, [b[3] for b in batches])
+    return outs
+
+
+def _hull_inputs_many(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor_xyz: np.ndarray,
+                      sensor: SensorModel, source_vehicle: str, k_sigma: float
+                      ) -> tuple[list[Area | None], dict[int, tuple[np.ndarray, float]]]:
+    """occupied_areas up to the hull: (the areas of empty groups, {group: (hull candidates, zeta_h)})."""
     s = np.asarray(sensor_xyz, dtype=np.float64)
     out: list[Area | None] = [None] * len(groups)
     hull_in: dict[int, tuple[np.ndarray, float]] = {}
@@ -221,7 +243,7 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
         hull_in.update(_small_hull_inputs([np.asarray(groups[g][0], dtype=np.float64).reshape(-1, 3) for g in small],
                                           small, s, sensor, k_sigma))
     if not fast:
-        return _finish_areas(groups, out, hull_in, source_vehicle)
+        return out, hull_in
     p = np.concatenate([np.asarray(groups[g][0], dtype=np.float64).reshape(-1, 3) for g in fast])
     cols = np.concatenate([np.asarray(groups[g][1]) for g in fast]).astype(np.intp, copy=False)
     sizes = np.array([groups[g][0].shape[0] for g in fast])
@@ -265,7 +287,7 @@ def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor
         far_m = float(d_max[j]) + float(np.hypot(x_ext[j], y_ext[j]))
         z = sensor.noise_bound_m + zeta_r(far_m, sensor) + zeta_pose(far_m, sensor, k_sigma)
         hull_in[g] = (np.concatenate(parts), z)
-    return _finish_areas(groups, out, hull_in, source_vehicle)
+    return out, hull_in
 
 
 def _small_hull_inputs(ps: list[np.ndarray], keys: list[int], s: np.ndarray, sensor: SensorModel, k_sigma: float
@@ -292,22 +314,21 @@ def _small_hull_inputs(ps: list[np.ndarray], keys: list[int], s: np.ndarray, sen
     return out
 
 
-def _finish_areas(groups: list, out: list, hull_in: dict[int, tuple[np.ndarray, float]], source_vehicle: str
-                  ) -> list[Area]:
+def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, int], tuple[np.ndarray, float]],
+                  source_vehicle: list[str]) -> None:
     """occupied_area's last steps (hull, outer simplification, inflation by zeta_h, half-planes)
-    for the groups in ``hull_in`` (group -> (hull candidates, zeta_h)); the batched steps give
-    the same polygons as one call each."""
+    for the groups in ``hull_in`` ((batch, group) -> (hull candidates, zeta_h)), written into
+    ``out[batch][group]``; the batched steps give the same polygons as one call each."""
     gs = sorted(hull_in)
     if not gs:
-        return out
+        return
     hulls = simplify_outer_many([convex_hull(hull_in[g][0]) for g in gs], SIMPLIFY_M, max_vertices=12,
                                 max_rounds=6)
     zs = [hull_in[g][1] for g in gs]
     polys = inflate_many(hulls, [max(z, 1e-3) for z in zs])
-    for g, z, poly, (a, b) in zip(gs, zs, polys, halfplanes_many(polys)):
-        _, _, tag, index = groups[g]
-        out[g] = Area(poly, a, b, source_vehicle, tag, index, float(z))
-    return out
+    for (bi, g), z, poly, (a, b) in zip(gs, zs, polys, halfplanes_many(polys)):
+        _, _, tag, index = groups[bi][g]
+        out[bi][g] = Area(poly, a, b, source_vehicle[bi], tag, index, float(z))
 
 
 def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m: float) -> Area:

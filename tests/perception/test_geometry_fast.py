@@ -294,3 +294,33 @@ def test_clip_by_halfplanes_many_is_clip_by_halfplanes(seed: int, n_jobs: int) -
     assert len(got) == len(ref)
     for g, r in zip(got, ref):
         assert g.shape == r.shape and np.array_equal(g, r)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds, st.integers(1, 4))
+def test_occupied_areas_many_is_occupied_area(seed: int, n_sensors: int) -> None:
+    """The occupied areas of several sensors' groups in one batch == one occupied_area call each."""
+    from services.perception.occupied_area import occupied_area, occupied_areas_many
+    from tests.perception.scenes import sensor as make_sensor
+
+    rng = np.random.default_rng(seed)
+    batches = []
+    for j in range(n_sensors):
+        s = make_sensor(noise_bound_m=float(rng.uniform(0.01, 0.1)))
+        xyz = np.array([*rng.uniform(-10, 10, 2), float(rng.uniform(1.0, 2.5))])
+        groups = []
+        for k in range(int(rng.integers(0, 7))):
+            m = int(rng.integers(0, 80))
+            c = rng.uniform(-25, 25, 2)
+            q = np.column_stack([c + rng.normal(scale=rng.uniform(0.05, 1.5), size=(m, 2)), rng.uniform(0.3, 2.0, m)])
+            az = np.arctan2(q[:, 1] - xyz[1], q[:, 0] - xyz[0])
+            col = np.round((az - s.azimuth_start_rad) / s.azimuth_step_rad).astype(np.int64) % s.columns
+            groups.append((q, np.where(rng.random(m) < 0.1, -1, col).astype(np.int32), "obstacle", k))
+        batches.append((groups, xyz, s, f"V{j}"))
+    got = occupied_areas_many(batches, 3.0)
+    for (groups, xyz, s, vid), areas in zip(batches, got):
+        assert len(areas) == len(groups)
+        for (q, col, tag, k), a in zip(groups, areas):
+            r = occupied_area(q, xyz, s, vid, tag, k, 3.0, columns=col)
+            assert np.array_equal(a.polygon_m, r.polygon_m) and np.array_equal(a.a_l, r.a_l)
+            assert np.array_equal(a.b_l, r.b_l) and a.inflation_m == r.inflation_m and a.source_vehicle == vid
