@@ -276,9 +276,10 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
             out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near],
                                     batch)
     out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
-    nb_blind = clip_convex(p, blind_j, _view_halfplanes(blind_j))
-    if nb_blind.shape[0] >= 3:
-        out.append(Piece(nb_blind, "unverified"))
+    if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and bbox_overlap(p, blind_j):  # clip_convex(p, blind_j)
+        nb_blind = (batch or ClipBatch(immediate=True)).add(p, *_view_halfplanes(blind_j))
+        if _kept(nb_blind):
+            out.append(Piece(nb_blind, "unverified"))
     return out
 
 
@@ -414,7 +415,9 @@ _PLANAR_8[1] = 1
 
 def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarray, np.ndarray]],
                         batch: ClipBatch | None = None) -> list[tuple[list[np.ndarray], bool]]:
-    """unseen_pieces of one area for several neighbours (their cell ``evidence``) at once.
+    """unseen_pieces of one area for several neighbours (their cell ``evidence``) at once;
+    for a neighbour that saw no cell (any_seen False: no view, region_for_area skips it)
+    the pieces are not built.
 
     The unseen grids of all neighbours are labelled as one stack (8-connected within each
     grid: the same groups, numbered on in the same order), and the row ends of all groups
@@ -423,7 +426,8 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     otherwise the pieces are pending until it runs)."""
     res: list[tuple[list[np.ndarray], bool]] = [([], bool(seen.any())) for _, seen in evidence]
     unseen = [judged & ~seen for judged, seen in evidence]
-    todo = [k for k, u in enumerate(unseen) if u.any()]
+    # a neighbour that saw no cell of a has no view of it: its pieces are never used
+    todo = [k for k, (u, (_, seen)) in enumerate(zip(unseen, evidence)) if u.any() and seen.any()]
     if not todo:
         return res
     grid = np.zeros((len(todo), cl.ny * cl.nx), dtype=bool)

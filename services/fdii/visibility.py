@@ -208,6 +208,8 @@ def beam_range_image(ranges_m: np.ndarray, sensor: SensorModel, column_start: in
     """The full-scan (channels x columns) range image of a (possibly cropped) scan, with
     -inf where there is no evidence (no return, or a column that was not sent)."""
     r = np.asarray(ranges_m, dtype=np.float32)
+    if r.ndim == 2 and column_start == 0 and r.shape == (sensor.elevation_rad.size, sensor.columns):
+        return np.where(np.isfinite(r), r, np.float32(-np.inf))  # the whole scan: no columns to place
     full = np.full((sensor.elevation_rad.size, sensor.columns), -np.inf, dtype=np.float32)
     if r.ndim == 2 and r.shape[1]:
         cols = (column_start + np.arange(r.shape[1])) % sensor.columns

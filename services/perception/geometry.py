@@ -568,7 +568,7 @@ def _interleave(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 #: Below this many clips clip_by_halfplanes_many clips one by one (the lockstep's fixed cost).
-_MANY_MIN = 48
+_MANY_MIN = 16
 
 
 def clip_by_halfplanes_many(jobs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]
