@@ -13,7 +13,7 @@ from services.fdii.config import FdiiConfig
 from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
 from services.fdii.report import build_report, explained_verdict, verdict_of
-from services.fdii.scan_match import beam_evidence, scan_match
+from services.fdii.scan_match import Subject, beam_evidence, scan_match, scan_match_many
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
@@ -85,6 +85,27 @@ def _box_match(k: int, box, nb: NeighbourData, p: Perception, k_sigma: float, vi
                       passed=passed)
 
 
+def _subjects(p: Perception, nbs: list[NeighbourData], passed: dict, victim_body: int | None,
+              pc) -> dict[str, list[Subject]]:  # noqa: ANN001
+    """Per neighbour, the scan-match subjects of the frame: every box k as _box_match tests it
+    (j's areas without the victim's body, j's surface confirms), then every residual cluster
+    (all of j's areas, j's witness returns)."""
+    out = {}
+    for nb in nbs:
+        areas = [a for a in nb.areas if not (a.tag == "body" and a.index == victim_body)]
+        row = []
+        for i, b in enumerate(p.boxes):
+            xy = b.points_m[:, :2]
+            depth = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0)))) if xy.shape[0] else 0.0
+            row.append(Subject(b.points_m, areas, depth, True, None, passed[nb.vehicle_id][i]))
+        for r, c in enumerate(p.residual_clusters):
+            q = p.points_m[c]
+            depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
+            row.append(Subject(q, nb.areas, depth, False, pc.cluster_cell_m, passed[nb.vehicle_id][len(p.boxes) + r]))
+        out[nb.vehicle_id] = row
+    return out
+
+
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
              static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
              cpu_stage_ms: dict[str, float] | None = None) -> FdiiReport:
@@ -123,17 +144,14 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     for nb in nbs:
         ev = beam_evidence(allp, nb, p.sensor_xyz, p.sensor, pc.k_sigma)
         passed[nb.vehicle_id] = [ev[lo:hi] for lo, hi in zip(cuts[:-1], cuts[1:])]
-    box_dec = [decide_box([_box_match(i, b, nb, p, pc.k_sigma, victim_body, passed[nb.vehicle_id][i])
-                           for nb in nbs], config)
-               for i, b in enumerate(p.boxes)]
-    res_dec: list[Decision] = []
-    for r, c in enumerate(p.residual_clusters):
-        q = p.points_m[c]
-        depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
-        res_dec.append(decide_residual([scan_match(q, nb, nb.areas, p.sensor_xyz, p.sensor, pc.k_sigma, depth,
-                                                   witness_cell_m=pc.cluster_cell_m,
-                                                   passed=passed[nb.vehicle_id][len(p.boxes) + r])
-                                        for nb in nbs], config))
+    # Lemma 2 for every subject against each neighbour, one pass per neighbour (scan_match_many)
+    subj_match = _subjects(p, nbs, passed, victim_body, pc)
+    ev = {nb.vehicle_id: scan_match_many(subj_match[nb.vehicle_id], nb, p.sensor_xyz, p.sensor, pc.k_sigma)
+          for nb in nbs}
+    nk = len(p.boxes)
+    box_dec = [decide_box([ev[nb.vehicle_id][i] for nb in nbs], config) for i in range(nk)]
+    res_dec: list[Decision] = [decide_residual([ev[nb.vehicle_id][nk + r] for nb in nbs], config)
+                               for r in range(len(p.residual_clusters))]
     t3, c3 = time.perf_counter(), time.thread_time()
     views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
     # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)

@@ -187,3 +187,115 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
                                                            witness_cell_m)
     return MatchEvidence(nb.vehicle_id, n, int(ins.sum()), int(out.sum()), n - int(ins.sum()) - int(out.sum()), surf,
                          wit)
+
+
+@dataclass(frozen=True, eq=False)
+class Subject:
+    """One subject of the scan match (box k or a residual cluster) as scan_match takes it."""
+
+    points_m: np.ndarray
+    areas: list[Area]
+    surface_depth_m: float | None = None
+    surface_confirms: bool = False
+    witness_cell_m: float | None = None
+    passed: np.ndarray | None = None
+
+
+def scan_match_many(subjects: list[Subject], nb: NeighbourData, victim_xyz: np.ndarray,
+                    victim_sensor: SensorModel, k_sigma: float) -> list[MatchEvidence]:
+    """[scan_match(s.points_m, nb, s.areas, ..., s.surface_depth_m, s.surface_confirms,
+    s.witness_cell_m, s.passed) for s in subjects]: Lemma 2 for every subject of a frame
+    against neighbour j in one pass. Every test is per point (the tolerances, j's columns,
+    free space and first surface) except P(O) cap U_j, whose per-subject area lists and
+    near-area prefilter (inside_any's) become one mask of the (subject, area) pairs to test;
+    the counts are then summed per subject."""
+    if not subjects:
+        return []
+    ok = all(s.areas is nb.areas or _is_sublist(s.areas, nb.areas) for s in subjects)
+    if not ok or any(s.points_m.shape[0] == 0 for s in subjects):
+        return [scan_match(s.points_m, nb, s.areas, victim_xyz, victim_sensor, k_sigma, s.surface_depth_m,
+                           s.surface_confirms, s.witness_cell_m, s.passed) for s in subjects]
+    sizes = np.array([s.points_m.shape[0] for s in subjects])
+    seg = np.repeat(np.arange(len(subjects)), sizes)
+    pts = np.concatenate([s.points_m for s in subjects])
+    xy = pts[:, :2]
+    tol = victim_tolerance(pts, victim_xyz, victim_sensor, k_sigma)
+    ins = _inside_any_subjects(xy, seg, subjects, nb, tol)
+    cols = column_of(nb.free, xy)
+    d_j = cols[2]
+    margin = margin_for(nb.sensor, d_j, k_sigma) + tol
+    vis = in_free_space(nb.free, xy, margin, cols)
+    passed = np.concatenate([beam_evidence(s.points_m, nb, victim_xyz, victim_sensor, k_sigma) if s.passed is None
+                             else s.passed for s in subjects])
+    has_depth = np.array([s.surface_depth_m is not None for s in subjects])
+    on = np.zeros(pts.shape[0], dtype=bool)
+    if has_depth.any():
+        depth = np.array([s.surface_depth_m if s.surface_depth_m is not None else 0.0 for s in subjects])[seg]
+        stol = margin + d_j * angular_step(nb.sensor)
+        on = on_first_surface(nb.free, xy, depth, stol, cols) & ~passed & has_depth[seg]
+        confirms = np.array([s.surface_confirms for s in subjects])[seg]
+        ins = ins | (on & confirms)
+    ins = ins & ~passed
+    out = (~ins & vis) | passed
+    n_s = len(subjects)
+    n_in = np.bincount(seg[ins], minlength=n_s).tolist()
+    n_out = np.bincount(seg[out], minlength=n_s).tolist()
+    n_on = np.bincount(seg[on], minlength=n_s).tolist()
+    lo = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    res = []
+    for k, s in enumerate(subjects):
+        n = int(sizes[k])
+        wit = 0 if s.witness_cell_m is None else witness_returns(
+            xy[lo[k]:lo[k] + n], float(tol[lo[k]:lo[k] + n].max()), nb, k_sigma, s.witness_cell_m)
+        res.append(MatchEvidence(nb.vehicle_id, n, n_in[k], n_out[k], n - n_in[k] - n_out[k], n_on[k], wit))
+    return res
+
+
+def _is_sublist(sub: list, full: list) -> bool:
+    """``sub`` is ``full`` with some elements left out (by identity, order kept)."""
+    it = iter(full)
+    return all(any(x is y for y in it) for x in sub)
+
+
+def _inside_any_subjects(xy: np.ndarray, seg: np.ndarray, subjects: list[Subject], nb: NeighbourData,
+                         tol: np.ndarray) -> np.ndarray:
+    """inside_any(points of s, s.areas, tol of s) for every subject s, in one pass over j's areas.
+
+    inside_any tests subject s against the areas of s.areas whose bounding box lies within
+    1 m of s's points' box; here area m is tested on the points of the subjects for which it
+    is such an area (and, as in _inside_any_sliced, only on those within its bounding box
+    plus 1.1 max tol: the octagon inflation leaves every point beyond that outside)."""
+    areas = nb.areas
+    a_lo, a_hi = nb.bounds
+    pos = {id(a): i for i, a in enumerate(areas)}
+    n_s = len(subjects)
+    s_lo = np.minimum.reduceat(xy, np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1)), axis=0)
+    s_hi = np.maximum.reduceat(xy, np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1)), axis=0)
+    allowed = np.zeros((n_s, len(areas)), dtype=bool)
+    for k, s in enumerate(subjects):
+        if s.areas is areas:
+            allowed[k] = True
+        else:
+            allowed[k, [pos[id(a)] for a in s.areas]] = True
+    near = allowed & ~((a_lo[None, :, :] > s_hi[:, None, :] + 1.0).any(axis=2)
+                       | (a_hi[None, :, :] < s_lo[:, None, :] - 1.0).any(axis=2))
+    m = np.zeros(xy.shape[0], dtype=bool)
+    margin = 1.1 * float(tol.max()) + 1e-6
+    order = np.argsort(xy[:, 0], kind="stable")
+    xs = xy[order, 0]
+    todo = np.nonzero(near.any(axis=0))[0]
+    starts = np.searchsorted(xs, a_lo[todo, 0] - margin, side="left").tolist()
+    ends = np.searchsorted(xs, a_hi[todo, 0] + margin, side="right").tolist()
+    for i, s0, s1 in zip(todo.tolist(), starts, ends):
+        a = areas[i]
+        if a.empty:
+            continue
+        if s1 <= s0:
+            continue
+        idx = order[s0:s1]
+        y = xy[idx, 1]
+        idx = idx[(y >= a_lo[i, 1] - margin) & (y <= a_hi[i, 1] + margin) & ~m[idx] & near[seg[idx], i]]
+        if idx.size == 0:
+            continue
+        m[idx] = hbar(xy[idx], a.a_l, a.b_l) <= tol[idx]
+    return m

@@ -159,3 +159,32 @@ def test_regions_for_areas_is_region_for_area(seed: int, n_nb: int) -> None:
     assert ref and len(got) == len(ref)
     for g, r in zip(got, ref):
         assert g.source == r.source and np.array_equal(g.vertices_m, r.vertices_m)
+
+
+@settings(max_examples=4, deadline=None)
+@given(st.integers(0, 1000), st.integers(1, 3))
+def test_scan_match_many_is_scan_match(seed: int, n_nb: int) -> None:
+    """Lemma 2 for all subjects per neighbour in one pass == scan_match subject by subject."""
+    import services.fdii.pipeline as pipeline
+    from services.bench.fdii import frames
+    from services.fdii import FdiiConfig, NeighbourView, run_fdii
+    from services.fdii.scan_match import scan_match
+    from services.node.fdii_adapter import neighbour_view
+
+    (me, replies), = frames(16, 512, n_nb, n_scans=1, seed=seed)[0]
+    victim = NeighbourView(me.vehicle_id, me.ranges_m, me.sensor, me.pose, me.body_pose, me.body, me.extra_points_m)
+
+    def verdicts():  # noqa: ANN202
+        rep = run_fdii(victim, [neighbour_view(sf) for sf in replies], FdiiConfig(), None, 0, 0)
+        return [(v.subject, v.index, v.verdict, v.attack_class, v.evidence) for v in rep.verdicts]
+
+    got = verdicts()
+    batched = pipeline.scan_match_many
+    try:
+        pipeline.scan_match_many = lambda subjects, nb, xyz, sensor, k: [
+            scan_match(s.points_m, nb, s.areas, xyz, sensor, k, s.surface_depth_m, s.surface_confirms,
+                       s.witness_cell_m, s.passed) for s in subjects]
+        ref = verdicts()
+    finally:
+        pipeline.scan_match_many = batched
+    assert got == ref
