@@ -159,13 +159,12 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
     for i, kb in enumerate(known_bodies):
         if kb.vehicle_id == nb.vehicle_id:
             continue
-        cand = np.nonzero(free)[0]
-        if cand.size == 0:
+        if not free.any():
             break
-        m = body_point_mask(pts[cand], kb, body_tolerance_m(pts, kb, s, sensor_xyz, config))
-        if m.any():
-            free[cand[m]] = False
-            groups.append((pts[cand[m]], col[cand[m]], "body", i))
+        m = np.nonzero(body_point_mask(pts, kb, body_tolerance_m(pts, kb, s, sensor_xyz, config), free))[0]
+        if m.size:
+            free[m] = False
+            groups.append((pts[m], col[m], "body", i))
     n_body = len(groups)
     rest, rest_col = pts[free], col[free]
     labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)

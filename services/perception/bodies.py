@@ -55,14 +55,20 @@ def as_known_bodies(known_bodies) -> list[KnownBody]:  # noqa: ANN001
     return out
 
 
-def body_point_mask(points_m: np.ndarray, body: KnownBody, tol_m: float) -> np.ndarray:
-    """Points of O(x, S) explained by a reported body: inside its footprint + tol, below its top + tol."""
+def body_point_mask(points_m: np.ndarray, body: KnownBody, tol_m: float, among: np.ndarray | None = None
+                    ) -> np.ndarray:
+    """Points of O(x, S) explained by a reported body: inside its footprint + tol, below its top + tol.
+
+    ``among`` (a mask over the points): only those may be explained; the same mask as
+    body_point_mask(points_m[among]) placed back, without copying the points."""
     if points_m.shape[0] == 0:
         return np.zeros(0, dtype=bool)
     fp = body.footprint_m
     lo, hi = fp.min(axis=0) - tol_m - 1e-6, fp.max(axis=0) + tol_m + 1e-6  # cheap pre-test, a superset
     m = ((points_m[:, 2] <= body.size.height_m + tol_m) & (points_m[:, 0] >= lo[0]) & (points_m[:, 0] <= hi[0])
          & (points_m[:, 1] >= lo[1]) & (points_m[:, 1] <= hi[1]))
+    if among is not None:
+        m &= among
     if m.any():
         idx = np.nonzero(m)[0]
         m[idx] = points_in_convex(points_m[idx, :2], fp, tol_m)

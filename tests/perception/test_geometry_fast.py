@@ -324,3 +324,20 @@ def test_occupied_areas_many_is_occupied_area(seed: int, n_sensors: int) -> None
             r = occupied_area(q, xyz, s, vid, tag, k, 3.0, columns=col)
             assert np.array_equal(a.polygon_m, r.polygon_m) and np.array_equal(a.a_l, r.a_l)
             assert np.array_equal(a.b_l, r.b_l) and a.inflation_m == r.inflation_m and a.source_vehicle == vid
+
+
+@settings(max_examples=80, deadline=None)
+@given(seeds, st.integers(0, 400), st.floats(0.0, 0.6))
+def test_body_point_mask_among_is_subset_mask(seed: int, n: int, tol: float) -> None:
+    """body_point_mask(p, body, tol, among) == body_point_mask(p[among], body, tol) put back."""
+    from proto.scan import BodySize, Pose
+    from services.perception.bodies import KnownBody, body_point_mask
+
+    rng = np.random.default_rng(seed)
+    kb = KnownBody("B", Pose(float(rng.normal()), float(rng.normal()), 0.0, float(rng.uniform(-3, 3))),
+                   BodySize(4.5, 1.8, 1.5))
+    p = np.column_stack([rng.normal(size=(n, 2)) * 3, rng.uniform(0, 2.5, n)])
+    among = rng.random(n) < 0.7
+    ref = np.zeros(n, dtype=bool)
+    ref[np.nonzero(among)[0]] = body_point_mask(p[among], kb, tol)
+    assert np.array_equal(body_point_mask(p, kb, tol, among), ref)
