@@ -22,7 +22,7 @@ from services.fdii.neighbour import NeighbourData
 from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_by_halfplanes_many, clip_convex,
-                                          convex_hull, halfplanes, halfplanes_many, hbar, inflate,
+                                          convex_hull, convex_hulls, halfplanes, halfplanes_many, hbar, inflate,
                                           inflate_many, points_in_convex, polygon_area, regular_polygon, sample_polygon,
                                           subtract_convex)
 from services.perception.occupied_area import Area
@@ -499,8 +499,9 @@ def to_unsafe_polygon(piece: Piece, ego_radius_m: float) -> UnsafePolygon:
 
 def to_unsafe_polygons(pieces: list[Piece], ego_radius_m: float) -> list[UnsafePolygon]:
     """[to_unsafe_polygon(p, ego_radius_m) for p in pieces] (the same polygons), the
+    hulls (convex_hulls: a piece already in robust convex position is only rotated), the
     inflation and the half-planes h_l of all pieces in one batched pass each."""
-    polys = [convex_hull(p.polygon_m) for p in pieces]
+    polys = convex_hulls([p.polygon_m for p in pieces])
     if ego_radius_m > 0:
         polys = inflate_many(polys, [ego_radius_m] * len(polys))
     return [UnsafePolygon(poly, a, b, p.source) for p, poly, (a, b) in zip(pieces, polys, halfplanes_many(polys))]

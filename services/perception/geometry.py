@@ -654,3 +654,40 @@ def clip_by_halfplanes_many(jobs: list[tuple[np.ndarray, np.ndarray, np.ndarray,
     for r in np.nonzero((cnt >= 3) & (area > AREA_EPS_M2))[0].tolist():
         out[idx[int(rows_run[r])]] = res[starts[r]:starts[r] + cnt[r]]
     return out
+
+
+def convex_hulls(polys: list[np.ndarray]) -> list[np.ndarray]:
+    """[convex_hull(p) for p in polys] (the same arrays) for polygons that are mostly convex
+    already (e.g. the pieces of the unsafe region, clipped convex polygons).
+
+    A polygon of 3 .. 64 vertices whose every consecutive turn is a robust left turn, i.e.
+    (a - o) x (p - o) >= 1e-12 D^2 (D its bounding-box extent: far above the <= 7e-16 D^2
+    rounding of that product), turning once around (total turn below 3 pi: no star), has its
+    vertices in strictly convex CCW position. In a convex polygon the smallest triangle of
+    three vertices is one of three consecutive vertices, so every turn test of the monotone
+    chain has the sign of the exact one: its hull is all the vertices, CCW from the
+    lexicographically smallest, i.e. the polygon rotated to start there (the same floats).
+    All polygons are checked in one pass; the others go through convex_hull.
+    """
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polys]
+    out: list[np.ndarray | None] = [None] * len(ps)
+    idx = [i for i, p in enumerate(ps) if 3 <= p.shape[0] <= 64]
+    if idx:
+        counts = np.array([ps[i].shape[0] for i in idx], dtype=np.int64)
+        starts, nxt, prv = rings(counts)
+        v = np.concatenate([ps[i] for i in idx])
+        g = np.repeat(np.arange(len(idx)), counts)
+        o, p = v[prv], v[nxt]
+        turn = (v[:, 0] - o[:, 0]) * (p[:, 1] - o[:, 1]) - (v[:, 1] - o[:, 1]) * (p[:, 0] - o[:, 0])
+        ext = np.maximum.reduceat(v, starts, axis=0) - np.minimum.reduceat(v, starts, axis=0)
+        d2 = ext.max(axis=1) ** 2
+        e = p - v
+        ang = np.arctan2(e[:, 1], e[:, 0])
+        total = np.add.reduceat((ang[nxt] - ang) % (2 * math.pi), starts)
+        robust = np.logical_and.reduceat(turn >= 1e-12 * d2[g], starts) & (total < 3 * math.pi) & (d2 > 0)
+        first = np.lexsort((v[:, 1], v[:, 0], g))[starts]  # each polygon's lexicographic minimum
+        for j, i in enumerate(idx):
+            if robust[j]:
+                k = int(first[j] - starts[j])
+                out[i] = np.concatenate((ps[i][k:], ps[i][:k]))
+    return [convex_hull(p) if h is None else h for p, h in zip(ps, out)]

@@ -341,3 +341,38 @@ def test_body_point_mask_among_is_subset_mask(seed: int, n: int, tol: float) -> 
     ref = np.zeros(n, dtype=bool)
     ref[np.nonzero(among)[0]] = body_point_mask(p[among], kb, tol)
     assert np.array_equal(body_point_mask(p, kb, tol, among), ref)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.integers(1, 12))
+def test_convex_hulls_is_convex_hull(seed: int, n_polys: int) -> None:
+    """convex_hulls (robustly convex CCW polygons only rotated) == convex_hull of each: convex,
+    clipped, near-collinear, clockwise, star-shaped and random polygons."""
+    from services.perception.geometry import clip_convex, convex_hulls, regular_polygon
+
+    rng = np.random.default_rng(seed)
+    polys = []
+    for _ in range(n_polys):
+        kind = int(rng.integers(0, 7))
+        c = rng.uniform(-150, 150, 2)
+        if kind == 0:
+            p = convex_hull(rng.normal(size=(int(rng.integers(3, 40)), 2)) * rng.uniform(0.01, 5, 2) + c)
+        elif kind == 1:
+            p = regular_polygon(c, float(rng.uniform(1e-4, 10)), int(rng.integers(3, 70)))
+        elif kind == 2:
+            p = clip_convex(convex_hull(rng.normal(size=(20, 2)) + c),
+                            convex_hull(rng.normal(size=(20, 2)) + c + rng.normal(size=2)))
+        elif kind == 3:
+            p = regular_polygon(c, 3.0, 5)[[0, 2, 4, 1, 3]]  # a pentagram: left turns, twice around
+        elif kind == 4:
+            p = convex_hull(rng.normal(size=(15, 2)) + c)[::-1]  # clockwise
+        elif kind == 5:
+            p = convex_hull(rng.normal(size=(12, 2)) + c)
+            if p.shape[0] >= 3:  # a vertex a hair off an edge
+                p = np.vstack([p[:1], 0.5 * (p[0] + p[1]) + rng.normal(size=2) * 1e-13, p[1:]])
+        else:
+            p = rng.normal(size=(int(rng.integers(0, 8)), 2)) + c
+        polys.append(p)
+    for got, p in zip(convex_hulls(polys), polys):
+        ref = convex_hull(p)
+        assert got.shape == ref.shape and np.array_equal(got, ref)
