@@ -250,3 +250,129 @@ def test_absorb_fragments_batch_matches_reference(seed: int, n_box: int, n_res: 
                                               columns=columns[box_idx[k]])
         assert np.array_equal(a.polygon_m, r.polygon_m) and np.array_equal(a.a_l, r.a_l)
         assert np.array_equal(a.b_l, r.b_l) and a.inflation_m == r.inflation_m
+
+
+def _clip_jobs(rng: np.random.Generator, n_jobs: int) -> list:
+    """Random clips of convex polygons: overlapping, nested, disjoint, identical, touching."""
+    from services.perception.geometry import regular_polygon
+
+    jobs = []
+    for _ in range(n_jobs):
+        kind = int(rng.integers(0, 5))
+        s = convex_hull(rng.normal(size=(int(rng.integers(3, 25)), 2)) * rng.uniform(0.3, 3.0, 2))
+        if kind == 0:
+            c = convex_hull(rng.normal(size=(int(rng.integers(3, 25)), 2)) + rng.normal(size=2))
+        elif kind == 1:
+            c = s.copy()
+        elif kind == 2:
+            c = s * rng.uniform(0.2, 1.5) + rng.normal(size=2) * 0.01
+        elif kind == 3:
+            c = s + np.array([np.ptp(s[:, 0]), 0.0])  # touching along x
+        else:
+            c = regular_polygon(rng.normal(size=2), float(rng.uniform(0.1, 3.0)), int(rng.integers(3, 40)))
+        if s.shape[0] < 3 or c.shape[0] < 3:
+            continue
+        a, b = halfplanes(c)
+        jobs.append((s, a, b, None if rng.random() < 0.5 else s @ a.T + b[None, :]))
+    return jobs
+
+
+@settings(max_examples=120, deadline=None)
+@given(seeds, st.integers(1, 150))
+def test_clip_by_halfplanes_many_is_clip_by_halfplanes(seed: int, n_jobs: int) -> None:
+    """The lockstep clips of a frame == one clip_by_halfplanes each (below _MANY_MIN too)."""
+    import services.perception.geometry as geo
+
+    jobs = _clip_jobs(np.random.default_rng(seed), n_jobs)
+    ref = [geo.clip_by_halfplanes(*j) for j in jobs]
+    saved = geo._MANY_MIN
+    try:
+        geo._MANY_MIN = 0
+        got = geo.clip_by_halfplanes_many(jobs)
+    finally:
+        geo._MANY_MIN = saved
+    assert len(got) == len(ref)
+    for g, r in zip(got, ref):
+        assert g.shape == r.shape and np.array_equal(g, r)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds, st.integers(1, 4))
+def test_occupied_areas_many_is_occupied_area(seed: int, n_sensors: int) -> None:
+    """The occupied areas of several sensors' groups in one batch == one occupied_area call each."""
+    from services.perception.occupied_area import occupied_area, occupied_areas_many
+    from tests.perception.scenes import sensor as make_sensor
+
+    rng = np.random.default_rng(seed)
+    batches = []
+    for j in range(n_sensors):
+        s = make_sensor(noise_bound_m=float(rng.uniform(0.01, 0.1)))
+        xyz = np.array([*rng.uniform(-10, 10, 2), float(rng.uniform(1.0, 2.5))])
+        groups = []
+        for k in range(int(rng.integers(0, 7))):
+            m = int(rng.integers(0, 80))
+            c = rng.uniform(-25, 25, 2)
+            q = np.column_stack([c + rng.normal(scale=rng.uniform(0.05, 1.5), size=(m, 2)), rng.uniform(0.3, 2.0, m)])
+            az = np.arctan2(q[:, 1] - xyz[1], q[:, 0] - xyz[0])
+            col = np.round((az - s.azimuth_start_rad) / s.azimuth_step_rad).astype(np.int64) % s.columns
+            groups.append((q, np.where(rng.random(m) < 0.1, -1, col).astype(np.int32), "obstacle", k))
+        batches.append((groups, xyz, s, f"V{j}"))
+    got = occupied_areas_many(batches, 3.0)
+    for (groups, xyz, s, vid), areas in zip(batches, got):
+        assert len(areas) == len(groups)
+        for (q, col, tag, k), a in zip(groups, areas):
+            r = occupied_area(q, xyz, s, vid, tag, k, 3.0, columns=col)
+            assert np.array_equal(a.polygon_m, r.polygon_m) and np.array_equal(a.a_l, r.a_l)
+            assert np.array_equal(a.b_l, r.b_l) and a.inflation_m == r.inflation_m and a.source_vehicle == vid
+
+
+@settings(max_examples=80, deadline=None)
+@given(seeds, st.integers(0, 400), st.floats(0.0, 0.6))
+def test_body_point_mask_among_is_subset_mask(seed: int, n: int, tol: float) -> None:
+    """body_point_mask(p, body, tol, among) == body_point_mask(p[among], body, tol) put back."""
+    from proto.scan import BodySize, Pose
+    from services.perception.bodies import KnownBody, body_point_mask
+
+    rng = np.random.default_rng(seed)
+    kb = KnownBody("B", Pose(float(rng.normal()), float(rng.normal()), 0.0, float(rng.uniform(-3, 3))),
+                   BodySize(4.5, 1.8, 1.5))
+    p = np.column_stack([rng.normal(size=(n, 2)) * 3, rng.uniform(0, 2.5, n)])
+    among = rng.random(n) < 0.7
+    ref = np.zeros(n, dtype=bool)
+    ref[np.nonzero(among)[0]] = body_point_mask(p[among], kb, tol)
+    assert np.array_equal(body_point_mask(p, kb, tol, among), ref)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.integers(1, 12))
+def test_convex_hulls_is_convex_hull(seed: int, n_polys: int) -> None:
+    """convex_hulls (robustly convex CCW polygons only rotated) == convex_hull of each: convex,
+    clipped, near-collinear, clockwise, star-shaped and random polygons."""
+    from services.perception.geometry import clip_convex, convex_hulls, regular_polygon
+
+    rng = np.random.default_rng(seed)
+    polys = []
+    for _ in range(n_polys):
+        kind = int(rng.integers(0, 7))
+        c = rng.uniform(-150, 150, 2)
+        if kind == 0:
+            p = convex_hull(rng.normal(size=(int(rng.integers(3, 40)), 2)) * rng.uniform(0.01, 5, 2) + c)
+        elif kind == 1:
+            p = regular_polygon(c, float(rng.uniform(1e-4, 10)), int(rng.integers(3, 70)))
+        elif kind == 2:
+            p = clip_convex(convex_hull(rng.normal(size=(20, 2)) + c),
+                            convex_hull(rng.normal(size=(20, 2)) + c + rng.normal(size=2)))
+        elif kind == 3:
+            p = regular_polygon(c, 3.0, 5)[[0, 2, 4, 1, 3]]  # a pentagram: left turns, twice around
+        elif kind == 4:
+            p = convex_hull(rng.normal(size=(15, 2)) + c)[::-1]  # clockwise
+        elif kind == 5:
+            p = convex_hull(rng.normal(size=(12, 2)) + c)
+            if p.shape[0] >= 3:  # a vertex a hair off an edge
+                p = np.vstack([p[:1], 0.5 * (p[0] + p[1]) + rng.normal(size=2) * 1e-13, p[1:]])
+        else:
+            p = rng.normal(size=(int(rng.integers(0, 8)), 2)) + c
+        polys.append(p)
+    for got, p in zip(convex_hulls(polys), polys):
+        ref = convex_hull(p)
+        assert got.shape == ref.shape and np.array_equal(got, ref)
