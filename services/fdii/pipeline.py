@@ -13,7 +13,7 @@ from services.fdii.config import FdiiConfig
 from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
 from services.fdii.report import build_report, explained_verdict, verdict_of
-from services.fdii.scan_match import Subject, beam_evidence, scan_match, scan_match_many
+from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
@@ -69,26 +69,17 @@ def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> lis
     return out
 
 
-def _box_match(k: int, box, nb: NeighbourData, p: Perception, k_sigma: float, victim_body: int | None,
-               passed: np.ndarray | None = None):
-    """Lemma 2, first part, for box k and neighbour j: P(O^b_k) against j's occupied areas
-    (U_jk with its shadow, and j's other areas: a point in the shadow of another object j
-    sees cannot be refuted by j) or j's first returns on the points; j's free space through
-    the points refutes. The one area that is never a confirmation is the victim's own body
-    as j sees it: j can never look through the victim, so a fake placed just in front of
-    the victim would otherwise always be "confirmed" by every neighbour behind it; there
-    it is no view (UNVERIFIED unless some neighbour's rays pass through it)."""
-    areas = [a for a in nb.areas if not (a.tag == "body" and a.index == victim_body)]
-    xy = box.points_m[:, :2]
-    depth = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0)))) if xy.shape[0] else 0.0
-    return scan_match(box.points_m, nb, areas, p.sensor_xyz, p.sensor, k_sigma, depth, surface_confirms=True,
-                      passed=passed)
-
-
 def _subjects(p: Perception, nbs: list[NeighbourData], passed: dict, victim_body: int | None,
               pc) -> dict[str, list[Subject]]:  # noqa: ANN001
-    """Per neighbour, the scan-match subjects of the frame: every box k as _box_match tests it
-    (j's areas without the victim's body, j's surface confirms), then every residual cluster
+    """Per neighbour, the scan-match subjects of the frame (Lemma 2).
+
+    Every box k first: P(O^b_k) against j's occupied areas (U_jk with its shadow, and j's
+    other areas: a point in the shadow of another object j sees cannot be refuted by j) or
+    j's first returns on the points (they confirm); j's free space through the points
+    refutes. The one area that is never a confirmation is the victim's own body as j sees
+    it: j can never look through the victim, so a fake placed just in front of the victim
+    would otherwise always be "confirmed" by every neighbour behind it; there it is no view
+    (UNVERIFIED unless some neighbour's rays pass through it). Then every residual cluster
     (all of j's areas, j's witness returns)."""
     out = {}
     for nb in nbs:
