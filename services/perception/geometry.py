@@ -124,6 +124,24 @@ def _qhull_vertices(pts: np.ndarray) -> np.ndarray:
         qh.close()
 
 
+def _private_qhull_works() -> bool:
+    """One check at import that scipy's private wrapper still behaves as ConvexHull (its
+    signature and methods are not a public API): any error or a different answer on a
+    known point set turns the fast path off for good."""
+    if _Qhull is None:
+        return False
+    rng = np.random.default_rng(0)
+    pts = np.concatenate([rng.uniform(-1.0, 1.0, (80, 2)), [[2.0, 2.0], [-2.0, 2.0], [-2.0, -2.0], [2.0, -2.0]]])
+    try:
+        return bool(np.array_equal(_qhull_vertices(pts), ConvexHull(pts).vertices))
+    except Exception:  # noqa: BLE001 - any failure of a private API means: do not use it
+        return False
+
+
+if not _private_qhull_works():
+    _Qhull = None
+
+
 def _octagon(radius_m: float) -> np.ndarray:
     """Octagon circumscribing the disc of ``radius_m`` (so a Minkowski sum with it covers the disc)."""
     ang = np.arange(8) * (math.pi / 4) + math.pi / 8

@@ -160,6 +160,26 @@ def test_hull_candidates_match_reference(seed: int, n: int) -> None:
     assert np.array_equal(_hull_candidates(p), _ref_hull_candidates(p))
 
 
+def test_a_broken_private_qhull_is_switched_off(monkeypatch) -> None:
+    """scipy's private wrapper is probed at import: one that raises (a changed signature)
+    or answers differently is not used, and convex_hull falls back to ConvexHull."""
+    import services.perception.geometry as g
+
+    class Broken:
+        def __init__(self, *args, **kwargs):
+            raise TypeError("changed signature")
+
+    monkeypatch.setattr(g, "_Qhull", Broken)
+    assert not g._private_qhull_works()
+    monkeypatch.setattr(g, "_Qhull", None)
+    from scipy.spatial import ConvexHull
+
+    p = _blob(np.random.default_rng(3), 2000)
+    cand = g._hull_candidates(p)
+    assert cand.shape[0] > 64                                  # the qhull branch is the one taken
+    assert np.array_equal(g.convex_hull(p), cand[ConvexHull(cand).vertices])
+
+
 @settings(max_examples=200, deadline=None)
 @given(seeds, st.integers(3, 400))
 def test_qhull_vertices_match_convexhull(seed: int, n: int) -> None:
