@@ -35,30 +35,12 @@ class FreeSpace:
     view_m: float
 
 
-def ground_ratio(height_m: float, min_obstacle_height_m: float, zeta_z_m: float) -> float:
-    """The largest ratio d1/d2 of two adjacent downward beams' ground distances for which an
-    obstacle of height H = min_obstacle_height_m anywhere between them is hit *above* zeta^z.
-
-    A beam meeting the ground at g passes horizontal distance x at height h (1 - x/g); it
-    hits an obstacle of height H there as an obstacle return (z > zeta^z, else the return
-    is ground by the stated bound) iff x is in [g (1 - H/h), g (1 - zeta^z/h)). Adjacent
-    beams' bands touch iff g1 (1 - zeta^z/h) >= g2 (1 - H/h), i.e. d1/d2 >= this ratio.
-    0 when H <= zeta^z (no such obstacle is ever an obstacle return: no free space)."""
-    H = min(min_obstacle_height_m, height_m)
-    if height_m <= 0 or H <= zeta_z_m:
-        return math.inf
-    return (1.0 - H / height_m) / (1.0 - max(zeta_z_m, 0.0) / height_m)
-
-
-def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: float,
-               zeta_z_m: float = 0.0) -> tuple[float, float]:
+def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: float) -> tuple[float, float]:
     """(near, view): the blind radius under the steepest beam, and I_j's radius.
 
     Adjacent downward channels meet the ground at d1 < d2; an obstacle of height H between
-    them is hit above zeta^z by one of them iff d1/d2 >= :func:`ground_ratio`. ``view`` is
-    the farthest distance up to which every pair from the nearest outwards satisfies that
-    for H = min_obstacle_height_m: the last such beam's ground distance d times
-    (1 - zeta^z/h) (beyond it that beam passes below zeta^z: a hit there reads as ground).
+    them is hit by the farther beam iff H >= h (1 - d1/d2). ``view`` is the largest d2 up to
+    which every pair from the nearest outwards satisfies that for H = min_obstacle_height_m.
     """
     el = np.sort(sensor.elevation_rad[sensor.elevation_rad < -1e-6])[::-1]  # shallow first
     if el.size == 0 or height_m <= 0:
@@ -66,15 +48,12 @@ def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: floa
     g = height_m / np.tan(-el)  # far to near
     g = g[::-1]  # near to far
     near = float(g[0])
-    ratio_ok = ground_ratio(height_m, min_obstacle_height_m, zeta_z_m)
-    if not math.isfinite(ratio_ok):
-        return near, 0.0
+    ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
     view = near
     for d1, d2 in zip(g[:-1], g[1:]):
         if d1 / d2 < ratio_ok:
             break
         view = float(d2)
-    view *= 1.0 - max(zeta_z_m, 0.0) / height_m
     return near, float(min(view, sensor.max_range_m))
 
 
@@ -83,7 +62,7 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
                column_mask: np.ndarray | None = None) -> FreeSpace:
     """Free space of sensor j from its organised scan (the non-obstacle scan-covered area I_j)."""
     h = float(sensor_xyz[2])
-    near, view = view_radii(sensor, h, min_obstacle_height_m, zeta_z_m)
+    near, view = view_radii(sensor, h, min_obstacle_height_m)
     r = np.asarray(ranges_m, dtype=np.float32)
     el = sensor.elevation_rad[:, None]
     with np.errstate(invalid="ignore"):
@@ -91,8 +70,7 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
         z = h + r * np.sin(el).astype(np.float32)
         obst = np.isfinite(r) & (z > zeta_z_m)
     first = np.where(obst, hd, np.inf).min(axis=0)
-    free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view, zeta_z_m)),
-                        view)
+    free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view)), view)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)
     first_full = np.full(sensor.columns, np.inf)
@@ -104,32 +82,28 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
 
 
 def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_obstacle_height_m: float,
-                       view_m: float, zeta_z_m: float = 0.0) -> np.ndarray:
+                       view_m: float) -> np.ndarray:
     """Per column, how far the returned beams sample the ground densely enough to see any obstacle.
 
     Downward channels, near to far: a return (ground or not) at nominal ground distance g_k
-    keeps the run going if the previous return's g is at least :func:`ground_ratio` g_k (an
-    obstacle of min_obstacle_height_m between them is hit above zeta^z); a dropout (NaN)
-    only widens the gap. The run ends at the last return before a too-wide gap, and the
-    reach is that beam's g times (1 - zeta^z/h): farther out it passes below zeta^z, where a
-    hit on an obstacle reads as ground.
+    keeps the run going if the previous return's g is at least (1 - H/h) g_k; a dropout
+    (NaN) only widens the gap. The run ends at the last return before a too-wide gap.
     """
     down = np.nonzero(sensor.elevation_rad < -1e-6)[0]
-    ratio_ok = ground_ratio(height_m, min_obstacle_height_m, zeta_z_m)
-    if down.size == 0 or not math.isfinite(ratio_ok):
+    if down.size == 0:
         return np.zeros(r.shape[1])
     g = height_m / np.tan(-sensor.elevation_rad[down])
     order = np.argsort(g)
     down, g = down[order], g[order]
+    ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
     valid = np.isfinite(r[down])  # (k, W) near to far
     w = r.shape[1]
     alive = np.ones(w, dtype=bool)
-    prev = np.zeros(w)  # g of the last accepted return
+    prev = np.zeros(w)  # g of the last accepted return (also the reach: both move together)
     ok = np.empty(w, dtype=bool)
     v = np.empty(w, dtype=bool)
-    g_view = view_m / (1.0 - max(zeta_z_m, 0.0) / height_m)
     for i, gi in enumerate(g.tolist()):
-        if gi > g_view * (1.0 + 1e-12):
+        if gi > view_m:
             break
         np.logical_and(valid[i], alive, out=v)
         if i:
@@ -137,7 +111,7 @@ def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_
             alive &= np.less_equal(valid[i], ok)  # dies where a return comes too far after the last
             v &= ok
         np.copyto(prev, gi, where=v)
-    return prev * (1.0 - max(zeta_z_m, 0.0) / height_m)
+    return prev
 
 
 def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

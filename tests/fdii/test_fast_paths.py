@@ -53,22 +53,21 @@ def _sensor(channels: int = 32, columns: int = 512) -> SensorModel:
     return SensorModel(el, -math.pi, 2 * math.pi / columns, columns, 80.0, 0.03)
 
 
-def _ref_dense_ground_reach(r, sensor, height_m, min_obstacle_height_m, view_m, zeta_z_m=0.0):  # noqa: ANN001
-    """The straightforward per-channel loop (reference), with the zeta^z band of ground_ratio."""
+def _ref_dense_ground_reach(r, sensor, height_m, min_obstacle_height_m, view_m):  # noqa: ANN001
+    """The original channel loop (reference)."""
     down = np.nonzero(sensor.elevation_rad < -1e-6)[0]
-    H = min(min_obstacle_height_m, height_m)
-    if down.size == 0 or H <= zeta_z_m:
+    if down.size == 0:
         return np.zeros(r.shape[1])
     g = height_m / np.tan(-sensor.elevation_rad[down])
     order = np.argsort(g)
     down, g = down[order], g[order]
-    ratio_ok = (1.0 - H / height_m) / (1.0 - zeta_z_m / height_m)
+    ratio_ok = 1.0 - min(min_obstacle_height_m, height_m) / height_m
     valid = np.isfinite(r[down])
     reach = np.zeros(r.shape[1])
     alive = np.ones(r.shape[1], dtype=bool)
     prev = np.zeros(r.shape[1])
     for i in range(g.size):
-        if g[i] * (1.0 - zeta_z_m / height_m) > view_m * (1.0 + 1e-12):
+        if g[i] > view_m:
             break
         v = valid[i] & alive
         ok = (prev >= ratio_ok * g[i]) | (i == 0)
@@ -76,42 +75,18 @@ def _ref_dense_ground_reach(r, sensor, height_m, min_obstacle_height_m, view_m, 
         v &= ok
         prev = np.where(v, g[i], prev)
         reach = np.where(v, g[i], reach)
-    return reach * (1.0 - zeta_z_m / height_m)
+    return reach
 
 
 @settings(max_examples=60, deadline=None)
-@given(seeds, st.floats(0.0, 0.6), st.floats(0.05, 1.0), st.floats(5.0, 90.0), st.sampled_from([0.0, 0.2]))
-def test_dense_ground_reach_matches_loop(seed: int, drop: float, h_min: float, view: float, zeta_z: float) -> None:
+@given(seeds, st.floats(0.0, 0.6), st.floats(0.05, 1.0), st.floats(5.0, 90.0))
+def test_dense_ground_reach_matches_loop(seed: int, drop: float, h_min: float, view: float) -> None:
     rng = np.random.default_rng(seed)
     s = _sensor()
     r = rng.uniform(1, 60, size=(s.channels, 64)).astype(np.float32)
     r[rng.random(r.shape) < drop] = np.nan
-    got = dense_ground_reach(r, s, 1.8, h_min, view, zeta_z)
-    np.testing.assert_allclose(got, _ref_dense_ground_reach(r, s, 1.8, h_min, view, zeta_z), rtol=1e-12, atol=0)
-
-
-@settings(max_examples=150, deadline=None)
-@given(st.integers(4, 64), st.floats(-35.0, -8.0), st.floats(1.4, 2.4), st.floats(0.3, 1.0),
-       st.floats(0.0, 0.3), st.data())
-def test_free_space_reach_sees_every_min_height_obstacle_above_zeta_z(n_down: int, lowest_deg: float, h: float,
-                                                                       H: float, zeta_z: float, data) -> None:
-    """Soundness of the ground-density free space: at any distance x in [near, view) an
-    obstacle of height H (>= min_obstacle_height_m) is crossed by some downward beam at a
-    height in (zeta^z, H] before that beam meets the ground, so it gives an obstacle return;
-    silence there is evidence. (Before the zeta^z band, a 0.51 m box 27 m away was hit only
-    at 0.08 m, read as ground, and its area called free.)"""
-    from services.fdii.visibility import view_radii
-
-    el = np.deg2rad(np.linspace(lowest_deg, -0.5, n_down))
-    s = SensorModel(el, 0.0, 0.01, 628, 120.0, 0.03, 0.0, 0.0)
-    near, view = view_radii(s, h, H, zeta_z)
-    if view <= near or H <= zeta_z:
-        return
-    x = data.draw(st.floats(near, view, exclude_max=True))
-    g = h / np.tan(-el)
-    z_at_x = h - x * np.tan(-el)                        # each beam's height at distance x
-    hit = (x <= g) & (z_at_x > zeta_z) & (z_at_x <= H + 1e-9)
-    assert hit.any(), (x, near, view)
+    got = dense_ground_reach(r, s, 1.8, h_min, view)
+    assert np.array_equal(got, _ref_dense_ground_reach(r, s, 1.8, h_min, view))
 
 
 def _ref_angular_columns(sensor, sensor_xyz, yaw_rad, polygons, pad_columns=2):  # noqa: ANN001
