@@ -6,7 +6,7 @@ QP, rollout, shortfall of eq. 5)."""
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from services.control import MpcConfig
@@ -106,6 +106,7 @@ def _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B):
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 2))
+@example(12288, 2)                  # |U| ~ 800: an absolute 1e-12 was below float rounding
 def test_built_function_reproduces_the_numpy_pipeline(seed, P):
     rng = np.random.default_rng(seed)
     cfg, T = _cfg(6), 6
@@ -124,6 +125,8 @@ def test_built_function_reproduces_the_numpy_pipeline(seed, P):
     U, X, check = (np.asarray(v).ravel() for v in qp.fn(p))
     U_ref, X_ref, short_ref = _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B)
     assert check[1] == U.size + X.size                              # all finite
-    np.testing.assert_allclose(U, U_ref, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(X.reshape(-1, 4), X_ref, rtol=0, atol=1e-9)
+    # the same QP solved on the same data up to float reassociation: relative 1e-10 (U
+    # reaches hundreds when the input bounds of _cfg are loose)
+    np.testing.assert_allclose(U, U_ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(X.reshape(-1, 4), X_ref, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(check[2], short_ref, rtol=0, atol=1e-9)
