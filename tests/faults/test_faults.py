@@ -4,7 +4,8 @@ Every case plays ``scenarios/faults/neo-swarm.yaml`` (NEO on A; neighbours B and
 realtime) from ``deploy/docker-compose.yml`` on fresh namespaces, injects one fault and
 asserts from the run record: no crash or hang of any process, no collision, the victim's
 verdicts during the fault are UNVERIFIED or correct (never a wrong class, never NONE under
-attack), correct again within 1.5 s after the fault ends, and every process's RSS bounded.
+attack), correct again within 1.5 s after the fault ends, and every process's RSS bounded (for the
+cases in ``KNOWN_LIVENESS``, an open issue, hangs and recovery are reported, not asserted).
 Network faults hit only the V2V links; the sensor bus keeps delivering frames. The secure
 variant (mutual TLS + ACL on both routers) plays the partition. Needs root; skipped (with
 the reason) if ``v2v vehicle`` or ``v2v harness`` is missing. About 20 s per case, 8 cases.
