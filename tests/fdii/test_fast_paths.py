@@ -125,23 +125,30 @@ def test_angular_columns_matches_loop(seed: int, n_poly: int) -> None:
     assert np.array_equal(angular_columns(s, xyz, yaw, polys), _ref_angular_columns(s, xyz, yaw, polys))
 
 
+def _bench_frame(seed: int, n_nb: int):  # noqa: ANN202
+    """One 16x512 bench street frame: (the victim's NeighbourView, a function that runs
+    run_fdii on it with the neighbours' decoded replies)."""
+    from services.bench.fdii import frames
+    from services.fdii import FdiiConfig, NeighbourView, run_fdii
+    from services.node.fdii_adapter import neighbour_view
+
+    (me, replies), = frames(16, 512, n_nb, n_scans=1, seed=seed)[0]
+    victim = NeighbourView(me.vehicle_id, me.ranges_m, me.sensor, me.pose, me.body_pose, me.body, me.extra_points_m)
+    return lambda: run_fdii(victim, [neighbour_view(sf) for sf in replies], FdiiConfig(), None, 0, 0)
+
+
 @settings(max_examples=4, deadline=None)
 @given(st.integers(0, 1000), st.integers(1, 3))
 def test_regions_for_areas_is_region_for_area(seed: int, n_nb: int) -> None:
     """The frame's unsafe region with all exact clips in one batch == area by area (clip by clip)."""
     import services.fdii.pipeline as pipeline
     import services.perception.geometry as geo
-    from services.bench.fdii import frames
-    from services.fdii import FdiiConfig, NeighbourView, run_fdii
     from services.fdii.unsafe_region import region_for_area
-    from services.node.fdii_adapter import neighbour_view
 
-    (me, replies), = frames(16, 512, n_nb, n_scans=1, seed=seed)[0]
-    victim = NeighbourView(me.vehicle_id, me.ranges_m, me.sensor, me.pose, me.body_pose, me.body, me.extra_points_m)
+    fdii = _bench_frame(seed, n_nb)
 
     def unsafe():  # noqa: ANN202
-        nbs = [neighbour_view(sf) for sf in replies]
-        return run_fdii(victim, nbs, FdiiConfig(), None, 0, 0).unsafe_region
+        return fdii().unsafe_region
 
     saved = geo._MANY_MIN
     try:
@@ -166,16 +173,12 @@ def test_regions_for_areas_is_region_for_area(seed: int, n_nb: int) -> None:
 def test_scan_match_many_is_scan_match(seed: int, n_nb: int) -> None:
     """Lemma 2 for all subjects per neighbour in one pass == scan_match subject by subject."""
     import services.fdii.pipeline as pipeline
-    from services.bench.fdii import frames
-    from services.fdii import FdiiConfig, NeighbourView, run_fdii
     from services.fdii.scan_match import scan_match
-    from services.node.fdii_adapter import neighbour_view
 
-    (me, replies), = frames(16, 512, n_nb, n_scans=1, seed=seed)[0]
-    victim = NeighbourView(me.vehicle_id, me.ranges_m, me.sensor, me.pose, me.body_pose, me.body, me.extra_points_m)
+    fdii = _bench_frame(seed, n_nb)
 
     def verdicts():  # noqa: ANN202
-        rep = run_fdii(victim, [neighbour_view(sf) for sf in replies], FdiiConfig(), None, 0, 0)
+        rep = fdii()
         return [(v.subject, v.index, v.verdict, v.attack_class, v.evidence) for v in rep.verdicts]
 
     got = verdicts()
