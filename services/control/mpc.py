@@ -98,7 +98,6 @@ class SafeController:
         self._x_lo, self._x_hi = config.state_bounds
         q, _, f = config.weights()
         self._q, self._f = np.asarray(q), np.asarray(f)
-        self._pos = list(self.model.pos)
         i = self.model.pos[0]
         if list(self.model.pos) != [i, i + 1]:
             raise ValueError("the model's position (x, y) must be adjacent state components")
@@ -210,7 +209,7 @@ class SafeController:
         exact step meets eq. 5 (closed form, then re-simulated and re-checked; halving if
         rounding disagrees, v = 0 last). (U, X, "") with the re-simulated prediction, or a
         failure reason (inside the margin v = 0 does not recover, so no s may qualify)."""
-        nu, pos, tol = self.model.nu, self._pos, self.config.feasibility_tol
+        nu, pos, tol = self.model.nu, self._s, self.config.feasibility_tol
         s = largest_safe_scale(A, B, h0, hbar0, X[1, pos] - x[pos], self._g1)
         for k in range(12):
             if s < 0.0:

@@ -269,8 +269,9 @@ def _inside_any_subjects(xy: np.ndarray, seg: np.ndarray, subjects: list[Subject
     a_lo, a_hi = nb.bounds
     pos = {id(a): i for i, a in enumerate(areas)}
     n_s = len(subjects)
-    s_lo = np.minimum.reduceat(xy, np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1)), axis=0)
-    s_hi = np.maximum.reduceat(xy, np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1)), axis=0)
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1))   # first point of each subject
+    s_lo = np.minimum.reduceat(xy, starts, axis=0)
+    s_hi = np.maximum.reduceat(xy, starts, axis=0)
     allowed = np.zeros((n_s, len(areas)), dtype=bool)
     for k, s in enumerate(subjects):
         if s.areas is areas:
