@@ -56,7 +56,7 @@ def _roi(areas) -> tuple[float, float, float, float] | None:  # noqa: ANN001
     """The world box the victim asks about, as the node builds it: the bounding box of its
     occupied areas (obstacles, residual clusters with their shadows, reported bodies) plus a
     margin; None when there is nothing to verify."""
-    if not any(a.tag in ("obstacle", "residual") for a in areas):
+    if not areas:
         return None
     allp = np.vstack([a.polygon_m for a in areas if not a.empty])
     return (float(allp[:, 0].min() - ROI_MARGIN_M), float(allp[:, 1].min() - ROI_MARGIN_M),
@@ -93,7 +93,7 @@ def frames(channels: int, columns: int, n_nb: int, n_scans: int = N_SCANS, seed:
                   for o in others]
         p = perceive(me.ranges_m, me.extra_points_m, me.sensor, me.pose, sim.sim_map, pc, me.body_pose, me.body,
                      bodies)
-        roi = _roi(victim_areas(p, "V0", as_known_bodies(bodies), pc.k_sigma).all)
+        roi = _roi(victim_areas(p, "V0", as_known_bodies(bodies), pc.k_sigma, pc.cluster_cell_m).all)
         replies = []
         for o in others:
             start, count = column_window(o, roi)

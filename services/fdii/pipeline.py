@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -17,25 +18,42 @@ from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
 from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
+from services.perception.geometry import halfplanes, regular_polygon, subtract_convex
+from services.perception.cluster import grid_components, split_labels
 from services.perception.occupied_area import Area, body_area, occupied_area, occupied_areas
 from services.perception.pipeline import Perception, perceive
 
 
 @dataclass(frozen=True, eq=False)
 class VictimAreas:
-    """The victim's occupied areas: U_Ak per box, U^u_A per residual cluster, and reported bodies."""
+    """The victim's occupied areas: U_Ak per box, U^u_A per residual cluster, and reported bodies.
+
+    ``shadows``: per reported body, the occupied area of its points as the victim sees them
+    (Lemma 1: hull of their vertical and oblique projections + zeta_h). The body itself is
+    explained by its report (``bodies``), but what it hides from the victim is not: an
+    obstacle behind another vehicle lies in that shadow, and only a neighbour's view can
+    shrink it (Theorem 1), as for any other victim area."""
 
     boxes: list[Area]
     residual: list[Area]
     bodies: list[Area]
+    shadows: list[Area] = ()
+    clutter: list[Area] = ()
+    """The occupied areas of the residual clusters too small to verify
+    (``min_residual_points``): never an attack, but real returns all the same, so they stay
+    in the unsafe region unless a neighbour sees free space there (no evidence never
+    removes an obstacle)."""
 
     @property
     def all(self) -> list[Area]:
-        return [*self.boxes, *self.residual, *self.bodies]
+        return [*self.boxes, *self.residual, *self.bodies, *self.shadows, *self.clutter]
 
 
-def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float) -> VictimAreas:
-    """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported footprints.
+def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float,
+                 cell_m: float = 0.4) -> VictimAreas:
+    """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported
+    footprints; the shadows of the bodies and the clutter clusters (grid cell ``cell_m``,
+    the perception's ``cluster_cell_m``) the same way.
 
     U_Ak already built by the perception from the same points (and the same sensor and
     k_sigma: absorb_fragments uses the perception's) is reused."""
@@ -52,12 +70,46 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
              batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma)
              for i, b in enumerate(p.boxes)]
     by_id = {kb.vehicle_id: kb for kb in known}
-    bodies = []
+    bodies, seen = [], []
     for i, b in enumerate(p.bodies):
         kb = by_id.get(b.vehicle_id)
         if kb is not None:
             bodies.append(body_area(kb.footprint_m, vehicle_id, i, kb.pose_margin_m(k_sigma) + s.noise_bound_m))
-    return VictimAreas(boxes, res, bodies)
+            seen.append(i)
+    shadows = occupied_areas([(p.bodies[i].points_m, p.column[p.bodies[i].indices], "body", i) for i in seen],
+                             xyz, s, vehicle_id, k_sigma) if seen else []
+    clutter = []
+    if p.clutter_idx.size:
+        labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)
+        cl = [p.clutter_idx[c] for c in split_labels(labels, k)]
+        clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i) for i, c in enumerate(cl)],
+                                 xyz, s, vehicle_id, k_sigma)
+    return VictimAreas(boxes, res, bodies, [a for a in shadows if not a.empty], [a for a in clutter if not a.empty])
+
+
+#: The decision for a body's shadow: real (a vehicle that reports itself), shrunk like a REAL area.
+_SHADOW = Decision("REAL", "NONE", (), None)
+
+
+def beyond_range_pieces(nbs: list[NeighbourData], sensor_xyz: np.ndarray, max_range_m: float,
+                        sides: int = 32) -> list[Piece]:
+    """Theorem 1 where the victim cannot sense: beyond its range the victim has no evidence,
+    so its occupied region there is everything and (cup_k U_Ak) cap U_jm is U_jm itself.
+    For every area U^u_j of a neighbour (a cluster of its own returns not matched to a victim
+    box, not a reported body), the part of U_jm outside the victim's range disc is kept
+    (``neighbour``: seen only by a neighbour), as the exact convex pieces of U_jm minus the
+    n-gon inscribed in the disc (a superset of U_jm minus the disc)."""
+    disc = regular_polygon(sensor_xyz[:2], max_range_m, sides)
+    planes = halfplanes(disc)
+    out = []
+    for nb in nbs:
+        for a in nb.residual_areas:
+            if a.empty:
+                continue
+            d = np.hypot(a.polygon_m[:, 0] - sensor_xyz[0], a.polygon_m[:, 1] - sensor_xyz[1])
+            if float(d.max()) > max_range_m * math.cos(math.pi / sides):
+                out += [Piece(q, "neighbour") for q in subtract_convex(a.polygon_m, disc, planes) if q.shape[0] >= 3]
+    return out
 
 
 def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> list[KnownBody]:
@@ -119,9 +171,9 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
                                       static_map, pc, victim.body_pose, victim.body, others,
                                       column_start=victim.column_start)
-    va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma)
+    va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m)
     t1, c1 = time.perf_counter(), time.thread_time()
-    roi = [a.polygon_m for a in va.boxes + va.residual]
+    roi = [a.polygon_m for a in [*va.boxes, *va.residual, *va.shadows, *va.clutter]]
     nbs: list[NeighbourData] = []
     if roi:
         nbs = prepare_neighbours(neighbours, p, roi, static_map, known_all, pc)
@@ -148,6 +200,9 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)
     subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
     subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
+    # what the reported bodies hide from the victim: real (never an attack), shrunk only where
+    # a neighbour sees (Theorem 1); no verdict of its own (the body's is EXPLAINED)
+    subjects += [("shadow", a.index, a, _SHADOW) for a in [*va.shadows, *va.clutter]]
     todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
     cells = {k: area_cells(subjects[k][2], config.sample_spacing_m) for k in todo}
     evidence: dict[int, dict] = {k: {} for k in todo}
@@ -162,10 +217,12 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
     for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
         pieces += ps
-        verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
+        if kind != "shadow":
+            verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
+    pieces += beyond_range_pieces(nbs, p.sensor_xyz, p.sensor.max_range_m)
     unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec

@@ -214,9 +214,9 @@ class VehicleBrain:
 
     def _roi(self, occupied: OccupiedAreas) -> tuple[float, float, float, float] | None:
         """World box we ask neighbours about: our occupied areas (obstacles and residual
-        clusters with their shadows, and the reported bodies), plus a margin. None when
-        there is nothing to verify (no obstacle, no residual cluster): no query is needed."""
-        if not any(a.tag in ("obstacle", "residual") for a in occupied.areas):
+        clusters with their shadows, the reported bodies and what they hide), plus a margin.
+        None when there is nothing to verify (no area at all): no query is needed."""
+        if not occupied.areas:
             return None
         allp = np.vstack([a.polygon_m for a in occupied.areas])
         m = self.config.roi_margin_m

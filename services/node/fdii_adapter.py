@@ -52,7 +52,8 @@ class FdiiStage:
         p = perceive(lidar.ranges_m, lidar.extra_points_m, lidar.sensor, lidar.pose, static_map,
                      self.config.perception, lidar.body_pose, lidar.body, bodies)
         self._perceived_with = {b.vehicle_id: (b.pose.x_m, b.pose.y_m, b.pose.yaw_rad) for b in bodies}
-        areas = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma).all
+        areas = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma,
+                             self.config.perception.cluster_cell_m).all
         return p, occupied_areas_message(lidar.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, areas)
 
     def assess(self, lidar: SimLidar, perception, views: list[NeighbourView], missing: list[str],

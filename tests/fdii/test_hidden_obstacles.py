@@ -1,0 +1,101 @@
+"""What the victim cannot see stays unsafe until a neighbour sees it (Theorem 1 beyond the boxes).
+
+Three ways an obstacle escapes the victim's boxes and residual clusters: it is hidden behind
+another vehicle (whose body is explained by its report, but whose shadow is not), it gives
+the victim too few returns to be a residual cluster (clutter), or it lies beyond the
+victim's range. In each case the unsafe region must still contain it.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from services.fdii import FdiiConfig, run_fdii
+from services.fdii.pipeline import beyond_range_pieces, victim_areas
+from services.perception import PerceptionConfig, perceive
+from services.perception.geometry import convex_hull, points_in_convex, polygon_area, subtract_convex
+from services.perception.occupied_area import Area
+
+from .harness_scenes import covered, fdii_for, frames, scenario, view_of
+
+
+def _box_behind_b(x: float, y: float, length: float, height: float):
+    """The paper's attack-free street (A at x = -54.34, B 20 m ahead), the pedestrian
+    replaced by a low box a few metres in front of B: hidden from A by B's body."""
+    obstacles = [{"id": "box1", "kind": "box", "position": [x, y], "size": [length, 0.8, height], "yaw": 0.0}]
+    return scenario("attack_free", obstacles=obstacles, expect={})
+
+
+@settings(max_examples=6, deadline=None)
+@given(x=st.floats(-29.5, -26.0), y=st.floats(136.6, 137.5), length=st.floats(0.8, 2.0),
+       height=st.floats(0.6, 1.1), seed=st.integers(0, 1000))
+def test_obstacle_hidden_behind_a_vehicle_stays_unsafe(x, y, length, height, seed):
+    truth, lidar, sim = next(frames(_box_behind_b(x, y, length, height), seed))
+    rep = fdii_for(lidar, "A", sim)
+    assert covered(rep, truth.footprints["box1"]), (truth.vehicles["A"].returns_per_object, rep.attack_class)
+    # and with no neighbour at all, the whole shadow of B stays: nothing removes it
+    alone = fdii_for(lidar, "A", sim, with_neighbours=False)
+    assert covered(alone, truth.footprints["box1"])
+
+
+def test_body_shadow_is_the_victims_occupied_area_of_the_body_points():
+    truth, lidar, sim = next(frames(_box_behind_b(-27.0, 137.05, 1.0, 0.8), 3))
+    a, b = lidar["A"], lidar["B"]
+    kb = view_of(b).known_body()
+    p = perceive(a.ranges_m, a.extra_points_m, a.sensor, a.pose, sim.sim_map, PerceptionConfig(), a.body_pose,
+                 a.body, [kb])
+    va = victim_areas(p, "A", [kb], 3.0)
+    assert len(va.shadows) == 1 and va.shadows[0].tag == "body"
+    shadow = va.shadows[0].polygon_m
+    # it covers B's visible face and reaches well past B (the oblique projection), and the
+    # published areas carry it (the ROI the victim asks about)
+    assert polygon_area(shadow) > polygon_area(va.bodies[0].polygon_m)
+    assert shadow[:, 0].max() > -34.34 + 5.0
+    assert any(x is va.shadows[0] for x in va.all)
+
+
+def test_clutter_returns_stay_unsafe_without_a_view():
+    """Two returns on something (below min_residual_points): never an attack, never dropped."""
+    truth, lidar, sim = next(frames(scenario("attack_free"), 5))
+    a = lidar["A"]
+    # two off-grid returns 1 m up, 8 m to the left of A's sensor (sensor frame)
+    extra = np.array([[6.0, 5.0, -0.7], [6.05, 5.02, -0.72]], np.float32)
+    from dataclasses import replace
+
+    a2 = replace(a, extra_points_m=np.concatenate([a.extra_points_m, extra]))
+    rep = run_fdii(view_of(a2), [], FdiiConfig(), sim.sim_map, 0, 0)
+    world = np.array([a.pose.x_m + 6.0, a.pose.y_m + 5.0])
+    assert rep.attack_class in ("NONE", "UNVERIFIED")
+    inside = [u for u in rep.unsafe_region if (world @ u.a_l.T + u.b_l).max() <= 1e-6]
+    assert inside, "a clutter return left the unsafe region"
+
+
+def _area(poly: np.ndarray) -> Area:
+    from services.perception.geometry import halfplanes
+
+    a, b = halfplanes(poly)
+    return Area(poly, a, b, "B", "residual", 0, 0.1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(cx=st.floats(20.0, 80.0), cy=st.floats(-20.0, 20.0), w=st.floats(0.5, 15.0), h=st.floats(0.5, 15.0),
+       r=st.floats(30.0, 60.0), seed=st.integers(0, 10_000))
+def test_beyond_range_pieces_cover_the_area_outside_the_victims_range(cx, cy, w, h, r, seed):
+    """Every point of U_jm farther than the victim's range is in a ``neighbour`` piece, and
+    every piece lies in U_jm (nothing is added where j saw nothing)."""
+    rng = np.random.default_rng(seed)
+    poly = convex_hull(np.column_stack([cx + w * rng.uniform(-0.5, 0.5, 12), cy + h * rng.uniform(-0.5, 0.5, 12)]))
+    nb = SimpleNamespace(residual_areas=[_area(poly)])
+    pieces = beyond_range_pieces([nb], np.zeros(3), r)
+    assert all(p.source == "neighbour" for p in pieces)
+    pts = np.column_stack([cx + w * rng.uniform(-0.5, 0.5, 400), cy + h * rng.uniform(-0.5, 0.5, 400)])
+    pts = pts[points_in_convex(pts, poly)]
+    far = pts[np.hypot(pts[:, 0], pts[:, 1]) > r]
+    for q in far:
+        assert any(points_in_convex(q[None], p.polygon_m, 1e-9)[0] for p in pieces)
+    for p in pieces:
+        assert points_in_convex(p.polygon_m, poly, 1e-6).all()
+    if np.hypot(poly[:, 0], poly[:, 1]).max() <= r * 0.99:
+        assert not pieces
+    assert len(subtract_convex(poly, poly)) == 0
