@@ -20,7 +20,7 @@ from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs
 from services.perception.bodies import KnownBody
 from services.perception.geometry import halfplanes, regular_polygon, subtract_convex
 from services.perception.cluster import grid_components, split_labels
-from services.perception.occupied_area import Area, body_area, occupied_area, occupied_areas
+from services.perception.occupied_area import Area, body_area, body_shadow_area, occupied_area, occupied_areas
 from services.perception.pipeline import Perception, perceive
 
 
@@ -28,11 +28,11 @@ from services.perception.pipeline import Perception, perceive
 class VictimAreas:
     """The victim's occupied areas: U_Ak per box, U^u_A per residual cluster, and reported bodies.
 
-    ``shadows``: per reported body, the occupied area of its points as the victim sees them
-    (Lemma 1: hull of their vertical and oblique projections + zeta_h). The body itself is
-    explained by its report (``bodies``), but what it hides from the victim is not: an
-    obstacle behind another vehicle lies in that shadow, and only a neighbour's view can
-    shrink it (Theorem 1), as for any other victim area."""
+    ``shadows``: per reported body the victim sees, what that body hides from the victim
+    (occupied_area.body_shadow_area: the reported box with its shadow from the victim's
+    sensor). The body itself is explained by its report (``bodies``), but what it hides is
+    not: an obstacle behind another vehicle lies in that shadow, and only a neighbour's view
+    can shrink it (Theorem 1), as for any other victim area."""
 
     boxes: list[Area]
     residual: list[Area]
@@ -70,21 +70,21 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
              batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma)
              for i, b in enumerate(p.boxes)]
     by_id = {kb.vehicle_id: kb for kb in known}
-    bodies, seen = [], []
+    bodies, shadows = [], []
     for i, b in enumerate(p.bodies):
         kb = by_id.get(b.vehicle_id)
         if kb is not None:
-            bodies.append(body_area(kb.footprint_m, vehicle_id, i, kb.pose_margin_m(k_sigma) + s.noise_bound_m))
-            seen.append(i)
-    shadows = occupied_areas([(p.bodies[i].points_m, p.column[p.bodies[i].indices], "body", i) for i in seen],
-                             xyz, s, vehicle_id, k_sigma) if seen else []
+            margin = kb.pose_margin_m(k_sigma) + s.noise_bound_m
+            bodies.append(body_area(kb.footprint_m, vehicle_id, i, margin))
+            shadows.append(body_shadow_area(kb.footprint_m, kb.size.height_m, xyz, s.max_range_m, vehicle_id, i,
+                                            margin))
     clutter = []
     if p.clutter_idx.size:
         labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)
         cl = [p.clutter_idx[c] for c in split_labels(labels, k)]
         clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i) for i, c in enumerate(cl)],
                                  xyz, s, vehicle_id, k_sigma)
-    return VictimAreas(boxes, res, bodies, [a for a in shadows if not a.empty], [a for a in clutter if not a.empty])
+    return VictimAreas(boxes, res, bodies, shadows, [a for a in clutter if not a.empty])
 
 
 #: The decision for a body's shadow: real (a vehicle that reports itself), shrunk like a REAL area.

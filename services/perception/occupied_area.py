@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -334,6 +335,30 @@ def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, 
 def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m: float) -> Area:
     """Occupied area of a reported vehicle body: its footprint inflated by the pose margin."""
     poly = inflate(convex_hull(footprint_m), max(margin_m, 1e-3))
+    a, b = halfplanes(poly)
+    return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
+
+
+def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.ndarray, max_range_m: float,
+                     source_vehicle: str, index: int, margin_m: float) -> Area:
+    """What a reported vehicle body hides from a sensor: the body box (footprint inflated by
+    the pose margin, up to ``height_m``) with its shadow, conv(F cup O^p(F x {height})).
+
+    Exact for a convex prism lit from one point: the set of ground points whose ray to the
+    sensor meets the prism is the central projection of the prism, the hull of its footprint
+    and of its top face's oblique projection (Lemma 1's U with the body's own geometry, not
+    with sampled points: a roof between two rings still casts its whole shadow). A top at
+    or above the sensor height casts to the maximum range, pushed out by 1/cos(half the
+    body's angular width) so the hull's chord does not cut the arc."""
+    fp = inflate(convex_hull(np.asarray(footprint_m, np.float64)), max(margin_m, 1e-3))
+    s = np.asarray(sensor_xyz, np.float64)
+    rel = fp - s[None, :2]
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    span = float(np.ptp(np.unwrap(ang - ang[0])))
+    top = np.column_stack([fp, np.full(fp.shape[0], float(height_m))])
+    reach_m = max_range_m / math.cos(min(span, 3.0) / 2.0) if span < math.pi else max_range_m * 10.0
+    proj = oblique_projection(top, s, reach_m)
+    poly = convex_hull(np.vstack([fp, proj]))
     a, b = halfplanes(poly)
     return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
 
