@@ -97,6 +97,38 @@ def _subjects(p: Perception, nbs: list[NeighbourData], passed: dict, victim_body
     return out
 
 
+def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_dec: list[Decision],
+                  nbs: list[NeighbourData], config: FdiiConfig) -> tuple[list, list]:
+    """Theorem 1 for the frame: (the verdict per box, residual cluster and body, the unsafe
+    polygons). Every area that may shrink is judged cell by cell per neighbour in one pass
+    (pointwise tests), and all areas' exact clips run in one batch (the same as area by area)."""
+    pc = config.perception
+    views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
+    # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)
+    subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
+    subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
+    todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
+    cells = {k: area_cells(subjects[k][2], config.sample_spacing_m) for k in todo}
+    evidence: dict[int, dict] = {k: {} for k in todo}
+    for nb in nbs:
+        i_j, blind_j = views[nb.vehicle_id]
+        for k, ev in zip(todo, cell_evidence([cells[k] for k in todo], nb, i_j, blind_j, pc.k_sigma)):
+            evidence[k][nb.vehicle_id] = ev
+    pieces: list[Piece] = []
+    verdicts = []
+    # every area's pieces, their exact clips run in one batch (the same as area by area)
+    plans = [(a, d.verdict, cells.get(k), evidence.get(k)) for k, (_, _, a, d) in enumerate(subjects)]
+    regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
+    for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
+        pieces += ps
+        verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
+    for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
+        pieces.append(Piece(a.polygon_m, "own"))
+        verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
+    unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
+    return verdicts, unsafe
+
+
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
              static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
              cpu_stage_ms: dict[str, float] | None = None) -> FdiiReport:
@@ -144,29 +176,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     res_dec: list[Decision] = [decide_residual([ev[nb.vehicle_id][nk + r] for nb in nbs], config)
                                for r in range(len(p.residual_clusters))]
     t3, c3 = time.perf_counter(), time.thread_time()
-    views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
-    # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)
-    subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
-    subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
-    todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
-    cells = {k: area_cells(subjects[k][2], config.sample_spacing_m) for k in todo}
-    evidence: dict[int, dict] = {k: {} for k in todo}
-    for nb in nbs:
-        i_j, blind_j = views[nb.vehicle_id]
-        for k, ev in zip(todo, cell_evidence([cells[k] for k in todo], nb, i_j, blind_j, pc.k_sigma)):
-            evidence[k][nb.vehicle_id] = ev
-    pieces: list[Piece] = []
-    verdicts = []
-    # every area's pieces, their exact clips run in one batch (the same as area by area)
-    plans = [(a, d.verdict, cells.get(k), evidence.get(k)) for k, (_, _, a, d) in enumerate(subjects)]
-    regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
-    for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
-        pieces += ps
-        verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
-    for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
-        pieces.append(Piece(a.polygon_m, "own"))
-        verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
-    unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
+    verdicts, unsafe = unsafe_region(p, va, box_dec, res_dec, nbs, config)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec
     cls = frame_class(decisions)

@@ -18,8 +18,8 @@ import numpy as np
 from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
+from services.fdii._region_fast import convex_hull_many, hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
-from services.fdii.scan_match import inside_any
 from services.fdii.visibility import in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_by_halfplanes_many, clip_convex,
                                           convex_hull, convex_hulls, halfplanes, halfplanes_many, hbar, inflate,
@@ -83,15 +83,23 @@ def view_polygons(nb: NeighbourData, sides: int, k_sigma: float) -> tuple[np.nda
     return regular_polygon(c, max(view, 1e-3), sides), regular_polygon(c, max(near, 1e-3), sides, outer=True)
 
 
-def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float) -> np.ndarray:
-    """Which samples j's rays give evidence about: in j's free space or in one of U_j."""
+def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float, block_ends: list[int] | None = None) -> np.ndarray:
+    """Which samples j's rays give evidence about: in j's free space or in one of U_j.
+
+    ``block_ends``: s is stored in blocks with y non-decreasing in each (cells of the
+    victim areas, row by row; default: one block sorted by y), so the test against U_j
+    takes inside_any_blocks (the same points as scan_match.inside_any)."""
     d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
     ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma))
     rest = ~ok
     if rest.any():
+        if block_ends is None:
+            order = np.argsort(s[:, 1], kind="stable")
+            return _seen(s[order], nb, k_sigma, [s.shape[0]])[np.argsort(order, kind="stable")]
         # between two columns a sample may be up to one column gap off j's sampled rays
-        ok[rest] = inside_any(s[rest], nb.areas, d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m,
-                              nb.bounds)
+        ends = np.concatenate(([0], np.cumsum(rest)))[np.asarray(block_ends, dtype=np.int64)].tolist()
+        ok[rest] = inside_any_blocks(s[rest], ends, nb.areas,
+                                     d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m, nb.bounds)
     return ok
 
 
@@ -145,7 +153,7 @@ def area_cells(area: Area, spacing_m: float, max_cells: int = 900) -> AreaCells:
     planes = (area.a_l, area.b_l)  # halfplanes(p), kept with the area
     flat = _row_candidates(p, lo, step, nx, ny, 0.7072 * step, planes)
     c = np.column_stack([lo[0] + (flat % nx + 0.5) * step, lo[1] + (flat // nx + 0.5) * step])
-    touch = hbar(c, *planes) <= 0.7072 * step
+    touch = hbar_rows(c, *planes) <= 0.7072 * step
     return AreaCells(c[touch], flat[touch], nx, ny, step)
 
 
@@ -160,7 +168,7 @@ def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
     out = d <= r_in - 1e-9
     amb = np.nonzero(~out & (d <= r_out + 1e-9))[0]
     if amb.size:
-        out[amb] = hbar(c[amb], a, b) <= 0.0  # points_in_convex(c[amb], poly)
+        out[amb] = hbar_rows(c[amb], a, b) <= 0.0  # points_in_convex(c[amb], poly)
     return out
 
 
@@ -176,9 +184,11 @@ def cell_evidence(cells: list[AreaCells], nb: NeighbourData, i_j: np.ndarray, bl
     c = np.concatenate([cl.centres_m for cl in cells])
     judged = _in_disc_polygon(c, i_j) & ~_in_disc_polygon(c, blind_j)
     seen = np.zeros(c.shape[0], dtype=bool)
-    if judged.any():
-        seen[judged] = _seen(c[judged], nb, k_sigma)
     bounds = np.cumsum([0] + [cl.centres_m.shape[0] for cl in cells])
+    if judged.any():
+        # each area's cells row by row: y non-decreasing within each block
+        ends = np.concatenate(([0], np.cumsum(judged)))[bounds[1:]]
+        seen[judged] = _seen(c[judged], nb, k_sigma, ends.tolist())
     return [(judged[lo:hi], seen[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
 
 
@@ -452,7 +462,7 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     bounds = 4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))
     # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
     first_lab = np.concatenate(([0], labels.max(axis=1)))
-    pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)], batch)
+    pieces = _clip_to(area, convex_hull_many([pts[bounds[i]:bounds[i + 1]] for i in range(n_lab)]), batch)
     for j, k in enumerate(todo):
         res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if _kept(q)], res[k][1])
     return res
