@@ -14,7 +14,7 @@ from services.fdii.decision import Decision, decide_box, decide_residual, frame_
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
-from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
+from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, needs_cells, regions_for_areas,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
 from services.perception.occupied_area import Area, body_area, occupied_area, occupied_areas
@@ -108,7 +108,7 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
     subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
     todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
-    cells = {k: area_cells(subjects[k][2], config.sample_spacing_m) for k in todo}
+    cells = dict(zip(todo, area_cells_many([subjects[k][2] for k in todo], config.sample_spacing_m)))
     evidence: dict[int, dict] = {k: {} for k in todo}
     for nb in nbs:
         i_j, blind_j = views[nb.vehicle_id]

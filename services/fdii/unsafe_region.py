@@ -157,6 +157,66 @@ def area_cells(area: Area, spacing_m: float, max_cells: int = 900) -> AreaCells:
     return AreaCells(c[touch], flat[touch], nx, ny, step)
 
 
+def area_cells_many(areas: list[Area], spacing_m: float, max_cells: int = 900) -> list[AreaCells]:
+    """[area_cells(a, spacing_m, max_cells) for a in areas]: the same cells.
+
+    Each area's grid (step, lo, nx, ny) is set up as in area_cells; then _row_candidates of
+    all areas runs as one pass over all their rows (the half-planes padded to the most edges
+    by repeating an area's first one: the same minima, maxima and all()), the same float
+    operations element by element; the centres likewise; and each area's touch test is the
+    same hbar on its own half-planes."""
+    out: list[AreaCells | None] = [None] * len(areas)
+    grid = []
+    for i, area in enumerate(areas):
+        p = area.polygon_m
+        if area.a_l.shape[0] == 0:
+            out[i] = area_cells(area, spacing_m, max_cells)
+            continue
+        area_m2 = polygon_area(p)
+        step = max(spacing_m, float(np.sqrt(area_m2 / max_cells))) if area_m2 > 0 else spacing_m
+        lo, hi = p.min(axis=0) - 0.5 * step, p.max(axis=0) + 0.5 * step
+        nx, ny = max(1, int(np.ceil((hi[0] - lo[0]) / step))), max(1, int(np.ceil((hi[1] - lo[1]) / step)))
+        grid.append((i, step, float(lo[0]), float(lo[1]), nx, ny))
+    if not grid:
+        return out  # type: ignore[return-value]
+    idx = [g[0] for g in grid]
+    step, lo_x, lo_y = (np.array([g[k] for g in grid]) for k in (1, 2, 3))
+    nx, ny = (np.array([g[k] for g in grid], dtype=np.int64) for k in (4, 5))
+    m_max = max(areas[i].a_l.shape[0] for i in idx)
+    a_pad = np.empty((len(idx), m_max, 2))
+    b_pad = np.empty((len(idx), m_max))
+    for j, i in enumerate(idx):
+        a, b = areas[i].a_l, areas[i].b_l
+        a_pad[j], b_pad[j] = a[0], b[0]
+        a_pad[j, :a.shape[0]], b_pad[j, :b.shape[0]] = a, b
+    # _row_candidates(p, lo, step, nx, ny, 0.7072 step, planes) of every area, row by row
+    g = np.repeat(np.arange(len(idx)), ny)
+    r = np.arange(g.size) - np.repeat(np.cumsum(ny) - ny, ny)
+    y = lo_y[g] + (r + 0.5) * step[g]
+    tol = 0.7072 * step
+    rhs = (tol + 1e-6)[g][:, None] - b_pad[g] - y[:, None] * a_pad[g, :, 1]
+    ax = a_pad[g, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = rhs / ax
+    pos, neg = ax > 1e-9, ax < -1e-9
+    x_hi = np.where(pos, bound, np.inf).min(axis=1) + 1e-6
+    x_lo = np.where(neg, bound, -np.inf).max(axis=1) - 1e-6
+    flat_rhs = np.where(~pos & ~neg, rhs + np.abs(ax) * 1e4, 0.0)
+    ok = (flat_rhs >= 0).all(axis=1) & (x_hi >= x_lo)
+    i_lo = np.clip(np.ceil((x_lo - lo_x[g]) / step[g] - 0.5), 0, nx[g]).astype(np.int64)
+    i_hi = np.clip(np.floor((x_hi - lo_x[g]) / step[g] - 0.5), -1, nx[g] - 1).astype(np.int64)
+    n = np.where(ok, np.maximum(i_hi - i_lo + 1, 0), 0)
+    cg = np.repeat(g, n)  # area of each candidate cell
+    flat = np.repeat(r * nx[g] + i_lo - np.concatenate(([0], np.cumsum(n)[:-1])), n) + np.arange(cg.size)
+    c = np.column_stack([lo_x[cg] + (flat % nx[cg] + 0.5) * step[cg], lo_y[cg] + (flat // nx[cg] + 0.5) * step[cg]])
+    ends = np.searchsorted(cg, np.arange(len(idx) + 1))
+    for j, i in enumerate(idx):
+        cj, fj = c[ends[j]:ends[j + 1]], flat[ends[j]:ends[j + 1]]
+        touch = hbar_rows(cj, areas[i].a_l, areas[i].b_l) <= tol[j] if cj.shape[0] else np.zeros(0, dtype=bool)
+        out[i] = AreaCells(cj[touch], fj[touch], int(nx[j]), int(ny[j]), float(step[j]))
+    return out  # type: ignore[return-value]
+
+
 def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """points_in_convex(c, poly) with a disc shortcut: points within the inradius about the centroid
     are inside, points beyond the circumradius outside; only the annulus is tested edge by edge."""
