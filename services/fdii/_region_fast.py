@@ -8,17 +8,14 @@ services.fdii.scan_match calls, computed with fewer numpy calls:
   the exact max taken along contiguous memory (max is exact: any order gives the same value).
 - ``inside_any_blocks``: scan_match.inside_any (P cap (cup_m U_jm) with tolerance) for points
   stored as blocks sorted by y (the cells of each victim area a, row by row).
-- ``convex_hull_many``: [convex_hull(p) for p in point sets], the Akl-Toussaint filter of all
-  sets in one pass, then the same monotone chain / qhull run per set.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import QhullError
 
 from services.perception.occupied_area import Area
-from services.perception.geometry import _AT_DIRS, _monotone_chain, _qhull_vertices, convex_hull, hbar
+from services.perception.geometry import hbar
 
 
 def hbar_rows(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -88,67 +85,3 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
                 continue
             m[idx] = hbar_rows(xy[idx], a.a_l, a.b_l) <= tol_m[idx]
     return m
-
-
-def convex_hull_many(point_sets: list[np.ndarray]) -> list[np.ndarray]:
-    """[convex_hull(p) for p in point_sets] (the same arrays; each p an (n, 2) float64 array).
-
-    convex_hull filters a set of more than 64 points (Akl-Toussaint: the points strictly
-    inside the polygon of its 8 directional extremes, taken in index order, are dropped)
-    before the monotone chain (<= 64 left) or qhull. Here that filter runs on all large sets
-    at once: the same products s . d for the 8 directions (one gemm), the same first argmax
-    per set and direction, and the same cross products e_x (p_y - v_y) - e_y (p_x - v_x)
-    element by element (a set with fewer than 8 distinct extremes repeats its last edge,
-    which leaves "outside some edge" unchanged). The chain / qhull then runs on each set's
-    kept points as in convex_hull.
-    """
-    out: list[np.ndarray | None] = [None] * len(point_sets)
-    big = [i for i, p in enumerate(point_sets) if p.shape[0] > 64]
-    for i, p in enumerate(point_sets):
-        if p.shape[0] <= 64:
-            out[i] = convex_hull(p)
-    if not big:
-        return out  # type: ignore[return-value]
-    counts = np.array([point_sets[i].shape[0] for i in big], dtype=np.int64)
-    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    pts = np.concatenate([point_sets[i] for i in big])
-    proj = pts @ _AT_DIRS.T
-    g = np.repeat(np.arange(len(big)), counts)
-    at_max = proj == np.maximum.reduceat(proj, starts, axis=0)[g]
-    first = np.minimum.reduceat(np.where(at_max, np.arange(pts.shape[0])[:, None], pts.shape[0]), starts, axis=0)
-    ext_idx = np.zeros((len(big), 8), dtype=np.int64)
-    n_ext = np.zeros(len(big), dtype=np.int64)
-    for j, row in enumerate(first.tolist()):
-        e = sorted(set(row))
-        n_ext[j] = len(e)
-        ext_idx[j, :len(e)] = e
-        ext_idx[j, len(e):] = e[-1]
-    # edge k of a set: extreme k -> extreme k + 1 (cyclic over its own n_ext extremes); the
-    # padded edges k >= n_ext repeat edge n_ext - 1 (ext_idx already repeats its vertex)
-    k_nxt = (np.minimum(np.arange(8)[None, :], n_ext[:, None] - 1) + 1) % n_ext[:, None]
-    ext = pts[ext_idx]  # (sets, 8, 2)
-    e = pts[np.take_along_axis(ext_idx, k_nxt, axis=1)] - ext
-    eg, vg = e[g], ext[g]
-    cross = eg[:, :, 0] * (pts[:, 1, None] - vg[:, :, 1])
-    cross -= eg[:, :, 1] * (pts[:, 0, None] - vg[:, :, 0])
-    keep = (cross <= 1e-9).any(axis=1)
-    for j, i in enumerate(big):
-        p = point_sets[i]
-        if n_ext[j] >= 3:
-            k = keep[starts[j]:starts[j] + counts[j]]
-            if not k.all():
-                p = p[k]
-        out[i] = _hull_tail(p)
-    return out  # type: ignore[return-value]
-
-
-def _hull_tail(pts: np.ndarray) -> np.ndarray:
-    """convex_hull after its filter: the monotone chain for <= 64 points, else qhull (the
-    chain if qhull fails on collinear or coincident points)."""
-    if pts.shape[0] <= 64:
-        return _monotone_chain(pts)
-    try:
-        vertices = _qhull_vertices(pts)
-    except QhullError:
-        return _monotone_chain(pts)
-    return pts[vertices]

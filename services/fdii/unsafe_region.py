@@ -18,7 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
-from services.fdii._region_fast import convex_hull_many, hbar_rows, inside_any_blocks
+from services.fdii._region_fast import hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
 from services.fdii.visibility import in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_by_halfplanes_many, clip_convex,
@@ -63,10 +63,34 @@ class ClipBatch:
         return _Pending(len(self._jobs) - 1)
 
     def run(self) -> None:
-        self._out = clip_by_halfplanes_many(self._jobs)
+        """Every clip, each the same polygon as clip_by_halfplanes (however it is routed).
+
+        The lockstep runs as many steps as its clips have cutting half-planes at most; the
+        few clips by a polygon of more than _LOCKSTEP_PLANES edges (a cap blind_j, a 32-gon)
+        are clipped one by one instead, so the lockstep stops at the bulk's number of steps."""
+        big = [len(job[1]) > _LOCKSTEP_PLANES for job in self._jobs]
+        out = iter(clip_by_halfplanes_many([job for job, b in zip(self._jobs, big) if not b]))
+        self._out = [clip_by_halfplanes(*job) if b else next(out) for job, b in zip(self._jobs, big)]
 
     def polygon(self, q: np.ndarray | _Pending) -> np.ndarray:
         return self._out[q.job] if isinstance(q, _Pending) else q
+
+
+#: Clips by a polygon of more half-planes than this run one by one, not in ClipBatch's lockstep.
+_LOCKSTEP_PLANES = 28
+
+
+def _inside_inscribed(p: np.ndarray, poly: np.ndarray) -> bool:
+    """Every vertex of p lies in the disc about poly's centroid c of radius r_in - 1 um,
+    r_in = -max_l h_l(c) (the disc inscribed in convex poly). Then h_l(v) <= |v - c| + h_l(c)
+    < -1 um for every edge l and vertex v (a_l unit), far below subtract_convex's -1e-9 m
+    no-cut bound (and any rounding of these sums): no edge of poly cuts p, p \\ poly is empty."""
+    if p.shape[0] < 3:
+        return False
+    c = poly.mean(axis=0)
+    a, b = _view_halfplanes(poly)
+    r_in = -float((a @ c + b).max())
+    return float(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]).max()) < r_in - 1e-6
 
 
 def _kept(q: np.ndarray | _Pending) -> bool:
@@ -345,7 +369,8 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
         if near.size:
             out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near],
                                     batch)
-    out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
+    if not _inside_inscribed(p, i_j):  # else a \ I_j is empty: subtract_convex gives no piece
+        out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
     if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and bbox_overlap(p, blind_j):  # clip_convex(p, blind_j)
         nb_blind = (batch or ClipBatch(immediate=True)).add(p, *_view_halfplanes(blind_j))
         if _kept(nb_blind):
@@ -522,7 +547,7 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     bounds = 4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))
     # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
     first_lab = np.concatenate(([0], labels.max(axis=1)))
-    pieces = _clip_to(area, convex_hull_many([pts[bounds[i]:bounds[i + 1]] for i in range(n_lab)]), batch)
+    pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)], batch)
     for j, k in enumerate(todo):
         res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if _kept(q)], res[k][1])
     return res
