@@ -40,13 +40,14 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
     """scan_match.inside_any(xy, areas, tol_m, bounds): points inside any U_jm (hbar_m(p) <= tol(p)).
 
     ``xy`` is stored in blocks (``block_ends``: the end of each), y non-decreasing within
-    each block (the cells of one victim area, row by row). The same areas are tested (those
-    within 1 m of the points' bounding box), each on the same window of points (its bounding
-    box + 1.1 max(tol) + 1 um when there are more than _WINDOW_MIN points and more than one
-    such area, else all points): a block whose bounding box misses an area's window has no
-    point in it, and in a block the window's rows are one slice (searchsorted on y), so each
-    block-area pair costs a few small calls instead of a pass over all points. A point is
-    inside iff one area's test holds (an OR: the order areas are tried in is immaterial).
+    each block (the cells of one victim area, row by row). The same areas are tested in the
+    same order (those within 1 m of the points' bounding box), each on the same points:
+    those of its window (its bounding box + 1.1 max(tol) + 1 um when there are more than
+    _WINDOW_MIN points and more than one such area, else all points) not yet inside an
+    earlier area. Only the window is found differently: a block whose bounding box misses
+    it has no point in it, and in a block its rows are one slice (searchsorted on y), so
+    no pass over all points per area is needed. Each area's hbar is one product over the
+    same rows as inside_any's (the same floats, even for a single row).
     """
     m = np.zeros(xy.shape[0], dtype=bool)
     if xy.shape[0] == 0 or not areas:
@@ -59,29 +60,42 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
     windowed = xy.shape[0] > _WINDOW_MIN and near.size > 1
     margin = 1.1 * float(tol_m.max()) + 1e-6 if windowed else np.inf
     w_lo, w_hi = a_lo[near] - margin, a_hi[near] + margin  # each near area's window
-    starts = [0] + list(block_ends[:-1])
-    for b0, b1 in zip(starts, block_ends):
-        if b1 <= b0:
+    ends = np.asarray(block_ends, dtype=np.int64)
+    starts = np.concatenate(([0], ends[:-1]))
+    full = np.nonzero(ends > starts)[0]
+    s_full, e_full = starts[full], ends[full]
+    b_lo = np.minimum.reduceat(xy, s_full, axis=0)
+    b_hi = np.maximum.reduceat(xy, s_full, axis=0)
+    # every (area, block) pair whose boxes meet, area by area; the window's rows of the block
+    pu, pv = np.nonzero((w_lo[:, None, 0] <= b_hi[None, :, 0]) & (b_lo[None, :, 0] <= w_hi[:, None, 0])
+                        & (w_lo[:, None, 1] <= b_hi[None, :, 1]) & (b_lo[None, :, 1] <= w_hi[:, None, 1]))
+    if pu.size == 0:
+        return m
+    ys = xy[:, 1]
+    r0 = np.empty(pu.size, dtype=np.int64)
+    r1 = np.empty(pu.size, dtype=np.int64)
+    for v in np.unique(pv).tolist():
+        k = np.nonzero(pv == v)[0]
+        s0, s1 = int(s_full[v]), int(e_full[v])
+        r0[k] = s0 + np.searchsorted(ys[s0:s1], w_lo[pu[k], 1], side="left")
+        r1[k] = s0 + np.searchsorted(ys[s0:s1], w_hi[pu[k], 1], side="right")
+    x = xy[:, 0]
+    wl, wh = w_lo[:, 0].tolist(), w_hi[:, 0].tolist()
+    pu_l, r0_l, r1_l = pu.tolist(), r0.tolist(), r1.tolist()
+    i = 0
+    while i < len(pu_l):
+        k = pu_l[i]
+        j = i
+        while j < len(pu_l) and pu_l[j] == k:
+            j += 1
+        spans = [(r0_l[q], r1_l[q]) for q in range(i, j) if r1_l[q] > r0_l[q]]
+        i = j
+        a = areas[int(near[k])]
+        if not spans or a.empty:
             continue
-        blk = xy[b0:b1]
-        ys = blk[:, 1]
-        bx_lo, bx_hi = blk[:, 0].min(), blk[:, 0].max()
-        hit = np.nonzero((w_lo[:, 0] <= bx_hi) & (bx_lo <= w_hi[:, 0]) & (w_lo[:, 1] <= ys[-1])
-                         & (ys[0] <= w_hi[:, 1]))[0]
-        if hit.size == 0:
-            continue
-        r0 = np.searchsorted(ys, w_lo[hit, 1], side="left").tolist()
-        r1 = np.searchsorted(ys, w_hi[hit, 1], side="right").tolist()
-        for k, s0, s1 in zip(hit.tolist(), r0, r1):
-            if s1 <= s0:
-                continue
-            x = blk[s0:s1, 0]
-            sel = (x >= w_lo[k, 0]) & (x <= w_hi[k, 0]) & ~m[b0 + s0:b0 + s1]
-            idx = b0 + s0 + np.nonzero(sel)[0]
-            if idx.size == 0:
-                continue
-            a = areas[int(near[k])]
-            if a.empty:
-                continue
+        idx = np.arange(*spans[0]) if len(spans) == 1 else np.concatenate([np.arange(u, w) for u, w in spans])
+        xi = x[idx]
+        idx = idx[(xi >= wl[k]) & (xi <= wh[k]) & ~m[idx]]
+        if idx.size:
             m[idx] = hbar_rows(xy[idx], a.a_l, a.b_l) <= tol_m[idx]
     return m
