@@ -519,20 +519,25 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     found in one sort; each group's piece is then the hull of its cells' corners clipped to
     a, exactly as unseen_pieces builds it. ``batch``: where the clips go (default: run now;
     otherwise the pieces are pending until it runs)."""
-    res: list[tuple[list[np.ndarray], bool]] = [([], bool(seen.any())) for _, seen in evidence]
-    unseen = [judged & ~seen for judged, seen in evidence]
+    if not evidence:
+        return []
+    seen = np.array([sn for _, sn in evidence])
+    any_seen = seen.any(axis=1)
+    res: list[tuple[list[np.ndarray], bool]] = [([], bool(x)) for x in any_seen.tolist()]
+    unseen = np.array([judged for judged, _ in evidence]) & ~seen
     # a neighbour that saw no cell of a has no view of it: its pieces are never used
-    todo = [k for k, (u, (_, seen)) in enumerate(zip(unseen, evidence)) if u.any() and seen.any()]
-    if not todo:
+    todo = np.nonzero(unseen.any(axis=1) & any_seen)[0]
+    if todo.size == 0:
         return res
-    grid = np.zeros((len(todo), cl.ny * cl.nx), dtype=bool)
-    for j, k in enumerate(todo):
-        grid[j, cl.flat[unseen[k]]] = True
-    labels, n_lab = ndimage.label(grid.reshape(len(todo), cl.ny, cl.nx), structure=_PLANAR_8)
-    labels = labels.reshape(len(todo), -1)
-    flat = np.concatenate([cl.flat[unseen[k]] for k in todo])
-    lab = np.concatenate([labels[j, cl.flat[unseen[k]]] for j, k in enumerate(todo)])
-    ctr = np.concatenate([cl.centres_m[unseen[k]] for k in todo])
+    # (grid, cell) of every unseen cell, grid by grid and cell by cell
+    jj, cc = np.nonzero(unseen[todo])
+    flat = cl.flat[cc]
+    grid = np.zeros((todo.size, cl.ny * cl.nx), dtype=bool)
+    grid[jj, flat] = True
+    labels, n_lab = ndimage.label(grid.reshape(todo.size, cl.ny, cl.nx), structure=_PLANAR_8)
+    labels = labels.reshape(todo.size, -1)
+    lab = labels[jj, flat]
+    ctr = cl.centres_m[cc]
     # the hull of a group of cells is the hull of the first and last cell of each of its rows
     order = np.lexsort((flat, lab))
     flat, lab = flat[order], lab[order]
@@ -548,7 +553,7 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
     first_lab = np.concatenate(([0], labels.max(axis=1)))
     pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)], batch)
-    for j, k in enumerate(todo):
+    for j, k in enumerate(todo.tolist()):
         res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if _kept(q)], res[k][1])
     return res
 
@@ -563,12 +568,14 @@ def _clip_to(area: Area, hulls: list[np.ndarray], batch: ClipBatch | None = None
     if p.shape[0] < 3:
         return out
     (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()
+    big = [i for i, h in enumerate(hulls) if h.shape[0] >= 3]
     idx = []
-    for i, h in enumerate(hulls):
-        if h.shape[0] >= 3:
-            (qlx, qly), (qhx, qhy) = h.min(axis=0).tolist(), h.max(axis=0).tolist()
-            if plx <= qhx and qlx <= phx and ply <= qhy and qly <= phy:  # bbox_overlap
-                idx.append(i)
+    if big:  # bbox_overlap(p, hull) for every hull of >= 3 vertices at once
+        v = np.concatenate([hulls[i] for i in big])
+        st = np.cumsum([0] + [hulls[i].shape[0] for i in big[:-1]])
+        (qlx, qly), (qhx, qhy) = np.minimum.reduceat(v, st, axis=0).T, np.maximum.reduceat(v, st, axis=0).T
+        ok = (plx <= qhx) & (qlx <= phx) & (ply <= qhy) & (qly <= phy)
+        idx = [i for i, o in zip(big, ok.tolist()) if o]
     if not idx:
         return out
     planes = halfplanes_many([hulls[i] for i in idx])
