@@ -35,6 +35,15 @@ def hbar_rows(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
 _WINDOW_MIN = 256
 
 
+def _lex(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """(first, second) as complex numbers first + i second, set part by part (no arithmetic:
+    both exact, infinities kept), which numpy compares lexicographically."""
+    out = np.empty(first.shape, dtype=np.complex128)
+    out.real = first
+    out.imag = second
+    return out
+
+
 def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], tol_m: np.ndarray,
                       bounds: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """scan_match.inside_any(xy, areas, tol_m, bounds): points inside any U_jm (hbar_m(p) <= tol(p)).
@@ -52,7 +61,14 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
     m = np.zeros(xy.shape[0], dtype=bool)
     if xy.shape[0] == 0 or not areas:
         return m
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    # each block's bounding box (reduceat: an (n, 2) min over axis 0 is ~30x slower), and all points'
+    ends = np.asarray(block_ends, dtype=np.int64)
+    starts = np.concatenate(([0], ends[:-1]))
+    full = np.nonzero(ends > starts)[0]
+    s_full, e_full = starts[full], ends[full]
+    b_lo = np.minimum.reduceat(xy, s_full, axis=0)
+    b_hi = np.maximum.reduceat(xy, s_full, axis=0)
+    lo, hi = b_lo.min(axis=0), b_hi.max(axis=0)
     a_lo, a_hi = bounds
     near = np.nonzero(~((a_lo > hi + 1.0).any(axis=1) | (a_hi < lo - 1.0).any(axis=1)))[0]
     if near.size == 0:
@@ -60,42 +76,33 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
     windowed = xy.shape[0] > _WINDOW_MIN and near.size > 1
     margin = 1.1 * float(tol_m.max()) + 1e-6 if windowed else np.inf
     w_lo, w_hi = a_lo[near] - margin, a_hi[near] + margin  # each near area's window
-    ends = np.asarray(block_ends, dtype=np.int64)
-    starts = np.concatenate(([0], ends[:-1]))
-    full = np.nonzero(ends > starts)[0]
-    s_full, e_full = starts[full], ends[full]
-    b_lo = np.minimum.reduceat(xy, s_full, axis=0)
-    b_hi = np.maximum.reduceat(xy, s_full, axis=0)
     # every (area, block) pair whose boxes meet, area by area; the window's rows of the block
     pu, pv = np.nonzero((w_lo[:, None, 0] <= b_hi[None, :, 0]) & (b_lo[None, :, 0] <= w_hi[:, None, 0])
                         & (w_lo[:, None, 1] <= b_hi[None, :, 1]) & (b_lo[None, :, 1] <= w_hi[:, None, 1]))
     if pu.size == 0:
         return m
-    ys = xy[:, 1]
-    r0 = np.empty(pu.size, dtype=np.int64)
-    r1 = np.empty(pu.size, dtype=np.int64)
-    for v in np.unique(pv).tolist():
-        k = np.nonzero(pv == v)[0]
-        s0, s1 = int(s_full[v]), int(e_full[v])
-        r0[k] = s0 + np.searchsorted(ys[s0:s1], w_lo[pu[k], 1], side="left")
-        r1[k] = s0 + np.searchsorted(ys[s0:s1], w_hi[pu[k], 1], side="right")
-    x = xy[:, 0]
-    wl, wh = w_lo[:, 0].tolist(), w_hi[:, 0].tolist()
-    pu_l, r0_l, r1_l = pu.tolist(), r0.tolist(), r1.tolist()
-    i = 0
-    while i < len(pu_l):
-        k = pu_l[i]
-        j = i
-        while j < len(pu_l) and pu_l[j] == k:
-            j += 1
-        spans = [(r0_l[q], r1_l[q]) for q in range(i, j) if r1_l[q] > r0_l[q]]
-        i = j
-        a = areas[int(near[k])]
-        if not spans or a.empty:
+    # the slice of block v with y in [lo_y, hi_y]: searchsorted on (block, y) keys, which are in
+    # lexicographic order (blocks one after another, y sorted in each); numpy orders complex
+    # numbers that way (real part, then imaginary), the block number and y both exact
+    key = _lex(np.repeat(np.arange(full.size, dtype=np.float64), e_full - s_full), xy[:, 1])
+    r0 = np.searchsorted(key, _lex(pv.astype(np.float64), w_lo[pu, 1]), side="left")
+    r1 = np.searchsorted(key, _lex(pv.astype(np.float64), w_hi[pu, 1]), side="right")
+    # the candidates: every point of each pair's slice inside the area's x window, area by area
+    n = np.maximum(r1 - r0, 0)
+    pt = np.repeat(r0 - np.concatenate(([0], np.cumsum(n)[:-1])), n) + np.arange(int(n.sum()))
+    ap = np.repeat(pu, n)
+    x = xy[pt, 0]
+    ok = (x >= w_lo[ap, 0]) & (x <= w_hi[ap, 0])
+    pt, ap = pt[ok], ap[ok]
+    cut = np.searchsorted(ap, np.arange(near.size + 1)).tolist()
+    for k in range(near.size):
+        if cut[k + 1] == cut[k]:
             continue
-        idx = np.arange(*spans[0]) if len(spans) == 1 else np.concatenate([np.arange(u, w) for u, w in spans])
-        xi = x[idx]
-        idx = idx[(xi >= wl[k]) & (xi <= wh[k]) & ~m[idx]]
+        a = areas[int(near[k])]
+        if a.empty:
+            continue
+        idx = pt[cut[k]:cut[k + 1]]
+        idx = idx[~m[idx]]  # not yet inside an earlier area
         if idx.size:
             m[idx] = hbar_rows(xy[idx], a.a_l, a.b_l) <= tol_m[idx]
     return m
