@@ -87,9 +87,7 @@ def _inside_inscribed(p: np.ndarray, poly: np.ndarray) -> bool:
     no-cut bound (and any rounding of these sums): no edge of poly cuts p, p \\ poly is empty."""
     if p.shape[0] < 3:
         return False
-    c = poly.mean(axis=0)
-    a, b = _view_halfplanes(poly)
-    r_in = -float((a @ c + b).max())
+    c, r_in, _ = _view_disc(poly)
     return float(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]).max()) < r_in - 1e-6
 
 
@@ -244,10 +242,8 @@ def area_cells_many(areas: list[Area], spacing_m: float, max_cells: int = 900) -
 def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """points_in_convex(c, poly) with a disc shortcut: points within the inradius about the centroid
     are inside, points beyond the circumradius outside; only the annulus is tested edge by edge."""
-    centre = poly.mean(axis=0)
+    centre, r_in, r_out = _view_disc(poly)
     a, b = _view_halfplanes(poly)
-    r_in = float(-(a @ centre + b).max())
-    r_out = float(np.hypot(*(poly - centre).T).max())
     d = np.hypot(c[:, 0] - centre[0], c[:, 1] - centre[1])
     out = d <= r_in - 1e-9
     amb = np.nonzero(~out & (d <= r_out + 1e-9))[0]
@@ -417,8 +413,10 @@ def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray, b
 
 
 #: Half-planes of the view polygons I_j / blind_j by id (each entry holds its polygon, so the
-#: id stays its own): the same arrays halfplanes() gives, computed once per polygon.
+#: id stays its own): the same arrays halfplanes() gives, computed once per polygon; and
+#: their discs (centroid c, inradius r_in = -max_l h_l(c), circumradius), once each.
 _VIEW_PLANES: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
+_VIEW_DISCS: dict[int, tuple[np.ndarray, tuple[np.ndarray, float, float]]] = {}
 
 
 def _view_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -430,6 +428,20 @@ def _view_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     planes = halfplanes(poly)
     _VIEW_PLANES[id(poly)] = (poly, planes)
     return planes
+
+
+def _view_disc(poly: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """(centroid c, inradius -max_l h_l(c), circumradius max |v - c|) of a view polygon."""
+    hit = _VIEW_DISCS.get(id(poly))
+    if hit is not None and hit[0] is poly:
+        return hit[1]
+    if len(_VIEW_DISCS) > 256:
+        _VIEW_DISCS.clear()
+    centre = poly.mean(axis=0)
+    a, b = _view_halfplanes(poly)
+    disc = (centre, float(-(a @ centre + b).max()), float(np.hypot(*(poly - centre).T).max()))
+    _VIEW_DISCS[id(poly)] = (poly, disc)
+    return disc
 
 
 def needs_cells(area: Area, verdict: str) -> bool:
