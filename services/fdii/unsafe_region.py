@@ -347,18 +347,19 @@ def _intersect_overlapping(a: Area, u: Area, ea: np.ndarray | None = None, eu: n
 
 
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray,
-               batch: ClipBatch | None = None) -> list[Piece]:
+               batch: ClipBatch | None = None, box: tuple[np.ndarray, np.ndarray] | None = None) -> list[Piece]:
     """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j.
 
     Only the U_jm whose bounding box meets a's are intersected (one vectorised test); the
     separating-edge tests of all of them, and the h_l each clip starts from, come from two
     matrix products (a's vertices against every near U_jm's half-planes, every near U_jm's
     vertices against a's): the same values as _intersect_overlapping computes pair by pair.
-    ``batch``: where the clips a cap U_jm go (pending pieces until it runs; default: now)."""
+    ``batch``: where the clips a cap U_jm go (pending pieces until it runs; default: now);
+    ``box``: a's bounding box (lo, hi), if known."""
     p = area.polygon_m
     out: list[Piece] = []
+    lo, hi = box if box is not None else (p.min(axis=0), p.max(axis=0))
     if nb.areas:
-        lo, hi = p.min(axis=0), p.max(axis=0)
         a_lo, a_hi = nb.bounds
         near = np.nonzero((a_lo[:, 0] <= hi[0]) & (lo[0] <= a_hi[:, 0]) & (a_lo[:, 1] <= hi[1])
                           & (lo[1] <= a_hi[:, 1]))[0]
@@ -367,7 +368,7 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
                                     batch)
     if not _inside_inscribed(p, i_j):  # else a \ I_j is empty: subtract_convex gives no piece
         out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
-    if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and bbox_overlap(p, blind_j):  # clip_convex(p, blind_j)
+    if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and _box_meets(lo, hi, blind_j):  # clip_convex(p, blind_j)
         nb_blind = (batch or ClipBatch(immediate=True)).add(p, *_view_halfplanes(blind_j))
         if _kept(nb_blind):
             out.append(Piece(nb_blind, "unverified"))
@@ -428,6 +429,28 @@ def _view_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     planes = halfplanes(poly)
     _VIEW_PLANES[id(poly)] = (poly, planes)
     return planes
+
+
+def _box_meets(lo: np.ndarray, hi: np.ndarray, poly: np.ndarray) -> bool:
+    """bbox_overlap(p, poly) for p with bounding box (lo, hi) and a view polygon (its box once)."""
+    (plx, ply), (phx, phy) = lo.tolist(), hi.tolist()
+    (qlx, qly), (qhx, qhy) = _view_box(poly)
+    return (plx <= qhx) and (qlx <= phx) and (ply <= qhy) and (qly <= phy)
+
+
+_VIEW_BOXES: dict[int, tuple[np.ndarray, tuple[list, list]]] = {}
+
+
+def _view_box(poly: np.ndarray) -> tuple[list, list]:
+    """A view polygon's bounding box ([lo_x, lo_y], [hi_x, hi_y]) as Python floats."""
+    hit = _VIEW_BOXES.get(id(poly))
+    if hit is not None and hit[0] is poly:
+        return hit[1]
+    if len(_VIEW_BOXES) > 256:
+        _VIEW_BOXES.clear()
+    box = (poly.min(axis=0).tolist(), poly.max(axis=0).tolist())
+    _VIEW_BOXES[id(poly)] = (poly, box)
+    return box
 
 
 def _view_disc(poly: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -503,12 +526,13 @@ def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], view
             i_j, blind_j = views[nb.vehicle_id]
             ev = cell_evidence([cells], nb, i_j, blind_j, k_sigma)[0]
         evs.append(ev)
+    box = area.polygon_m.min(axis=0), area.polygon_m.max(axis=0)
     for nb, (unseen, any_seen) in zip(neighbours, _unseen_pieces_many(area, cells, evs, batch)):
         if not any_seen:
             continue  # j had no view of a: its silence is no evidence
         used = True
         i_j, blind_j = views[nb.vehicle_id]
-        pieces += pieces_for(area, nb, i_j, blind_j, batch)
+        pieces += pieces_for(area, nb, i_j, blind_j, batch, box)
         pieces += [Piece(q, "unverified") for q in unseen]
     if not used:
         return [Piece(area.polygon_m, "unverified")], True
