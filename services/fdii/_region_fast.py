@@ -8,6 +8,8 @@ services.fdii.scan_match calls, computed with fewer numpy calls:
   the exact max taken along contiguous memory (max is exact: any order gives the same value).
 - ``inside_any_blocks``: scan_match.inside_any (P cap (cup_m U_jm) with tolerance) for points
   stored as blocks sorted by y (the cells of each victim area a, row by row).
+- ``clip_many``: [clip_by_halfplanes(job) for job in jobs], geometry.clip_by_halfplanes_many's
+  lockstep with finished clips set aside.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from services.perception.occupied_area import Area
-from services.perception.geometry import hbar
+import services.perception.geometry as _geometry
+from services.perception.geometry import _NO_CUT_M, AREA_EPS_M2, EMPTY, clip_by_halfplanes, hbar, polygon_area
 
 
 def hbar_rows(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -106,3 +109,111 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
         if idx.size:
             m[idx] = hbar_rows(xy[idx], a.a_l, a.b_l) <= tol_m[idx]
     return m
+
+
+def clip_many(jobs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]) -> list[np.ndarray]:
+    """[clip_by_halfplanes(s, a, b, h) for (s, a, b, h) in jobs]: the same polygons, bit for bit.
+
+    geometry.clip_by_halfplanes_many's lockstep (the clips a cap U_jm, a cap hull of Theorem
+    1, every Sutherland-Hodgman step of all clips at once, _clip_py's rule on all vertices
+    with the same float operations), with the clips ordered by how many half-planes cut
+    them: the clips still running at step k are then a prefix of the order, so a finished
+    clip's vertices are set aside by cutting off the tail, and a step only touches running
+    clips (no mask of finished ones). The tests before clipping are clip_by_halfplanes's:
+    every vertex outside one edge (min_l over the vertices of h_l > 0): empty; the edges
+    that may cut (max over the vertices of h_l > -1e-9 m); none: s itself unless its area
+    is below AREA_EPS_M2 (polygon_area); the final area test is _area_py's sequential
+    shoelace sum (a cumulative sum along each row).
+    """
+    if len(jobs) < _geometry._MANY_MIN:  # below it one by one (read here: tests lower it)
+        return [clip_by_halfplanes(*job) for job in jobs]
+    out: list[np.ndarray] = [EMPTY] * len(jobs)
+    idx = [j for j, job in enumerate(jobs) if job[1].shape[0]]
+    if not idx:
+        return out
+    n_j = len(idx)
+    n = np.array([jobs[j][0].shape[0] for j in idx], dtype=np.int64)
+    m = np.array([jobs[j][1].shape[0] for j in idx], dtype=np.int64)
+    width, m_max = int(n.max()), int(m.max())
+    # h of every job, its rows padded with copies of its first row (the same minima and maxima)
+    hh = np.zeros((n_j, width, m_max))
+    ab = np.zeros((n_j, m_max, 3))
+    for r, j in enumerate(idx):
+        s, a, b, h = jobs[j]
+        h = s @ a.T + b[None, :] if h is None else h
+        hh[r, :s.shape[0], :a.shape[0]] = h
+        hh[r, s.shape[0]:, :a.shape[0]] = h[0]
+        ab[r, :a.shape[0], :2] = a
+        ab[r, :a.shape[0], 2] = b
+    plane_ok = np.arange(m_max)[None, :] < m[:, None]
+    empty = ((hh.min(axis=1) > 0) & plane_ok).any(axis=1)
+    cut = (hh.max(axis=1) > -_NO_CUT_M) & plane_ok
+    k_all = cut.sum(axis=1)
+    for r in np.nonzero(~empty & (k_all == 0))[0].tolist():
+        s = jobs[idx[r]][0]
+        out[idx[r]] = s if polygon_area(s) > AREA_EPS_M2 else EMPTY
+    run = np.nonzero(~empty & (k_all > 0))[0]
+    if run.size == 0:
+        return out
+    run = run[np.argsort(-k_all[run], kind="stable")]  # most cutting planes first
+    k_r = k_all[run]
+    cut = cut[run]
+    planes = np.zeros((run.size, int(k_r[0]), 3))
+    rr, cc = np.nonzero(cut)
+    planes[rr, np.cumsum(cut, axis=1)[rr, cc] - 1] = ab[run[rr], cc]
+    cnt = n[run]
+    v = np.concatenate([jobs[idx[r]][0] for r in run.tolist()])
+    x, y = v[:, 0].copy(), v[:, 1].copy()
+    g = np.repeat(np.arange(run.size), cnt)
+    # live[k]: how many clips (a prefix) are still cut at step k
+    live = np.searchsorted(-k_r, -np.arange(int(k_r[0])), side="left").tolist()
+    done: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    for k, n_live in enumerate(live):
+        if n_live < cnt.size:  # the clips with k_r <= k are finished: set their vertices aside
+            v_live = int(np.searchsorted(g, n_live))
+            done.append((x[v_live:], y[v_live:], g[v_live:]))
+            x, y, g, cnt = x[:v_live], y[:v_live], g[:v_live], cnt[:n_live]
+        if x.size == 0:
+            break
+        pk = planes[g, k]
+        d = x * pk[:, 0] + y * pk[:, 1] + pk[:, 2]
+        ins = d <= 0
+        starts = np.cumsum(cnt) - cnt
+        nxt = np.arange(1, x.size + 1)
+        full = cnt > 0
+        nxt[(starts + cnt - 1)[full]] = starts[full]
+        dn = d[nxt]
+        cross = ins != ins[nxt]
+        t = np.zeros_like(d)
+        np.divide(d, d - dn, out=t, where=cross)
+        # per vertex: the vertex if inside, then the crossing on edge (i, i+1) if any
+        keep = _interleave(ins, cross)
+        x = _interleave(x, x + t * (x[nxt] - x))[keep]
+        y = _interleave(y, y + t * (y[nxt] - y))[keep]
+        g = _interleave(g, g)[keep]
+        cnt = np.bincount(g, minlength=cnt.size)
+    done.append((x, y, g))
+    x = np.concatenate([dx for dx, _, _ in reversed(done)])
+    y = np.concatenate([dy for _, dy, _ in reversed(done)])
+    g = np.concatenate([dg for _, _, dg in reversed(done)])
+    cnt = np.bincount(g, minlength=run.size)
+    # _area_py: acc += x_i y_{i+1} - y_i x_{i+1}, i = 0 .. n-1 in order, per row of a padded array
+    starts = np.cumsum(cnt) - cnt
+    nxt = np.arange(1, x.size + 1)
+    full = cnt > 0
+    nxt[(starts + cnt - 1)[full]] = starts[full]
+    term = np.zeros((run.size, int(cnt.max()) if x.size else 1))
+    term[g, np.arange(x.size) - starts[g]] = x * y[nxt] - y * x[nxt]
+    area = 0.5 * np.abs(np.cumsum(term, axis=1)[:, -1])
+    res = np.stack([x, y], axis=1)
+    for r in np.nonzero((cnt >= 3) & (area > AREA_EPS_M2))[0].tolist():
+        out[idx[int(run[r])]] = res[starts[r]:starts[r] + cnt[r]]
+    return out
+
+
+def _interleave(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """[p_0, q_0, p_1, q_1, ...] of two equally long 1-D arrays."""
+    out = np.empty(2 * p.size, dtype=p.dtype)
+    out[0::2] = p
+    out[1::2] = q
+    return out

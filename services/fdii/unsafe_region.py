@@ -18,12 +18,12 @@ import numpy as np
 from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
-from services.fdii._region_fast import hbar_rows, inside_any_blocks
+from services.fdii._region_fast import clip_many, hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
 from services.fdii.visibility import in_free_space, margin_for
-from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_by_halfplanes_many, clip_convex,
-                                          convex_hull, convex_hulls, halfplanes, halfplanes_many, hbar, inflate,
-                                          inflate_many, points_in_convex, polygon_area, regular_polygon, sample_polygon,
+from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
+                                          convex_hulls, halfplanes, halfplanes_many, inflate, inflate_many,
+                                          points_in_convex, polygon_area, regular_polygon, sample_polygon,
                                           subtract_convex)
 from services.perception.occupied_area import Area
 
@@ -45,7 +45,7 @@ class _Pending:
 
 class ClipBatch:
     """The exact clips of a frame's unsafe region (a cap U_jm, a cap unseen hull), collected
-    while the pieces are planned and then run together (clip_by_halfplanes_many: the same
+    while the pieces are planned and then run together (_region_fast.clip_many: the same
     polygons as one clip_by_halfplanes each). ``immediate``: each clip runs when it is added
     (the reference, area by area)."""
 
@@ -63,21 +63,10 @@ class ClipBatch:
         return _Pending(len(self._jobs) - 1)
 
     def run(self) -> None:
-        """Every clip, each the same polygon as clip_by_halfplanes (however it is routed).
-
-        The lockstep runs as many steps as its clips have cutting half-planes at most; the
-        few clips by a polygon of more than _LOCKSTEP_PLANES edges (a cap blind_j, a 32-gon)
-        are clipped one by one instead, so the lockstep stops at the bulk's number of steps."""
-        big = [len(job[1]) > _LOCKSTEP_PLANES for job in self._jobs]
-        out = iter(clip_by_halfplanes_many([job for job, b in zip(self._jobs, big) if not b]))
-        self._out = [clip_by_halfplanes(*job) if b else next(out) for job, b in zip(self._jobs, big)]
+        self._out = clip_many(self._jobs)
 
     def polygon(self, q: np.ndarray | _Pending) -> np.ndarray:
         return self._out[q.job] if isinstance(q, _Pending) else q
-
-
-#: Clips by a polygon of more half-planes than this run one by one, not in ClipBatch's lockstep.
-_LOCKSTEP_PLANES = 28
 
 
 def _inside_inscribed(p: np.ndarray, poly: np.ndarray) -> bool:
@@ -490,7 +479,7 @@ def regions_for_areas(subjects: list[tuple[Area, str, AreaCells | None, dict | N
     """[region_for_area(a, verdict, ..., cells, evidence) for (a, verdict, cells, evidence) in
     subjects]: the same pieces in the same order. Every exact clip of the frame (a cap U_jm
     of all areas and neighbours, a cap the hulls of unseen cells) is planned first and run in
-    one batch (ClipBatch, clip_by_halfplanes_many)."""
+    one batch (ClipBatch, _region_fast.clip_many)."""
     batch = ClipBatch()
     plans = [_plan_region(a, v, neighbours, views, spacing_m, k_sigma, c, e, batch) for a, v, c, e in subjects]
     batch.run()
