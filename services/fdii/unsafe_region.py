@@ -20,7 +20,7 @@ from scipy import ndimage
 from proto.fdii import UnsafePolygon
 from services.fdii._region_fast import clip_many, hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
-from services.fdii.visibility import in_free_space, margin_for
+from services.fdii.visibility import column_of, in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
                                           convex_hulls, halfplanes, halfplanes_many, inflate, inflate_many,
                                           points_in_convex, polygon_area, regular_polygon, sample_polygon,
@@ -100,8 +100,12 @@ def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float, block_ends: list[int
     ``block_ends``: s is stored in blocks with y non-decreasing in each (cells of the
     victim areas, row by row; default: one block sorted by y), so the test against U_j
     takes inside_any_blocks (the same points as scan_match.inside_any)."""
-    d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
-    ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma))
+    cols = column_of(nb.free, s)
+    if np.array_equal(nb.free.sensor_xyz[:2], nb.sensor_xyz[:2]):
+        d = cols[2]  # the same hypot of the same differences
+    else:
+        d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
+    ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma), cols)
     rest = ~ok
     if rest.any():
         if block_ends is None:
@@ -246,19 +250,66 @@ def cell_evidence(cells: list[AreaCells], nb: NeighbourData, i_j: np.ndarray, bl
     """(judged, seen) per cell set: centre in I_j and outside blind_j; and seen by j (_seen).
 
     Every test is per cell centre, so the cells of all victim areas are judged in one pass
-    per neighbour (the same values as area by area).
+    per neighbour (the same values as area by area); the cells' concatenation and each
+    set's bounding box are built once for all neighbours (_cell_blocks).
     """
     if not cells:
         return []
-    c = np.concatenate([cl.centres_m for cl in cells])
-    judged = _in_disc_polygon(c, i_j) & ~_in_disc_polygon(c, blind_j)
+    c, bounds, b_lo, b_hi = _cell_blocks(cells)
+    judged = _in_disc_blocks(c, bounds, b_lo, b_hi, i_j) & ~_in_disc_blocks(c, bounds, b_lo, b_hi, blind_j)
     seen = np.zeros(c.shape[0], dtype=bool)
-    bounds = np.cumsum([0] + [cl.centres_m.shape[0] for cl in cells])
     if judged.any():
         # each area's cells row by row: y non-decreasing within each block
         ends = np.concatenate(([0], np.cumsum(judged)))[bounds[1:]]
         seen[judged] = _seen(c[judged], nb, k_sigma, ends.tolist())
     return [(judged[lo:hi], seen[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
+
+
+#: The last cell sets' concatenation (cell_evidence runs once per neighbour on the same sets).
+_CELL_BLOCKS: list[tuple[list[AreaCells], tuple]] = []
+
+
+def _cell_blocks(cells: list[AreaCells]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(all centres, set boundaries, each set's bounding box lo / hi) of a list of cell sets."""
+    for held, blocks in _CELL_BLOCKS:
+        if len(held) == len(cells) and all(x is y for x, y in zip(held, cells)):
+            return blocks
+    c = np.concatenate([cl.centres_m for cl in cells])
+    bounds = np.cumsum([0] + [cl.centres_m.shape[0] for cl in cells])
+    full = np.flatnonzero(bounds[1:] > bounds[:-1])
+    b_lo = np.full((len(cells), 2), np.inf)
+    b_hi = np.full((len(cells), 2), -np.inf)
+    if full.size:
+        b_lo[full] = np.minimum.reduceat(c, bounds[full], axis=0)
+        b_hi[full] = np.maximum.reduceat(c, bounds[full], axis=0)
+    blocks = (c, bounds, b_lo, b_hi)
+    _CELL_BLOCKS[:] = [(list(cells), blocks)]
+    return blocks
+
+
+def _in_disc_blocks(c: np.ndarray, bounds: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray, poly: np.ndarray
+                    ) -> np.ndarray:
+    """_in_disc_polygon(c, poly) for cells stored in sets with bounding boxes [b_lo, b_hi].
+
+    A set whose box lies within r_in - 1 um of the centroid has every centre at d <= r_in - 1e-9
+    (inside), one whose box lies beyond r_out + 1 um every centre at d > r_out + 1e-9 (outside):
+    neither has a centre in the annulus, so only the other sets are tested centre by centre
+    (the same annulus points, hence the same hbar rows)."""
+    centre, r_in, r_out = _view_disc(poly)
+    far = np.maximum(np.abs(b_lo - centre), np.abs(b_hi - centre))
+    gap = np.maximum(np.maximum(b_lo - centre, centre - b_hi), 0.0)
+    inside = np.hypot(far[:, 0], far[:, 1]) < r_in - 1e-6
+    outside = np.hypot(gap[:, 0], gap[:, 1]) > r_out + 1e-6
+    if inside.all():
+        return np.ones(c.shape[0], dtype=bool)
+    if outside.all():
+        return np.zeros(c.shape[0], dtype=bool)
+    out = np.repeat(inside, np.diff(bounds))
+    test = ~(inside | outside)
+    if test.any():
+        idx = np.concatenate([np.arange(bounds[k], bounds[k + 1]) for k in np.flatnonzero(test).tolist()])
+        out[idx] = _in_disc_polygon(c[idx], poly)
+    return out
 
 
 def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
