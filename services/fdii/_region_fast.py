@@ -33,6 +33,14 @@ def hbar_rows(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return h.T.copy().max(axis=0)
 
 
+def hbar_gemm(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """hbar_rows of rows taken from a larger batch: a single row is evaluated as two (itself
+    twice), so its h_l come from the gemm the whole batch would use, not a gemv."""
+    if points_xy.shape[0] == 1 and a.shape[0] >= 2:
+        return hbar_rows(np.concatenate((points_xy, points_xy)), a, b)[:1]
+    return hbar_rows(points_xy, a, b)
+
+
 #: scan_match.inside_any switches to bounding-box windows above this many points (and more
 #: than one near area); below it every point is tested against every near area.
 _WINDOW_MIN = 256

@@ -18,7 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
-from services.fdii._region_fast import clip_many, hbar_rows, inside_any_blocks
+from services.fdii._region_fast import clip_many, hbar_gemm, hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
 from services.fdii.visibility import column_of, in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
@@ -178,8 +178,9 @@ def area_cells_many(areas: list[Area], spacing_m: float, max_cells: int = 900) -
     Each area's grid (step, lo, nx, ny) is set up as in area_cells; then _row_candidates of
     all areas runs as one pass over all their rows (the half-planes padded to the most edges
     by repeating an area's first one: the same minima, maxima and all()), the same float
-    operations element by element; the centres likewise; and each area's touch test is the
-    same hbar on its own half-planes."""
+    operations element by element; the centres likewise. The touch test hbar <= 0.7072 step
+    holds for the cells _sure_touch finds (no hbar needed: it cannot fail there); the other
+    candidates get the same hbar on the area's half-planes (the same gemm rows)."""
     out: list[AreaCells | None] = [None] * len(areas)
     grid = []
     for i, area in enumerate(areas):
@@ -224,12 +225,39 @@ def area_cells_many(areas: list[Area], spacing_m: float, max_cells: int = 900) -
     cg = np.repeat(g, n)  # area of each candidate cell
     flat = np.repeat(r * nx[g] + i_lo - np.concatenate(([0], np.cumsum(n)[:-1])), n) + np.arange(cg.size)
     c = np.column_stack([lo_x[cg] + (flat % nx[cg] + 0.5) * step[cg], lo_y[cg] + (flat // nx[cg] + 0.5) * step[cg]])
+    sure = _sure_touch(c[:, 0], np.repeat(np.arange(g.size), n), (tol - 1e-6)[g], y, a_pad[g], b_pad[g],
+                       np.maximum(np.abs(lo_x), np.abs(lo_x + nx * step))[g])
     ends = np.searchsorted(cg, np.arange(len(idx) + 1))
     for j, i in enumerate(idx):
         cj, fj = c[ends[j]:ends[j + 1]], flat[ends[j]:ends[j + 1]]
-        touch = hbar_rows(cj, areas[i].a_l, areas[i].b_l) <= tol[j] if cj.shape[0] else np.zeros(0, dtype=bool)
+        if cj.shape[0] < 2:  # one row: its hbar as area_cells computes it (one gemv)
+            touch = hbar_rows(cj, areas[i].a_l, areas[i].b_l) <= tol[j] if cj.shape[0] else np.zeros(0, dtype=bool)
+        else:
+            touch = sure[ends[j]:ends[j + 1]].copy()
+            amb = np.flatnonzero(~touch)
+            if amb.size:
+                touch[amb] = hbar_gemm(cj[amb], areas[i].a_l, areas[i].b_l) <= tol[j]
         out[i] = AreaCells(cj[touch], fj[touch], int(nx[j]), int(ny[j]), float(step[j]))
     return out  # type: ignore[return-value]
+
+
+def _sure_touch(x: np.ndarray, row: np.ndarray, t_in: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray,
+                x_abs: np.ndarray) -> np.ndarray:
+    """Cells (centre x, grid row ``row``) whose centre provably has hbar <= t_in + 1e-12 m: per row
+    (y, tolerance t_in, half-planes a, b, |x| bound x_abs) the x-interval where every
+    h_l = a0 x + a1 y + b <= t_in, as _row_candidates bounds it (a0 x <= t_in - b - a1 y) with
+    no slack outward; an edge with |a0| <= 1e-9 must hold for every |x| <= x_abs. The bounds'
+    rounding (~1e-13 m at these coordinates) is far below the 1 um that t_in = tol - 1 um
+    leaves, so these cells pass area_cells' test hbar <= tol, whatever its rounding."""
+    rhs = t_in[:, None] - b - y[:, None] * a[:, :, 1]
+    ax = a[:, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = rhs / ax
+    pos, neg = ax > 1e-9, ax < -1e-9
+    x_hi = np.where(pos, bound, np.inf).min(axis=1)
+    x_lo = np.where(neg, bound, -np.inf).max(axis=1)
+    ok = (np.where(~pos & ~neg, rhs - np.abs(ax) * x_abs[:, None], 0.0) >= 0).all(axis=1)
+    return ok[row] & (x <= x_hi[row]) & (x >= x_lo[row])
 
 
 def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
