@@ -13,6 +13,7 @@ vanishes exactly because a cap U_jm is empty where j saw free space.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import accumulate
 
 import numpy as np
 from scipy import ndimage
@@ -462,15 +463,15 @@ def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray, b
             if q.shape[0] >= 3:
                 out.append(Piece(q, "verified"))
         return out
-    rs = np.concatenate(([0], np.cumsum(nu)))
-    cs = np.concatenate(([0], np.cumsum(mu)))
+    rs = [0, *accumulate(nu)]  # Python ints: cheaper to slice with than numpy scalars
+    cs = [0, *accumulate(mu)]
     hu = np.concatenate([u.polygon_m for u in us]) @ a.a_l.T + a.b_l[None, :]  # U_jm's vertices in a's h_l
     ha = pa @ np.concatenate([u.a_l for u in us]).T + np.concatenate([u.b_l for u in us])[None, :]
     sep_u = (np.minimum.reduceat(hu, rs[:-1], axis=0) >= 0).any(axis=1)
     sep_a = np.logical_or.reduceat(ha.min(axis=0) >= 0, cs[:-1])
-    small_a = ea[0] * ea[1] <= eus[:, 0] * eus[:, 1]
+    small_a = (ea[0] * ea[1] <= eus[:, 0] * eus[:, 1]).tolist()
     out = []
-    for k in np.nonzero(~(sep_u | sep_a))[0].tolist():
+    for k in np.flatnonzero(~(sep_u | sep_a)).tolist():
         u = us[k]
         if small_a[k]:
             q = batch.add(pa, u.a_l, u.b_l, ha[:, cs[k]:cs[k + 1]])
