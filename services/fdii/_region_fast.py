@@ -4,8 +4,10 @@ Each function here is the same values as a loop of services.perception.geometry 
 services.fdii.scan_match calls, computed with fewer numpy calls:
 
 - ``hbar_rows``: hbar(s) = max_l h_l(s), h_l(s) = a_l . s + b_l, from the same matrix product
-  (one BLAS gemm: every row's h_l is the same floats whatever other rows are in the batch),
-  the exact max taken along contiguous memory (max is exact: any order gives the same value).
+  (one BLAS gemm: a row's h_l are the same floats whatever other rows (>= 1) share the batch;
+  a single row goes through a gemv, which may round differently, hence ``hbar_gemm``), the
+  exact max taken along contiguous memory (max is exact: any order gives the same value).
+- ``hbar_gemm``: hbar_rows of rows taken out of a larger batch (one row evaluated as two).
 - ``inside_any_blocks``: scan_match.inside_any (P cap (cup_m U_jm) with tolerance) for points
   stored as blocks sorted by y (the cells of each victim area a, row by row).
 - ``clip_many``: [clip_by_halfplanes(job) for job in jobs], geometry.clip_by_halfplanes_many's
@@ -16,9 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.perception.occupied_area import Area
 import services.perception.geometry as _geometry
 from services.perception.geometry import _NO_CUT_M, AREA_EPS_M2, EMPTY, clip_by_halfplanes, hbar, polygon_area
+from services.perception.occupied_area import Area
 
 
 def hbar_rows(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
