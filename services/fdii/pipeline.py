@@ -15,7 +15,7 @@ from services.fdii.decision import Decision, decide_box, decide_residual, frame_
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
-from services.fdii.unsafe_region import (Piece, area_cells, cell_evidence, needs_cells, regions_for_areas,
+from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, needs_cells, regions_for_areas,
                                         to_unsafe_polygons, view_polygons)
 from services.perception.bodies import KnownBody
 from services.perception.geometry import halfplanes, regular_polygon, subtract_convex
@@ -149,6 +149,43 @@ def _subjects(p: Perception, nbs: list[NeighbourData], passed: dict, victim_body
     return out
 
 
+def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_dec: list[Decision],
+                  nbs: list[NeighbourData], config: FdiiConfig) -> tuple[list, list]:
+    """Theorem 1 for the frame: (the verdict per box, residual cluster and body, the unsafe
+    polygons). Every area that may shrink is judged cell by cell per neighbour in one pass
+    (pointwise tests), and all areas' exact clips run in one batch (the same as area by area)."""
+    pc = config.perception
+    views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
+    # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)
+    subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
+    subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
+    # what the reported bodies hide from the victim and the clutter clusters: real (never an
+    # attack), shrunk only where a neighbour sees (Theorem 1); no verdict of their own
+    subjects += [("shadow", a.index, a, _SHADOW) for a in [*va.shadows, *va.clutter]]
+    todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
+    cells = dict(zip(todo, area_cells_many([subjects[k][2] for k in todo], config.sample_spacing_m)))
+    evidence: dict[int, dict] = {k: {} for k in todo}
+    for nb in nbs:
+        i_j, blind_j = views[nb.vehicle_id]
+        for k, ev in zip(todo, cell_evidence([cells[k] for k in todo], nb, i_j, blind_j, pc.k_sigma)):
+            evidence[k][nb.vehicle_id] = ev
+    pieces: list[Piece] = []
+    verdicts = []
+    # every area's pieces, their exact clips run in one batch (the same as area by area)
+    plans = [(a, d.verdict, cells.get(k), evidence.get(k)) for k, (_, _, a, d) in enumerate(subjects)]
+    regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
+    for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
+        pieces += ps
+        if kind != "shadow":
+            verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
+    for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
+        pieces.append(Piece(a.polygon_m, "own"))
+        verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
+    pieces += beyond_range_pieces(nbs, p.sensor_xyz, p.sensor.max_range_m)
+    unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
+    return verdicts, unsafe
+
+
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
              static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
              cpu_stage_ms: dict[str, float] | None = None) -> FdiiReport:
@@ -196,34 +233,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     res_dec: list[Decision] = [decide_residual([ev[nb.vehicle_id][nk + r] for nb in nbs], config)
                                for r in range(len(p.residual_clusters))]
     t3, c3 = time.perf_counter(), time.thread_time()
-    views = {nb.vehicle_id: view_polygons(nb, config.view_polygon_sides, pc.k_sigma) for nb in nbs}
-    # the cells of every area that may shrink, judged per neighbour in one pass (pointwise tests)
-    subjects = [("box", i, a, d) for i, (a, d) in enumerate(zip(va.boxes, box_dec))]
-    subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
-    # what the reported bodies hide from the victim: real (never an attack), shrunk only where
-    # a neighbour sees (Theorem 1); no verdict of its own (the body's is EXPLAINED)
-    subjects += [("shadow", a.index, a, _SHADOW) for a in [*va.shadows, *va.clutter]]
-    todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
-    cells = {k: area_cells(subjects[k][2], config.sample_spacing_m) for k in todo}
-    evidence: dict[int, dict] = {k: {} for k in todo}
-    for nb in nbs:
-        i_j, blind_j = views[nb.vehicle_id]
-        for k, ev in zip(todo, cell_evidence([cells[k] for k in todo], nb, i_j, blind_j, pc.k_sigma)):
-            evidence[k][nb.vehicle_id] = ev
-    pieces: list[Piece] = []
-    verdicts = []
-    # every area's pieces, their exact clips run in one batch (the same as area by area)
-    plans = [(a, d.verdict, cells.get(k), evidence.get(k)) for k, (_, _, a, d) in enumerate(subjects)]
-    regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
-    for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
-        pieces += ps
-        if kind != "shadow":
-            verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
-    for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
-        pieces.append(Piece(a.polygon_m, "own"))
-        verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
-    pieces += beyond_range_pieces(nbs, p.sensor_xyz, p.sensor.max_range_m)
-    unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
+    verdicts, unsafe = unsafe_region(p, va, box_dec, res_dec, nbs, config)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec
     cls = frame_class(decisions)

@@ -13,17 +13,18 @@ vanishes exactly because a cap U_jm is empty where j saw free space.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import accumulate
 
 import numpy as np
 from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
+from services.fdii._region_fast import clip_many, hbar_gemm, hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
-from services.fdii.scan_match import inside_any
-from services.fdii.visibility import in_free_space, margin_for
-from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_by_halfplanes_many, clip_convex,
-                                          convex_hull, convex_hulls, halfplanes, halfplanes_many, hbar, inflate,
-                                          inflate_many, points_in_convex, polygon_area, regular_polygon, sample_polygon,
+from services.fdii.visibility import column_of, in_free_space, margin_for
+from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
+                                          convex_hulls, halfplanes, halfplanes_many, inflate, inflate_many,
+                                          points_in_convex, polygon_area, regular_polygon, sample_polygon,
                                           subtract_convex)
 from services.perception.occupied_area import Area
 
@@ -45,7 +46,7 @@ class _Pending:
 
 class ClipBatch:
     """The exact clips of a frame's unsafe region (a cap U_jm, a cap unseen hull), collected
-    while the pieces are planned and then run together (clip_by_halfplanes_many: the same
+    while the pieces are planned and then run together (_region_fast.clip_many: the same
     polygons as one clip_by_halfplanes each). ``immediate``: each clip runs when it is added
     (the reference, area by area)."""
 
@@ -63,10 +64,21 @@ class ClipBatch:
         return _Pending(len(self._jobs) - 1)
 
     def run(self) -> None:
-        self._out = clip_by_halfplanes_many(self._jobs)
+        self._out = clip_many(self._jobs)
 
     def polygon(self, q: np.ndarray | _Pending) -> np.ndarray:
         return self._out[q.job] if isinstance(q, _Pending) else q
+
+
+def _inside_inscribed(p: np.ndarray, poly: np.ndarray) -> bool:
+    """Every vertex of p lies in the disc about poly's centroid c of radius r_in - 1 um,
+    r_in = -max_l h_l(c) (the disc inscribed in convex poly). Then h_l(v) <= |v - c| + h_l(c)
+    < -1 um for every edge l and vertex v (a_l unit), far below subtract_convex's -1e-9 m
+    no-cut bound (and any rounding of these sums): no edge of poly cuts p, p \\ poly is empty."""
+    if p.shape[0] < 3:
+        return False
+    c, r_in, _ = _view_disc(poly)
+    return float(np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]).max()) < r_in - 1e-6
 
 
 def _kept(q: np.ndarray | _Pending) -> bool:
@@ -83,15 +95,27 @@ def view_polygons(nb: NeighbourData, sides: int, k_sigma: float) -> tuple[np.nda
     return regular_polygon(c, max(view, 1e-3), sides), regular_polygon(c, max(near, 1e-3), sides, outer=True)
 
 
-def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float) -> np.ndarray:
-    """Which samples j's rays give evidence about: in j's free space or in one of U_j."""
-    d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
-    ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma))
+def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float, block_ends: list[int] | None = None) -> np.ndarray:
+    """Which samples j's rays give evidence about: in j's free space or in one of U_j.
+
+    ``block_ends``: s is stored in blocks with y non-decreasing in each (cells of the
+    victim areas, row by row; default: one block sorted by y), so the test against U_j
+    takes inside_any_blocks (the same points as scan_match.inside_any)."""
+    cols = column_of(nb.free, s)
+    if np.array_equal(nb.free.sensor_xyz[:2], nb.sensor_xyz[:2]):
+        d = cols[2]  # the same hypot of the same differences
+    else:
+        d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
+    ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma), cols)
     rest = ~ok
     if rest.any():
+        if block_ends is None:
+            order = np.argsort(s[:, 1], kind="stable")
+            return _seen(s[order], nb, k_sigma, [s.shape[0]])[np.argsort(order, kind="stable")]
         # between two columns a sample may be up to one column gap off j's sampled rays
-        ok[rest] = inside_any(s[rest], nb.areas, d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m,
-                              nb.bounds)
+        ends = np.concatenate(([0], np.cumsum(rest)))[np.asarray(block_ends, dtype=np.int64)].tolist()
+        ok[rest] = inside_any_blocks(s[rest], ends, nb.areas,
+                                     d[rest] * nb.sensor.azimuth_step_rad + nb.sensor.noise_bound_m, nb.bounds)
     return ok
 
 
@@ -145,22 +169,108 @@ def area_cells(area: Area, spacing_m: float, max_cells: int = 900) -> AreaCells:
     planes = (area.a_l, area.b_l)  # halfplanes(p), kept with the area
     flat = _row_candidates(p, lo, step, nx, ny, 0.7072 * step, planes)
     c = np.column_stack([lo[0] + (flat % nx + 0.5) * step, lo[1] + (flat // nx + 0.5) * step])
-    touch = hbar(c, *planes) <= 0.7072 * step
+    touch = hbar_rows(c, *planes) <= 0.7072 * step
     return AreaCells(c[touch], flat[touch], nx, ny, step)
+
+
+def area_cells_many(areas: list[Area], spacing_m: float, max_cells: int = 900) -> list[AreaCells]:
+    """[area_cells(a, spacing_m, max_cells) for a in areas]: the same cells.
+
+    Each area's grid (step, lo, nx, ny) is set up as in area_cells; then _row_candidates of
+    all areas runs as one pass over all their rows (the half-planes padded to the most edges
+    by repeating an area's first one: the same minima, maxima and all()), the same float
+    operations element by element; the centres likewise. The touch test hbar <= 0.7072 step
+    holds for the cells _sure_touch finds (no hbar needed: it cannot fail there); the other
+    candidates get the same hbar on the area's half-planes (the same gemm rows)."""
+    out: list[AreaCells | None] = [None] * len(areas)
+    grid = []
+    for i, area in enumerate(areas):
+        p = area.polygon_m
+        if area.a_l.shape[0] == 0:
+            out[i] = area_cells(area, spacing_m, max_cells)
+            continue
+        area_m2 = polygon_area(p)
+        step = max(spacing_m, float(np.sqrt(area_m2 / max_cells))) if area_m2 > 0 else spacing_m
+        lo, hi = p.min(axis=0) - 0.5 * step, p.max(axis=0) + 0.5 * step
+        nx, ny = max(1, int(np.ceil((hi[0] - lo[0]) / step))), max(1, int(np.ceil((hi[1] - lo[1]) / step)))
+        grid.append((i, step, float(lo[0]), float(lo[1]), nx, ny))
+    if not grid:
+        return out  # type: ignore[return-value]
+    idx = [g[0] for g in grid]
+    step, lo_x, lo_y = (np.array([g[k] for g in grid]) for k in (1, 2, 3))
+    nx, ny = (np.array([g[k] for g in grid], dtype=np.int64) for k in (4, 5))
+    m_max = max(areas[i].a_l.shape[0] for i in idx)
+    a_pad = np.empty((len(idx), m_max, 2))
+    b_pad = np.empty((len(idx), m_max))
+    for j, i in enumerate(idx):
+        a, b = areas[i].a_l, areas[i].b_l
+        a_pad[j], b_pad[j] = a[0], b[0]
+        a_pad[j, :a.shape[0]], b_pad[j, :b.shape[0]] = a, b
+    # _row_candidates(p, lo, step, nx, ny, 0.7072 step, planes) of every area, row by row
+    g = np.repeat(np.arange(len(idx)), ny)
+    r = np.arange(g.size) - np.repeat(np.cumsum(ny) - ny, ny)
+    y = lo_y[g] + (r + 0.5) * step[g]
+    tol = 0.7072 * step
+    rhs = (tol + 1e-6)[g][:, None] - b_pad[g] - y[:, None] * a_pad[g, :, 1]
+    ax = a_pad[g, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = rhs / ax
+    pos, neg = ax > 1e-9, ax < -1e-9
+    x_hi = np.where(pos, bound, np.inf).min(axis=1) + 1e-6
+    x_lo = np.where(neg, bound, -np.inf).max(axis=1) - 1e-6
+    flat_rhs = np.where(~pos & ~neg, rhs + np.abs(ax) * 1e4, 0.0)
+    ok = (flat_rhs >= 0).all(axis=1) & (x_hi >= x_lo)
+    i_lo = np.clip(np.ceil((x_lo - lo_x[g]) / step[g] - 0.5), 0, nx[g]).astype(np.int64)
+    i_hi = np.clip(np.floor((x_hi - lo_x[g]) / step[g] - 0.5), -1, nx[g] - 1).astype(np.int64)
+    n = np.where(ok, np.maximum(i_hi - i_lo + 1, 0), 0)
+    cg = np.repeat(g, n)  # area of each candidate cell
+    flat = np.repeat(r * nx[g] + i_lo - np.concatenate(([0], np.cumsum(n)[:-1])), n) + np.arange(cg.size)
+    c = np.column_stack([lo_x[cg] + (flat % nx[cg] + 0.5) * step[cg], lo_y[cg] + (flat // nx[cg] + 0.5) * step[cg]])
+    sure = _sure_touch(c[:, 0], np.repeat(np.arange(g.size), n), (tol - 1e-6)[g], y, a_pad[g], b_pad[g],
+                       np.maximum(np.abs(lo_x), np.abs(lo_x + nx * step))[g])
+    ends = np.searchsorted(cg, np.arange(len(idx) + 1))
+    for j, i in enumerate(idx):
+        cj, fj = c[ends[j]:ends[j + 1]], flat[ends[j]:ends[j + 1]]
+        if cj.shape[0] < 2:  # one row: its hbar as area_cells computes it (one gemv)
+            touch = hbar_rows(cj, areas[i].a_l, areas[i].b_l) <= tol[j] if cj.shape[0] else np.zeros(0, dtype=bool)
+        else:
+            touch = sure[ends[j]:ends[j + 1]].copy()
+            amb = np.flatnonzero(~touch)
+            if amb.size:
+                touch[amb] = hbar_gemm(cj[amb], areas[i].a_l, areas[i].b_l) <= tol[j]
+        out[i] = AreaCells(cj[touch], fj[touch], int(nx[j]), int(ny[j]), float(step[j]))
+    return out  # type: ignore[return-value]
+
+
+def _sure_touch(x: np.ndarray, row: np.ndarray, t_in: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray,
+                x_abs: np.ndarray) -> np.ndarray:
+    """Cells (centre x, grid row ``row``) whose centre provably has hbar <= t_in + 1e-12 m: per row
+    (y, tolerance t_in, half-planes a, b, |x| bound x_abs) the x-interval where every
+    h_l = a0 x + a1 y + b <= t_in, as _row_candidates bounds it (a0 x <= t_in - b - a1 y) with
+    no slack outward; an edge with |a0| <= 1e-9 must hold for every |x| <= x_abs. The bounds'
+    rounding (~1e-13 m at these coordinates) is far below the 1 um that t_in = tol - 1 um
+    leaves, so these cells pass area_cells' test hbar <= tol, whatever its rounding."""
+    rhs = t_in[:, None] - b - y[:, None] * a[:, :, 1]
+    ax = a[:, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = rhs / ax
+    pos, neg = ax > 1e-9, ax < -1e-9
+    x_hi = np.where(pos, bound, np.inf).min(axis=1)
+    x_lo = np.where(neg, bound, -np.inf).max(axis=1)
+    ok = (np.where(~pos & ~neg, rhs - np.abs(ax) * x_abs[:, None], 0.0) >= 0).all(axis=1)
+    return ok[row] & (x <= x_hi[row]) & (x >= x_lo[row])
 
 
 def _in_disc_polygon(c: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """points_in_convex(c, poly) with a disc shortcut: points within the inradius about the centroid
     are inside, points beyond the circumradius outside; only the annulus is tested edge by edge."""
-    centre = poly.mean(axis=0)
+    centre, r_in, r_out = _view_disc(poly)
     a, b = _view_halfplanes(poly)
-    r_in = float(-(a @ centre + b).max())
-    r_out = float(np.hypot(*(poly - centre).T).max())
     d = np.hypot(c[:, 0] - centre[0], c[:, 1] - centre[1])
     out = d <= r_in - 1e-9
     amb = np.nonzero(~out & (d <= r_out + 1e-9))[0]
     if amb.size:
-        out[amb] = hbar(c[amb], a, b) <= 0.0  # points_in_convex(c[amb], poly)
+        out[amb] = hbar_rows(c[amb], a, b) <= 0.0  # points_in_convex(c[amb], poly)
     return out
 
 
@@ -169,17 +279,66 @@ def cell_evidence(cells: list[AreaCells], nb: NeighbourData, i_j: np.ndarray, bl
     """(judged, seen) per cell set: centre in I_j and outside blind_j; and seen by j (_seen).
 
     Every test is per cell centre, so the cells of all victim areas are judged in one pass
-    per neighbour (the same values as area by area).
+    per neighbour (the same values as area by area); the cells' concatenation and each
+    set's bounding box are built once for all neighbours (_cell_blocks).
     """
     if not cells:
         return []
-    c = np.concatenate([cl.centres_m for cl in cells])
-    judged = _in_disc_polygon(c, i_j) & ~_in_disc_polygon(c, blind_j)
+    c, bounds, b_lo, b_hi = _cell_blocks(cells)
+    judged = _in_disc_blocks(c, bounds, b_lo, b_hi, i_j) & ~_in_disc_blocks(c, bounds, b_lo, b_hi, blind_j)
     seen = np.zeros(c.shape[0], dtype=bool)
     if judged.any():
-        seen[judged] = _seen(c[judged], nb, k_sigma)
-    bounds = np.cumsum([0] + [cl.centres_m.shape[0] for cl in cells])
+        # each area's cells row by row: y non-decreasing within each block
+        ends = np.concatenate(([0], np.cumsum(judged)))[bounds[1:]]
+        seen[judged] = _seen(c[judged], nb, k_sigma, ends.tolist())
     return [(judged[lo:hi], seen[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
+
+
+#: The last cell sets' concatenation (cell_evidence runs once per neighbour on the same sets).
+_CELL_BLOCKS: list[tuple[list[AreaCells], tuple]] = []
+
+
+def _cell_blocks(cells: list[AreaCells]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(all centres, set boundaries, each set's bounding box lo / hi) of a list of cell sets."""
+    for held, blocks in _CELL_BLOCKS:
+        if len(held) == len(cells) and all(x is y for x, y in zip(held, cells)):
+            return blocks
+    c = np.concatenate([cl.centres_m for cl in cells])
+    bounds = np.cumsum([0] + [cl.centres_m.shape[0] for cl in cells])
+    full = np.flatnonzero(bounds[1:] > bounds[:-1])
+    b_lo = np.full((len(cells), 2), np.inf)
+    b_hi = np.full((len(cells), 2), -np.inf)
+    if full.size:
+        b_lo[full] = np.minimum.reduceat(c, bounds[full], axis=0)
+        b_hi[full] = np.maximum.reduceat(c, bounds[full], axis=0)
+    blocks = (c, bounds, b_lo, b_hi)
+    _CELL_BLOCKS[:] = [(list(cells), blocks)]
+    return blocks
+
+
+def _in_disc_blocks(c: np.ndarray, bounds: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray, poly: np.ndarray
+                    ) -> np.ndarray:
+    """_in_disc_polygon(c, poly) for cells stored in sets with bounding boxes [b_lo, b_hi].
+
+    A set whose box lies within r_in - 1 um of the centroid has every centre at d <= r_in - 1e-9
+    (inside), one whose box lies beyond r_out + 1 um every centre at d > r_out + 1e-9 (outside):
+    neither has a centre in the annulus, so only the other sets are tested centre by centre
+    (the same annulus points, hence the same hbar rows)."""
+    centre, r_in, r_out = _view_disc(poly)
+    far = np.maximum(np.abs(b_lo - centre), np.abs(b_hi - centre))
+    gap = np.maximum(np.maximum(b_lo - centre, centre - b_hi), 0.0)
+    inside = np.hypot(far[:, 0], far[:, 1]) < r_in - 1e-6
+    outside = np.hypot(gap[:, 0], gap[:, 1]) > r_out + 1e-6
+    if inside.all():
+        return np.ones(c.shape[0], dtype=bool)
+    if outside.all():
+        return np.zeros(c.shape[0], dtype=bool)
+    out = np.repeat(inside, np.diff(bounds))
+    test = ~(inside | outside)
+    if test.any():
+        idx = np.concatenate([np.arange(bounds[k], bounds[k + 1]) for k in np.flatnonzero(test).tolist()])
+        out[idx] = _in_disc_polygon(c[idx], poly)
+    return out
 
 
 def unseen_pieces(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray, spacing_m: float,
@@ -257,26 +416,28 @@ def _intersect_overlapping(a: Area, u: Area, ea: np.ndarray | None = None, eu: n
 
 
 def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarray,
-               batch: ClipBatch | None = None) -> list[Piece]:
+               batch: ClipBatch | None = None, box: tuple[np.ndarray, np.ndarray] | None = None) -> list[Piece]:
     """Theorem 1 for one victim area and one neighbour: a cap U_jm, plus a \\ I_j and a cap blind_j.
 
     Only the U_jm whose bounding box meets a's are intersected (one vectorised test); the
     separating-edge tests of all of them, and the h_l each clip starts from, come from two
     matrix products (a's vertices against every near U_jm's half-planes, every near U_jm's
     vertices against a's): the same values as _intersect_overlapping computes pair by pair.
-    ``batch``: where the clips a cap U_jm go (pending pieces until it runs; default: now)."""
+    ``batch``: where the clips a cap U_jm go (pending pieces until it runs; default: now);
+    ``box``: a's bounding box (lo, hi), if known."""
     p = area.polygon_m
     out: list[Piece] = []
+    lo, hi = box if box is not None else (p.min(axis=0), p.max(axis=0))
     if nb.areas:
-        lo, hi = p.min(axis=0), p.max(axis=0)
         a_lo, a_hi = nb.bounds
         near = np.nonzero((a_lo[:, 0] <= hi[0]) & (lo[0] <= a_hi[:, 0]) & (a_lo[:, 1] <= hi[1])
                           & (lo[1] <= a_hi[:, 1]))[0]
         if near.size:
             out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near],
                                     batch)
-    out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
-    if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and bbox_overlap(p, blind_j):  # clip_convex(p, blind_j)
+    if not _inside_inscribed(p, i_j):  # else a \ I_j is empty: subtract_convex gives no piece
+        out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
+    if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and _box_meets(lo, hi, blind_j):  # clip_convex(p, blind_j)
         nb_blind = (batch or ClipBatch(immediate=True)).add(p, *_view_halfplanes(blind_j))
         if _kept(nb_blind):
             out.append(Piece(nb_blind, "unverified"))
@@ -302,15 +463,15 @@ def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray, b
             if q.shape[0] >= 3:
                 out.append(Piece(q, "verified"))
         return out
-    rs = np.concatenate(([0], np.cumsum(nu)))
-    cs = np.concatenate(([0], np.cumsum(mu)))
+    rs = [0, *accumulate(nu)]  # Python ints: cheaper to slice with than numpy scalars
+    cs = [0, *accumulate(mu)]
     hu = np.concatenate([u.polygon_m for u in us]) @ a.a_l.T + a.b_l[None, :]  # U_jm's vertices in a's h_l
     ha = pa @ np.concatenate([u.a_l for u in us]).T + np.concatenate([u.b_l for u in us])[None, :]
     sep_u = (np.minimum.reduceat(hu, rs[:-1], axis=0) >= 0).any(axis=1)
     sep_a = np.logical_or.reduceat(ha.min(axis=0) >= 0, cs[:-1])
-    small_a = ea[0] * ea[1] <= eus[:, 0] * eus[:, 1]
+    small_a = (ea[0] * ea[1] <= eus[:, 0] * eus[:, 1]).tolist()
     out = []
-    for k in np.nonzero(~(sep_u | sep_a))[0].tolist():
+    for k in np.flatnonzero(~(sep_u | sep_a)).tolist():
         u = us[k]
         if small_a[k]:
             q = batch.add(pa, u.a_l, u.b_l, ha[:, cs[k]:cs[k + 1]])
@@ -322,8 +483,10 @@ def _verified_pieces(a: Area, us: list[Area], ea: np.ndarray, eus: np.ndarray, b
 
 
 #: Half-planes of the view polygons I_j / blind_j by id (each entry holds its polygon, so the
-#: id stays its own): the same arrays halfplanes() gives, computed once per polygon.
+#: id stays its own): the same arrays halfplanes() gives, computed once per polygon; and
+#: their discs (centroid c, inradius r_in = -max_l h_l(c), circumradius), once each.
 _VIEW_PLANES: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
+_VIEW_DISCS: dict[int, tuple[np.ndarray, tuple[np.ndarray, float, float]]] = {}
 
 
 def _view_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -335,6 +498,42 @@ def _view_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     planes = halfplanes(poly)
     _VIEW_PLANES[id(poly)] = (poly, planes)
     return planes
+
+
+def _box_meets(lo: np.ndarray, hi: np.ndarray, poly: np.ndarray) -> bool:
+    """bbox_overlap(p, poly) for p with bounding box (lo, hi) and a view polygon (its box once)."""
+    (plx, ply), (phx, phy) = lo.tolist(), hi.tolist()
+    (qlx, qly), (qhx, qhy) = _view_box(poly)
+    return (plx <= qhx) and (qlx <= phx) and (ply <= qhy) and (qly <= phy)
+
+
+_VIEW_BOXES: dict[int, tuple[np.ndarray, tuple[list, list]]] = {}
+
+
+def _view_box(poly: np.ndarray) -> tuple[list, list]:
+    """A view polygon's bounding box ([lo_x, lo_y], [hi_x, hi_y]) as Python floats."""
+    hit = _VIEW_BOXES.get(id(poly))
+    if hit is not None and hit[0] is poly:
+        return hit[1]
+    if len(_VIEW_BOXES) > 256:
+        _VIEW_BOXES.clear()
+    box = (poly.min(axis=0).tolist(), poly.max(axis=0).tolist())
+    _VIEW_BOXES[id(poly)] = (poly, box)
+    return box
+
+
+def _view_disc(poly: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """(centroid c, inradius -max_l h_l(c), circumradius max |v - c|) of a view polygon."""
+    hit = _VIEW_DISCS.get(id(poly))
+    if hit is not None and hit[0] is poly:
+        return hit[1]
+    if len(_VIEW_DISCS) > 256:
+        _VIEW_DISCS.clear()
+    centre = poly.mean(axis=0)
+    a, b = _view_halfplanes(poly)
+    disc = (centre, float(-(a @ centre + b).max()), float(np.hypot(*(poly - centre).T).max()))
+    _VIEW_DISCS[id(poly)] = (poly, disc)
+    return disc
 
 
 def needs_cells(area: Area, verdict: str) -> bool:
@@ -360,7 +559,7 @@ def regions_for_areas(subjects: list[tuple[Area, str, AreaCells | None, dict | N
     """[region_for_area(a, verdict, ..., cells, evidence) for (a, verdict, cells, evidence) in
     subjects]: the same pieces in the same order. Every exact clip of the frame (a cap U_jm
     of all areas and neighbours, a cap the hulls of unseen cells) is planned first and run in
-    one batch (ClipBatch, clip_by_halfplanes_many)."""
+    one batch (ClipBatch, _region_fast.clip_many)."""
     batch = ClipBatch()
     plans = [_plan_region(a, v, neighbours, views, spacing_m, k_sigma, c, e, batch) for a, v, c, e in subjects]
     batch.run()
@@ -396,12 +595,13 @@ def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], view
             i_j, blind_j = views[nb.vehicle_id]
             ev = cell_evidence([cells], nb, i_j, blind_j, k_sigma)[0]
         evs.append(ev)
+    box = area.polygon_m.min(axis=0), area.polygon_m.max(axis=0)
     for nb, (unseen, any_seen) in zip(neighbours, _unseen_pieces_many(area, cells, evs, batch)):
         if not any_seen:
             continue  # j had no view of a: its silence is no evidence
         used = True
         i_j, blind_j = views[nb.vehicle_id]
-        pieces += pieces_for(area, nb, i_j, blind_j, batch)
+        pieces += pieces_for(area, nb, i_j, blind_j, batch, box)
         pieces += [Piece(q, "unverified") for q in unseen]
     if not used:
         return [Piece(area.polygon_m, "unverified")], True
@@ -424,20 +624,25 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     found in one sort; each group's piece is then the hull of its cells' corners clipped to
     a, exactly as unseen_pieces builds it. ``batch``: where the clips go (default: run now;
     otherwise the pieces are pending until it runs)."""
-    res: list[tuple[list[np.ndarray], bool]] = [([], bool(seen.any())) for _, seen in evidence]
-    unseen = [judged & ~seen for judged, seen in evidence]
+    if not evidence:
+        return []
+    seen = np.array([sn for _, sn in evidence])
+    any_seen = seen.any(axis=1)
+    res: list[tuple[list[np.ndarray], bool]] = [([], bool(x)) for x in any_seen.tolist()]
+    unseen = np.array([judged for judged, _ in evidence]) & ~seen
     # a neighbour that saw no cell of a has no view of it: its pieces are never used
-    todo = [k for k, (u, (_, seen)) in enumerate(zip(unseen, evidence)) if u.any() and seen.any()]
-    if not todo:
+    todo = np.nonzero(unseen.any(axis=1) & any_seen)[0]
+    if todo.size == 0:
         return res
-    grid = np.zeros((len(todo), cl.ny * cl.nx), dtype=bool)
-    for j, k in enumerate(todo):
-        grid[j, cl.flat[unseen[k]]] = True
-    labels, n_lab = ndimage.label(grid.reshape(len(todo), cl.ny, cl.nx), structure=_PLANAR_8)
-    labels = labels.reshape(len(todo), -1)
-    flat = np.concatenate([cl.flat[unseen[k]] for k in todo])
-    lab = np.concatenate([labels[j, cl.flat[unseen[k]]] for j, k in enumerate(todo)])
-    ctr = np.concatenate([cl.centres_m[unseen[k]] for k in todo])
+    # (grid, cell) of every unseen cell, grid by grid and cell by cell
+    jj, cc = np.nonzero(unseen[todo])
+    flat = cl.flat[cc]
+    grid = np.zeros((todo.size, cl.ny * cl.nx), dtype=bool)
+    grid[jj, flat] = True
+    labels, n_lab = ndimage.label(grid.reshape(todo.size, cl.ny, cl.nx), structure=_PLANAR_8)
+    labels = labels.reshape(todo.size, -1)
+    lab = labels[jj, flat]
+    ctr = cl.centres_m[cc]
     # the hull of a group of cells is the hull of the first and last cell of each of its rows
     order = np.lexsort((flat, lab))
     flat, lab = flat[order], lab[order]
@@ -453,7 +658,7 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     # grid j holds the labels first_lab[j] + 1 .. first_lab[j + 1] (numbered on grid by grid)
     first_lab = np.concatenate(([0], labels.max(axis=1)))
     pieces = _clip_to(area, [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)], batch)
-    for j, k in enumerate(todo):
+    for j, k in enumerate(todo.tolist()):
         res[k] = ([q for q in pieces[int(first_lab[j]):int(first_lab[j + 1])] if _kept(q)], res[k][1])
     return res
 
@@ -468,12 +673,14 @@ def _clip_to(area: Area, hulls: list[np.ndarray], batch: ClipBatch | None = None
     if p.shape[0] < 3:
         return out
     (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()
+    big = [i for i, h in enumerate(hulls) if h.shape[0] >= 3]
     idx = []
-    for i, h in enumerate(hulls):
-        if h.shape[0] >= 3:
-            (qlx, qly), (qhx, qhy) = h.min(axis=0).tolist(), h.max(axis=0).tolist()
-            if plx <= qhx and qlx <= phx and ply <= qhy and qly <= phy:  # bbox_overlap
-                idx.append(i)
+    if big:  # bbox_overlap(p, hull) for every hull of >= 3 vertices at once
+        v = np.concatenate([hulls[i] for i in big])
+        st = np.cumsum([0] + [hulls[i].shape[0] for i in big[:-1]])
+        (qlx, qly), (qhx, qhy) = np.minimum.reduceat(v, st, axis=0).T, np.maximum.reduceat(v, st, axis=0).T
+        ok = (plx <= qhx) & (qlx <= phx) & (ply <= qhy) & (qly <= phy)
+        idx = [i for i, o in zip(big, ok.tolist()) if o]
     if not idx:
         return out
     planes = halfplanes_many([hulls[i] for i in idx])
