@@ -16,7 +16,7 @@ from services.perception.geometry import halfplanes, hbar
 from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_areas_many, zeta_pose
 from services.perception.pipeline import Perception, body_tolerance_m
-from services.perception.prune import map_margin, map_mask
+from services.perception.prune import map_mask_bounded
 from services.fdii.visibility import FreeSpace, angular_columns, beam_range_image, free_space
 
 
@@ -109,7 +109,8 @@ def prepare_neighbours(nbs: list[NeighbourView], victim: Perception, roi_polygon
     """[prepare_neighbour(nb, ...) for nb in nbs]: each neighbour's groups (bodies, O^b_k,
     residual clusters) as prepare_neighbour finds them, then the occupied areas U_j of all
     neighbours in one batch (occupied_areas_many: the same areas as one batch each)."""
-    parts = [_neighbour_groups(nb, victim, roi_polygons, static_map, known_bodies, config) for nb in nbs]
+    planes = [halfplanes(b.footprint_m) for b in victim.boxes]  # the victim's B_k, the same for every j
+    parts = [_neighbour_groups(nb, victim, roi_polygons, static_map, known_bodies, config, planes) for nb in nbs]
     areas = occupied_areas_many([(p.groups, p.sensor_xyz, nb.sensor, nb.vehicle_id) for nb, p in zip(nbs, parts)],
                                 config.k_sigma)
     out = []
@@ -139,8 +140,9 @@ class _Groups:
 
 
 def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[np.ndarray],
-                      static_map: SimMap | None, known_bodies: list[KnownBody], config: PerceptionConfig) -> _Groups:
-    """prepare_neighbour's groups of j's points (see there)."""
+                      static_map: SimMap | None, known_bodies: list[KnownBody], config: PerceptionConfig,
+                      box_planes: list | None = None) -> _Groups:
+    """prepare_neighbour's groups of j's points (see there); ``box_planes``: match_clusters'."""
     s = nb.sensor
     pose = nb.pose
     sensor_xyz = np.array([pose.x_m, pose.y_m, pose.z_m])
@@ -151,8 +153,7 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
     obs = observe_above(r, nb.extra_points_m, s, pose, config.zeta_z_m, nb.column_start, win_mask)
     fs = free_space(r, s, sensor_xyz, pose.yaw_rad, config.zeta_z_m, config.min_obstacle_height_m,
                     nb.column_start, win_mask)
-    on_map = map_mask(obs.points_m, static_map, map_margin(obs.points_m, sensor_xyz, s, config.map_margin_m,
-                                                            config.k_sigma))
+    on_map = map_mask_bounded(obs.points_m, static_map, sensor_xyz, s, config.map_margin_m, config.k_sigma)
     pts, col = obs.points_m[~on_map], obs.column[~on_map]
     free = np.ones(pts.shape[0], dtype=bool)
     groups: list[tuple[np.ndarray, np.ndarray, str, int]] = []
@@ -169,7 +170,7 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
     rest, rest_col = pts[free], col[free]
     labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)
     clusters = split_labels(labels, k)
-    owner = match_clusters(rest[:, :2], clusters, victim, s, sensor_xyz, config)
+    owner = match_clusters(rest[:, :2], clusters, victim, s, sensor_xyz, config, box_planes)
     claimed = np.zeros(len(clusters), dtype=bool)
     for cis in owner.values():
         claimed[cis] = True
@@ -182,10 +183,12 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
 
 
 def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perception, sensor: SensorModel,
-                   sensor_xyz: np.ndarray, config: PerceptionConfig) -> dict[int, list[int]]:
+                   sensor_xyz: np.ndarray, config: PerceptionConfig, box_planes: list | None = None
+                   ) -> dict[int, list[int]]:
     """O^b_k(x_A, S_j): j's clusters touching the victim's box B_k (within the pose/noise bounds
     and one grid cell), as {box index: cluster indices}. Bounding boxes are compared for all
-    pairs at once; only overlapping pairs are tested point by point."""
+    pairs at once; only overlapping pairs are tested point by point. ``box_planes``: the
+    half-planes of every B_k (halfplanes(box.footprint_m)) if already built."""
     owner: dict[int, list[int]] = {}
     if not clusters or not victim.boxes:
         return owner
@@ -203,7 +206,8 @@ def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perceptio
                           & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
         if near.size == 0:
             continue
-        a, b = halfplanes(box.footprint_m)  # points_in_convex's half-planes, once per box
+        # points_in_convex's half-planes, once per box
+        a, b = halfplanes(box.footprint_m) if box_planes is None else box_planes[bi]
         for ci in near.tolist():
             if (hbar(xy[clusters[ci]], a, b) <= tol).any():
                 owner.setdefault(bi, []).append(int(ci))

@@ -126,11 +126,27 @@ def witness_returns(xy: np.ndarray, tol_m: float, nb: NeighbourData, k_sigma: fl
     near = q[(q[:, 0] >= lo[0]) & (q[:, 0] <= hi[0]) & (q[:, 1] >= lo[1]) & (q[:, 1] <= hi[1])]
     if near.shape[0] == 0:
         return 0
-    hull = convex_hull(xy)
+    hull = _subject_hull(xy)
     if hull.shape[0] < 3:
         d_min = np.min(np.hypot(near[:, None, 0] - xy[None, :, 0], near[:, None, 1] - xy[None, :, 1]), axis=1)
         return int((d_min <= tol).sum())
     return int(points_in_convex(near, hull, tol).sum())
+
+
+#: convex_hull of recent subjects' points P(O), by their bytes (see _subject_hull).
+_HULLS: dict[tuple, np.ndarray] = {}
+
+
+def _subject_hull(xy: np.ndarray) -> np.ndarray:
+    """convex_hull(xy), remembered by the exact bytes of ``xy``: the victim's subject P(O) is
+    the same for every neighbour j of a frame, and a pure function of equal input is equal."""
+    key = (xy.shape, xy.dtype.str, xy.tobytes())
+    hull = _HULLS.get(key)
+    if hull is None:
+        if len(_HULLS) >= 256:
+            _HULLS.clear()
+        hull = _HULLS[key] = convex_hull(xy)
+    return hull
 
 
 def beam_evidence(points_m: np.ndarray, nb: NeighbourData, victim_xyz: np.ndarray, victim_sensor: SensorModel,

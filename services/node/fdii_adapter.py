@@ -27,9 +27,11 @@ def neighbour_view(sf: ScanFrame) -> NeighbourView:
     if dec.ranges_m.shape != (sf.sensor.channels, sf.column_count):
         raise WireError(f"scan of {sf.vehicle_id} is {dec.ranges_m.shape}, frame says "
                         f"({sf.sensor.channels}, {sf.column_count})", "shape")
-    finite = dec.ranges_m[np.isfinite(dec.ranges_m)]
-    if finite.size and finite.max() > sf.sensor.max_range_m * 1.05 + 0.1:
-        raise WireError(f"{sf.vehicle_id}: range {finite.max():.1f} m beyond its sensor's "
+    # the largest range (float32, as before), NaN (no return) ignored: the decoder's ranges are
+    # finite or NaN, so this is the maximum of the finite ranges (NaN if none: passes as before)
+    top = np.fmax.reduce(dec.ranges_m, axis=None) if dec.ranges_m.size else np.float32(np.nan)
+    if top > sf.sensor.max_range_m * 1.05 + 0.1:
+        raise WireError(f"{sf.vehicle_id}: range {top:.1f} m beyond its sensor's "
                         f"{sf.sensor.max_range_m} m", "implausible")
     if dec.extra_points_m.size and np.abs(dec.extra_points_m).max() > sf.sensor.max_range_m * 1.05 + 0.1:
         raise WireError(f"{sf.vehicle_id}: off-grid return beyond its sensor range", "implausible")

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from proto.scan import BodySize, Pose
-from services.perception.geometry import oriented_rectangle, points_in_convex
+from services.perception.geometry import halfplanes, hbar, oriented_rectangle
 
 
 @dataclass(frozen=True)
@@ -28,11 +29,18 @@ class KnownBody:
         if self.position_stddev_m < 0 or self.yaw_stddev_rad < 0:
             raise ValueError(f"KnownBody {self.vehicle_id!r}: negative stddev")
 
-    @property
+    @cached_property
     def footprint_m(self) -> np.ndarray:
-        """P(body): the body's footprint rectangle in the world frame."""
-        return oriented_rectangle(np.array([self.pose.x_m, self.pose.y_m]), self.size.length_m,
-                                  self.size.width_m, self.pose.yaw_rad)
+        """P(body): the body's footprint rectangle in the world frame (built once per body, read-only)."""
+        fp = oriented_rectangle(np.array([self.pose.x_m, self.pose.y_m]), self.size.length_m,
+                                self.size.width_m, self.pose.yaw_rad)
+        fp.setflags(write=False)
+        return fp
+
+    @cached_property
+    def footprint_halfplanes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a_l, b_l) of P(body) (geometry.halfplanes), as points_in_convex builds them on every call."""
+        return halfplanes(self.footprint_m)
 
     def pose_margin_m(self, k_sigma: float) -> float:
         """Bound on how far the reported footprint may be off: k (sigma_pos + sigma_yaw * half-diagonal)."""
@@ -71,5 +79,6 @@ def body_point_mask(points_m: np.ndarray, body: KnownBody, tol_m: float, among: 
         m &= among
     if m.any():
         idx = np.nonzero(m)[0]
-        m[idx] = points_in_convex(points_m[idx, :2], fp, tol_m)
+        a, b = body.footprint_halfplanes  # points_in_convex(., fp, tol_m) with fp's half-planes built once
+        m[idx] = hbar(points_m[idx, :2], a, b) <= tol_m
     return m

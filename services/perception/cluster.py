@@ -16,10 +16,14 @@ def grid_components(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
     n = xy.shape[0]
     if n == 0:
         return np.zeros(0, dtype=np.int64), 0
-    ij = np.floor(xy / cell_m).astype(np.int64)
-    ij -= ij.min(axis=0) - 1
-    width = int(ij[:, 1].max()) + 3
-    keys = ij[:, 0] * width + ij[:, 1]
+    # the cell indices, shifted to start at 1 (per axis: the same integers as on the (n, 2) array)
+    i = np.floor(xy[:, 0] / cell_m).astype(np.int64)
+    j = np.floor(xy[:, 1] / cell_m).astype(np.int64)
+    i -= i.min() - 1
+    j -= j.min() - 1
+    width = int(j.max()) + 3
+    keys = i * width
+    keys += j
     order = np.argsort(keys, kind="stable")
     sk = keys[order]
     new_cell = np.concatenate(([True], sk[1:] != sk[:-1]))
@@ -56,8 +60,11 @@ def _components(m: int, r: np.ndarray, c: np.ndarray) -> tuple[int, np.ndarray]:
             if np.array_equal(new, lab):
                 break
             lab = new
-    roots, out = np.unique(lab, return_inverse=True)
-    return int(roots.size), out.astype(np.int32)
+    # every node's label is its component's smallest node, which is its own label: the roots
+    # in increasing order are np.unique(lab), and a node's rank among them its inverse index
+    is_root = lab == np.arange(m)
+    rank = np.cumsum(is_root) - 1
+    return int(rank[-1]) + 1, rank[lab].astype(np.int32)
 
 
 def split_labels(labels: np.ndarray, k: int) -> list[np.ndarray]:

@@ -54,16 +54,21 @@ def _half_chain(q) -> list:  # noqa: ANN001
     (a - o) x (p - o) = (ax - ox)(py - oy) - (ay - oy)(px - ox) <= 0.
     """
     h: list = []
+    n = 0
+    ax = ay = 0.0  # h[-1] while n >= 1 (kept in locals: the same tests, fewer list reads)
     for p in q:
         x, y = p
-        while len(h) >= 2:
+        while n >= 2:
             ox, oy = h[-2]
-            ax, ay = h[-1]
             if (ax - ox) * (y - oy) - (ay - oy) * (x - ox) <= 0:
                 h.pop()
+                n -= 1
+                ax, ay = ox, oy
             else:
                 break
         h.append(p)
+        n += 1
+        ax, ay = x, y
     return h
 
 

@@ -53,7 +53,10 @@ def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorMode
 
     Trigonometry per channel and per column (tables), not per point: the same values.
     """
-    valid = np.isfinite(r) & (r > 0) & (r <= sensor.max_range_m)
+    # (r > 0) is False for NaN and _checked_ranges refused infinities: the same mask as
+    # isfinite(r) & (r > 0) & (r <= max range)
+    valid = r > 0
+    valid &= r <= sensor.max_range_m
     if column_mask is not None:
         valid &= column_mask[None, :]
     el = sensor.elevation_rad
@@ -64,7 +67,11 @@ def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorMode
     if min_z_m is not None:
         valid &= zg > min_z_m
     flat = np.flatnonzero(valid)
-    ch, col = np.divmod(flat, r.shape[1])
+    w = r.shape[1]
+    if w & (w - 1) == 0:  # a power of two (e.g. a full 1024-column scan): the same quotient and remainder
+        ch, col = flat >> (w.bit_length() - 1), flat & (w - 1)
+    else:
+        ch, col = np.divmod(flat, w)
     rv = r64.ravel()[flat]
     z = zg.ravel()[flat]
     az = sensor.azimuth_rad(column_start, r.shape[1]) + pose.yaw_rad

@@ -14,7 +14,7 @@ from services.perception.detector import Box, Detector, detect_with_fits, fit_bo
 from services.perception.geometry import points_in_convex
 from services.perception.observation import Observation, observe, observe_above
 from services.perception.occupied_area import occupied_area, occupied_areas, zeta_pose, zeta_r
-from services.perception.prune import ground_mask, map_margin, map_mask
+from services.perception.prune import ground_mask, map_mask_bounded
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,7 +137,7 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     obs = LazyObservation(up.ranges_m, extra_points_m, sensor, pose, column_start, up.sensor_xyz, up.yaw_rad)
     pts, ch, col = up.points_m, up.channel, up.column
     n_ground = _valid_returns(up.ranges_m, extra_points_m, sensor) - pts.shape[0]
-    w = map_mask(pts, static_map, map_margin(pts, up.sensor_xyz, sensor, config.map_margin_m, config.k_sigma))
+    w = map_mask_bounded(pts, static_map, up.sensor_xyz, sensor, config.map_margin_m, config.k_sigma)
     keep = np.nonzero(~w)[0]
     pts, ch, col = pts[keep], ch[keep], col[keep]
     kbs = list(as_known_bodies(known_bodies))

@@ -75,3 +75,56 @@ def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float | 
         dist = np.linalg.norm(q - t[:, None] * d[None, :], axis=1)
         out[cand[dist <= half]] = True
     return out
+
+
+def map_mask_bounded(points_m: np.ndarray, static_map: SimMap | None, sensor_xyz: np.ndarray, sensor,
+                     base_m: float, k_sigma: float) -> np.ndarray:
+    """map_mask(points_m, static_map, map_margin(points_m, sensor_xyz, sensor, base_m, k_sigma)),
+    the per-point margin computed only for the points a lower bound on it cannot decide.
+
+    The margin base + zeta_n + k (sigma_pos + sigma_yaw d) is at least m_lo, its value at
+    d = 0 (every step is a monotone float operation on non-negative terms). A point over a
+    wall's segment (0 <= u <= L) with |v| <= (thickness/2 + m_lo) - 1e-9 and z <= height + m_lo
+    passes map_mask's band, end and "clearly on the wall" tests for its own (larger) margin,
+    so it is on the map whatever that margin is; only the points no wall marks so go through
+    map_mask with their exact margins (a point's mask is the OR over the walls).
+    """
+    n = points_m.shape[0]
+    out = np.zeros(n, dtype=bool)
+    if static_map is None or not static_map.walls or n == 0:
+        return out
+    terms = (base_m, sensor.noise_bound_m, k_sigma, sensor.pose_position_stddev_m, sensor.pose_yaw_stddev_rad)
+    if not all(np.isfinite(t) and t >= 0 for t in terms):  # the bound needs non-negative terms
+        return map_mask(points_m, static_map, map_margin(points_m, sensor_xyz, sensor, base_m, k_sigma))
+    m_lo = base_m + (sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m
+                                                       + sensor.pose_yaw_stddev_rad * 0.0))
+    idx = None  # the points no wall has marked yet (None: all)
+    for w in static_map.walls:
+        p0 = np.asarray(w.start_m, dtype=np.float64)
+        d = np.asarray(w.end_m, dtype=np.float64) - p0
+        length = float(np.hypot(d[0], d[1]))
+        if length <= 0.0:
+            continue  # a point wall: left to map_mask
+        ux, uy = float(d[0]) / length, float(d[1]) / length
+        q = points_m if idx is None else points_m[idx]
+        qx = q[:, 0] - p0[0]
+        qy = q[:, 1] - p0[1]
+        v = qx * uy
+        v -= qy * ux
+        u = qx * ux
+        u += qy * uy
+        sure = np.abs(v) <= (0.5 * w.thickness_m + m_lo) - 1e-9
+        sure &= u >= 0.0
+        sure &= u <= length
+        sure &= q[:, 2] <= w.height_m + m_lo
+        if idx is None:
+            out |= sure
+            idx = np.flatnonzero(~sure)
+        else:
+            out[idx[sure]] = True
+            idx = idx[~sure]
+        if idx.size == 0:
+            return out
+    rest = points_m[idx]
+    out[idx] = map_mask(rest, static_map, map_margin(rest, sensor_xyz, sensor, base_m, k_sigma))
+    return out
