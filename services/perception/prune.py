@@ -80,51 +80,63 @@ def map_mask(points_m: np.ndarray, static_map: SimMap | None, margin_m: float | 
 def map_mask_bounded(points_m: np.ndarray, static_map: SimMap | None, sensor_xyz: np.ndarray, sensor,
                      base_m: float, k_sigma: float) -> np.ndarray:
     """map_mask(points_m, static_map, map_margin(points_m, sensor_xyz, sensor, base_m, k_sigma)),
-    the per-point margin computed only for the points a lower bound on it cannot decide.
+    the per-point margin computed only for the points that bounds on it cannot decide.
 
-    The margin base + zeta_n + k (sigma_pos + sigma_yaw d) is at least m_lo, its value at
-    d = 0 (every step is a monotone float operation on non-negative terms). A point over a
-    wall's segment (0 <= u <= L) with |v| <= (thickness/2 + m_lo) - 1e-9 and z <= height + m_lo
-    passes map_mask's band, end and "clearly on the wall" tests for its own (larger) margin,
-    so it is on the map whatever that margin is; only the points no wall marks so go through
-    map_mask with their exact margins (a point's mask is the OR over the walls).
+    The margin base + zeta_n + k (sigma_pos + sigma_yaw d) lies in [m_lo, m_hi]: its values at
+    d = 0 and at a bound on every point's d (each step is a monotone float operation on
+    non-negative terms). Per wall, a point over the segment (0 <= u <= L) with
+    |v| <= (thickness/2 + m_lo) - 1e-9 and z <= height + m_lo passes map_mask's band, end and
+    "clearly on the wall" tests for its own margin: it is on the map. A point outside the
+    band and ends for m_hi is outside them for its own margin: that wall never marks it. The
+    others (a superset of each wall's exact segment-distance candidates of map_mask, in the
+    same order) go through map_mask with their exact margins, so even its matrix products
+    see the same rows; a point's mask is the OR over the walls.
     """
     n = points_m.shape[0]
     out = np.zeros(n, dtype=bool)
     if static_map is None or not static_map.walls or n == 0:
         return out
     terms = (base_m, sensor.noise_bound_m, k_sigma, sensor.pose_position_stddev_m, sensor.pose_yaw_stddev_rad)
-    if not all(np.isfinite(t) and t >= 0 for t in terms):  # the bound needs non-negative terms
+    if not all(np.isfinite(t) and t >= 0 for t in terms):  # the bounds need non-negative terms
         return map_mask(points_m, static_map, map_margin(points_m, sensor_xyz, sensor, base_m, k_sigma))
-    m_lo = base_m + (sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m
-                                                       + sensor.pose_yaw_stddev_rad * 0.0))
-    idx = None  # the points no wall has marked yet (None: all)
+    x, y, z = np.asarray(points_m, dtype=np.float64).T.copy()  # contiguous coordinates (the same values)
+
+    def margin_at(d: float) -> float:  # map_margin's formula at distance d
+        return base_m + (sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m
+                                                           + sensor.pose_yaw_stddev_rad * d))
+
+    sx, sy = float(sensor_xyz[0]), float(sensor_xyz[1])
+    d_hi = float(np.hypot(max(sx - float(x.min()), float(x.max()) - sx, 0.0),
+                          max(sy - float(y.min()), float(y.max()) - sy, 0.0)))
+    m_lo, m_hi = margin_at(0.0), margin_at(d_hi * (1.0 + 1e-12) + 1e-12)  # slack: hypot's rounding
+    need = np.zeros(n, dtype=bool)
     for w in static_map.walls:
         p0 = np.asarray(w.start_m, dtype=np.float64)
         d = np.asarray(w.end_m, dtype=np.float64) - p0
         length = float(np.hypot(d[0], d[1]))
-        if length <= 0.0:
-            continue  # a point wall: left to map_mask
-        ux, uy = float(d[0]) / length, float(d[1]) / length
-        q = points_m if idx is None else points_m[idx]
-        qx = q[:, 0] - p0[0]
-        qy = q[:, 1] - p0[1]
+        ux, uy = (1.0, 0.0) if length <= 0.0 else (float(d[0]) / length, float(d[1]) / length)
+        qx = x - p0[0]
+        qy = y - p0[1]
         v = qx * uy
         v -= qy * ux
+        np.abs(v, out=v)
         u = qx * ux
         u += qy * uy
-        sure = np.abs(v) <= (0.5 * w.thickness_m + m_lo) - 1e-9
-        sure &= u >= 0.0
-        sure &= u <= length
-        sure &= q[:, 2] <= w.height_m + m_lo
-        if idx is None:
+        half_hi = 0.5 * w.thickness_m + m_hi
+        maybe = v <= half_hi + 1e-9
+        maybe &= u >= -half_hi - 1e-9
+        maybe &= u <= length + half_hi + 1e-9
+        maybe &= z <= w.height_m + m_hi
+        if length > 0.0:
+            sure = v <= (0.5 * w.thickness_m + m_lo) - 1e-9
+            sure &= u >= 0.0
+            sure &= u <= length
+            sure &= z <= w.height_m + m_lo
             out |= sure
-            idx = np.flatnonzero(~sure)
-        else:
-            out[idx[sure]] = True
-            idx = idx[~sure]
-        if idx.size == 0:
-            return out
-    rest = points_m[idx]
-    out[idx] = map_mask(rest, static_map, map_margin(rest, sensor_xyz, sensor, base_m, k_sigma))
+            maybe &= ~sure
+        need |= maybe
+    idx = np.flatnonzero(need)
+    if idx.size:
+        rest = points_m[idx]
+        out[idx] = map_mask(rest, static_map, map_margin(rest, sensor_xyz, sensor, base_m, k_sigma))
     return out

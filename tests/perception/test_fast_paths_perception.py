@@ -25,13 +25,14 @@ def _sensor(rng: np.random.Generator, columns: int = 256) -> SensorModel:
                        float(rng.choice([0.0, 0.0017, 0.01])))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(seeds, st.integers(0, 600), st.floats(0.0, 0.5), st.floats(0.5, 4.0))
 def test_map_mask_bounded_is_map_mask_with_map_margin(seed: int, n: int, base: float, k: float) -> None:
-    """map_mask_bounded == map_mask(., map_margin(.)): walls along the axes and diagonal; points on
-    the wall faces, around their ends and tops, and anywhere."""
+    """map_mask_bounded == map_mask(., map_margin(.)): walls along the axes, meeting and diagonal;
+    points on the wall faces, around their ends and tops, and anywhere."""
     rng = np.random.default_rng(seed)
-    walls = [Wall((-30.0, 3.0), (30.0, 3.0), 3.0, 0.5), Wall((5.0, -8.0), (5.0, -2.0), 2.0, 0.3)]
+    walls = [Wall((-30.0, 3.0), (30.0, 3.0), 3.0, 0.5), Wall((5.0, -8.0), (5.0, -2.0), 2.0, 0.3),
+             Wall((0.0, -5.0), (0.0, 3.0), 3.0, 0.4)]  # (one meets the first: points on one near the other's end)
     x0, y0 = rng.uniform(-10, 10, 2)
     walls.append(Wall((float(x0), float(y0)), (float(x0 + rng.uniform(1, 8)), float(y0 + rng.uniform(-8, 8))), 2.5, 0.4))
     smap = SimMap(tuple(walls[: int(rng.integers(1, len(walls) + 1))]))
