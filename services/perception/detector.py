@@ -45,7 +45,7 @@ def fit_box(points_m: np.ndarray, indices: np.ndarray | None = None, source: str
     xy = p[:, :2]
     c = xy.mean(axis=0)
     if p.shape[0] >= 2:
-        cov = np.cov((xy - c).T)
+        cov = _cov_rows((xy - c).T)
         w, v = np.linalg.eigh(cov)
         ax = v[:, int(np.argmax(w))]
         yaw = math.atan2(ax[1], ax[0])
@@ -61,6 +61,16 @@ def fit_box(points_m: np.ndarray, indices: np.ndarray | None = None, source: str
     fp = oriented_rectangle(centre, length, width, yaw)
     return Box(fp, p, np.array([centre[0], centre[1], 0.5 * top]), np.array([length, width, top]), yaw,
                np.zeros(0, np.int64) if indices is None else indices, source, vehicle_id)
+
+
+def _cov_rows(m: np.ndarray) -> np.ndarray:
+    """np.cov(m) of a (2, n >= 2) float array: np.cov's own steps (copy, row means, centring,
+    X X^T, times 1/(n - 1)) without its argument handling for weights and options."""
+    x = np.array(m, ndmin=2, dtype=np.float64)
+    x -= x.mean(axis=1)[:, None]
+    c = np.dot(x, x.T.conj())
+    c *= np.true_divide(1, x.shape[1] - 1)
+    return c
 
 
 def beams_hit(points_m: np.ndarray, channel: np.ndarray, column: np.ndarray, sensor: SensorModel,

@@ -11,7 +11,7 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, as_known_bodies, body_point_mask
 from services.perception.config import PerceptionConfig
 from services.perception.detector import Box, Detector, detect_with_fits, fit_box, geometric_detector
-from services.perception.geometry import points_in_convex
+from services.perception.geometry import hbar
 from services.perception.observation import Observation, observe, observe_above
 from services.perception.occupied_area import occupied_area, occupied_areas, zeta_pose, zeta_r
 from services.perception.prune import ground_mask, map_mask_bounded
@@ -106,7 +106,8 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
             if k not in areas:
                 areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k,
                                          config.k_sigma, columns=columns[bi])
-            if points_in_convex(q[:, :2], areas[k].polygon_m, config.cluster_cell_m).all():
+            # points_in_convex(q, U_Ak, cell) with U_Ak's own half-planes (halfplanes_many: the same values)
+            if (hbar(q[:, :2], areas[k].a_l, areas[k].b_l) <= config.cluster_cell_m).all():
                 box_idx[k] = np.concatenate([box_idx[k], c])
                 b_lo[k], b_hi[k] = np.minimum(b_lo[k], lo), np.maximum(b_hi[k], hi)
                 grown.add(k)

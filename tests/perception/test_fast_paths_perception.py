@@ -145,3 +145,18 @@ def test_observe_above_matches_reference(seed: int, width: int, masked: bool) ->
     o = observe_above(r, None, s, pose, 0.2, start, mask)
     pts, ch, col = _ref_observe_above(r, s, pose, 0.2, start, mask)
     assert np.array_equal(o.points_m, pts) and np.array_equal(o.channel, ch) and np.array_equal(o.column, col)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.integers(2, 600))
+def test_cov_rows_is_np_cov(seed: int, n: int) -> None:
+    """detector._cov_rows (fit_box's principal axis) == np.cov bit for bit."""
+    from services.perception.detector import _cov_rows
+
+    rng = np.random.default_rng(seed)
+    xy = rng.normal(size=(n, 2)) * rng.uniform(0.01, 5, 2) + rng.uniform(-200, 200, 2)
+    if rng.random() < 0.2:
+        xy[:, 1] = xy[0, 1]  # degenerate (a line)
+    m = (xy - xy.mean(axis=0)).T
+    got, ref = _cov_rows(m), np.cov(m)
+    assert got.shape == ref.shape and np.array_equal(got, ref)
