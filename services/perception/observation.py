@@ -63,7 +63,8 @@ def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorMode
     # z of every beam on the grid (the same per-point formula), then one flat pick of the
     # valid beams above min_z_m in row-major order (as np.nonzero lists them)
     r64 = r.astype(np.float64)
-    zg = pose.z_m + r64 * np.sin(el)[:, None]
+    zg = r64 * np.sin(el)[:, None]
+    zg += pose.z_m  # (in place: the same sums as pose.z_m + r sin(el))
     if min_z_m is not None:
         valid &= zg > min_z_m
     flat = np.flatnonzero(valid)
@@ -77,8 +78,15 @@ def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorMode
     az = sensor.azimuth_rad(column_start, r.shape[1]) + pose.yaw_rad
     ce = np.cos(el)[ch] * rv
     pts = np.empty((rv.size, 3), dtype=np.float64)
-    pts[:, 0] = pose.x_m + ce * np.cos(az)[col]
-    pts[:, 1] = pose.y_m + ce * np.sin(az)[col]
+    # x = pose.x + ce cos(az), y = pose.y + ce sin(az): the same products and sums, in place
+    t = np.cos(az)[col]
+    t *= ce
+    t += pose.x_m
+    pts[:, 0] = t
+    t = np.sin(az)[col]
+    t *= ce
+    t += pose.y_m
+    pts[:, 1] = t
     pts[:, 2] = z
     if column_start + r.shape[1] <= sensor.columns:  # no wrap: the same values without the modulo
         full_col = col + column_start if column_start else col
