@@ -70,12 +70,6 @@ class NeighbourData:
         return [a for a in (*self.box_areas.values(), *self.residual_areas, *self.body_areas) if not a.empty]
 
     @cached_property
-    def obstacle_by_x(self) -> tuple[np.ndarray, np.ndarray]:
-        """(order, x): ``obstacle_xy``'s indices sorted by x (stable) and their x, for range queries."""
-        order = np.argsort(self.obstacle_xy[:, 0], kind="stable")
-        return order, self.obstacle_xy[order, 0]
-
-    @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi): the axis-aligned bounding boxes of ``areas``, (n, 2) each."""
         return area_bounds(self.areas)

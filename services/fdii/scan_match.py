@@ -123,16 +123,9 @@ def witness_returns(xy: np.ndarray, tol_m: float, nb: NeighbourData, k_sigma: fl
     d = float(np.hypot(*(xy.mean(axis=0) - nb.sensor_xyz[:2])))
     tol = float(tol_m) + float(margin_for(nb.sensor, np.array(d), k_sigma)) + cell_m
     lo, hi = xy.min(axis=0) - tol, xy.max(axis=0) + tol
-    # j's returns in the box [lo, hi], in index order (the same rows as the boolean mask over all
-    # of them): the x-range from j's returns sorted by x, then the y test on those only
-    order, xs = nb.obstacle_by_x
-    cand = order[np.searchsorted(xs, lo[0], side="left"):np.searchsorted(xs, hi[0], side="right")]
-    y = q[cand, 1]
-    sel = cand[(y >= lo[1]) & (y <= hi[1])]
-    if sel.size == 0:
+    near = q[(q[:, 0] >= lo[0]) & (q[:, 0] <= hi[0]) & (q[:, 1] >= lo[1]) & (q[:, 1] <= hi[1])]
+    if near.shape[0] == 0:
         return 0
-    sel.sort()
-    near = q[sel]
     hull = _subject_hull(xy)
     if hull.shape[0] < 3:
         d_min = np.min(np.hypot(near[:, None, 0] - xy[None, :, 0], near[:, None, 1] - xy[None, :, 1]), axis=1)
