@@ -160,3 +160,45 @@ def test_cov_rows_is_np_cov(seed: int, n: int) -> None:
     m = (xy - xy.mean(axis=0)).T
     got, ref = _cov_rows(m), np.cov(m)
     assert got.shape == ref.shape and np.array_equal(got, ref)
+
+
+def _ref_witness_returns(xy: np.ndarray, tol_m: float, nb, k_sigma: float, cell_m: float) -> int:  # noqa: ANN001
+    """The original scan_match.witness_returns (reference): a box mask over all of j's returns."""
+    from services.fdii.visibility import margin_for
+    from services.perception.geometry import convex_hull
+
+    q = nb.obstacle_xy
+    if q.shape[0] == 0 or xy.shape[0] == 0:
+        return 0
+    d = float(np.hypot(*(xy.mean(axis=0) - nb.sensor_xyz[:2])))
+    tol = float(tol_m) + float(margin_for(nb.sensor, np.array(d), k_sigma)) + cell_m
+    lo, hi = xy.min(axis=0) - tol, xy.max(axis=0) + tol
+    near = q[(q[:, 0] >= lo[0]) & (q[:, 0] <= hi[0]) & (q[:, 1] >= lo[1]) & (q[:, 1] <= hi[1])]
+    if near.shape[0] == 0:
+        return 0
+    hull = convex_hull(xy)
+    if hull.shape[0] < 3:
+        d_min = np.min(np.hypot(near[:, None, 0] - xy[None, :, 0], near[:, None, 1] - xy[None, :, 1]), axis=1)
+        return int((d_min <= tol).sum())
+    return int(points_in_convex(near, hull, tol).sum())
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.integers(0, 400), st.integers(1, 60))
+def test_witness_returns_matches_reference(seed: int, n_obst: int, n_subj: int) -> None:
+    """witness_returns (the hull of each subject remembered by its bytes) == the original."""
+    from services.fdii.neighbour import NeighbourData
+    from services.fdii.scan_match import witness_returns
+
+    rng = np.random.default_rng(seed)
+    s = _sensor(rng)
+    q = np.round(rng.normal(size=(n_obst, 2)) * rng.uniform(0.5, 6), int(rng.choice([1, 3, 12])))  # ties in x
+    nb = NeighbourData("J", s, np.array([rng.uniform(-20, 20), rng.uniform(-20, 20), 1.7]), {}, [], [], None, 0,
+                       np.ascontiguousarray(q + rng.uniform(-2, 2, 2)))
+    for _ in range(3):
+        xy = rng.normal(size=(n_subj, 2)) * rng.uniform(0.05, 3) + rng.uniform(-3, 3, 2)
+        if rng.random() < 0.2:
+            xy[:, 1] = xy[0, 1]  # a degenerate (flat) subject
+        tol = float(rng.uniform(0.0, 0.3))
+        for _ in range(2):  # the second time with the remembered hull
+            assert witness_returns(xy, tol, nb, 3.0, 0.4) == _ref_witness_returns(xy, tol, nb, 3.0, 0.4)
