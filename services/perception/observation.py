@@ -53,25 +53,40 @@ def _points(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorMode
 
     Trigonometry per channel and per column (tables), not per point: the same values.
     """
-    valid = np.isfinite(r) & (r > 0) & (r <= sensor.max_range_m)
+    # (r > 0) is False for NaN and _checked_ranges refused infinities: the same mask as
+    # isfinite(r) & (r > 0) & (r <= max range)
+    valid = r > 0
+    valid &= r <= sensor.max_range_m
     if column_mask is not None:
         valid &= column_mask[None, :]
     el = sensor.elevation_rad
     # z of every beam on the grid (the same per-point formula), then one flat pick of the
     # valid beams above min_z_m in row-major order (as np.nonzero lists them)
     r64 = r.astype(np.float64)
-    zg = pose.z_m + r64 * np.sin(el)[:, None]
+    zg = r64 * np.sin(el)[:, None]
+    zg += pose.z_m  # (in place: the same sums as pose.z_m + r sin(el))
     if min_z_m is not None:
         valid &= zg > min_z_m
     flat = np.flatnonzero(valid)
-    ch, col = np.divmod(flat, r.shape[1])
+    w = r.shape[1]
+    if w & (w - 1) == 0:  # a power of two (e.g. a full 1024-column scan): the same quotient and remainder
+        ch, col = flat >> (w.bit_length() - 1), flat & (w - 1)
+    else:
+        ch, col = np.divmod(flat, w)
     rv = r64.ravel()[flat]
     z = zg.ravel()[flat]
     az = sensor.azimuth_rad(column_start, r.shape[1]) + pose.yaw_rad
     ce = np.cos(el)[ch] * rv
     pts = np.empty((rv.size, 3), dtype=np.float64)
-    pts[:, 0] = pose.x_m + ce * np.cos(az)[col]
-    pts[:, 1] = pose.y_m + ce * np.sin(az)[col]
+    # x = pose.x + ce cos(az), y = pose.y + ce sin(az): the same products and sums, in place
+    t = np.cos(az)[col]
+    t *= ce
+    t += pose.x_m
+    pts[:, 0] = t
+    t = np.sin(az)[col]
+    t *= ce
+    t += pose.y_m
+    pts[:, 1] = t
     pts[:, 2] = z
     if column_start + r.shape[1] <= sensor.columns:  # no wrap: the same values without the modulo
         full_col = col + column_start if column_start else col
