@@ -6,6 +6,16 @@ docker networks), a short link lease so a frozen or partitioned peer is noticed 
 stuck behind a lost handshake packet is retried at once (issue 7), shared memory off unless
 asked for (benchmarks must predict multi-host behaviour). Secure mode (issue 8) adds mutual TLS;
 see :mod:`deploy.certs`.
+
+Queues and congestion (issue 7, bandwidth-6mbit): zenoh runs every session of a process on
+one shared set of runtime threads, with ONE transmit thread. A message with BLOCK congestion
+control that finds its priority queue full waits (up to ``block_close_ms``, zenoh's default
+5 s) holding that queue's lock; if its link is torn down meanwhile (lease expiry on a
+saturated link), the transmit thread blocks on that lock while draining the link, and no
+other session of the process transmits: a vehicle's sensor-bus session stops sending
+keep-alives and the sensor router drops it one lease later. So the interactive queues get
+room for bursts of express messages (:data:`INTERACTIVE_QUEUE_BATCHES`), and a session on a
+link that can saturate bounds its BLOCK waits well below the lease (``block_close_ms``).
 """
 
 from __future__ import annotations
@@ -18,6 +28,10 @@ from pathlib import Path
 MODES = ("client", "peer", "router")
 OPEN_TIMEOUT_MS = 500
 """Connecting side: a link handshake (TCP/TLS connect + zenoh open) taking longer is retried."""
+INTERACTIVE_QUEUE_BATCHES = 16
+"""Batches in the interactive-priority transmit queues (zenoh's default: 2). Neighbour queries
+and replies are express (one batch each) and DROP: with 2 batches a busy machine whose
+transmit thread is late by a millisecond already drops replies, even on loopback."""
 
 
 @dataclass(frozen=True)
@@ -48,6 +62,10 @@ class ZenohSettings:
     tls: TlsFiles | None = None
     acl_file: str | None = None
     """Router only: a JSON5 file with the ``access_control`` section (secure mode)."""
+    block_close_ms: int | None = None
+    """How long a BLOCK message may wait for queue space before zenoh closes the transport
+    (``.../congestion_control/block/wait_before_close``); None: zenoh's default (5 s). Set
+    it below the lease on a link that can saturate (the V2V link), see the module notes."""
     extra_json5: tuple[tuple[str, str], ...] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
@@ -55,6 +73,9 @@ class ZenohSettings:
             raise ValueError(f"zenoh mode must be one of {MODES}, got {self.mode!r}")
         if not (100 <= self.lease_ms <= 60_000):
             raise ValueError(f"lease_ms must be in [100, 60000], got {self.lease_ms}")
+        if self.block_close_ms is not None and not (10 <= self.block_close_ms < self.lease_ms):
+            raise ValueError(f"block_close_ms must be in [10, lease_ms={self.lease_ms}), "
+                             f"got {self.block_close_ms}")
         for ep in (*self.connect, *self.listen):
             if not isinstance(ep, str) or "/" not in ep:
                 raise ValueError(f"bad zenoh endpoint {ep!r} (expected e.g. tcp/127.0.0.1:7447)")
@@ -92,6 +113,7 @@ def build_config(s: ZenohSettings):
     c.insert_json5("transport/link/tx/lease", str(int(s.lease_ms)))
     c.insert_json5("transport/link/tx/keep_alive", "4")
     c.insert_json5("transport/shared_memory/enabled", "true" if s.shared_memory else "false")
+    _queue_config(c, s)
     if s.tls is not None:
         tls = {"root_ca_certificate": s.tls.root_ca_certificate, "enable_mtls": True,
                "verify_name_on_connect": False}
@@ -110,6 +132,21 @@ def build_config(s: ZenohSettings):
     for key, value in s.extra_json5:
         c.insert_json5(key, value)
     return c
+
+
+def _queue_config(c, s: ZenohSettings) -> None:
+    """Transmit queues: room for interactive bursts; bounded BLOCK waits when asked for."""
+    for prio in ("interactive_high", "interactive_low"):
+        c.insert_json5(f"transport/link/tx/queue/size/{prio}", str(INTERACTIVE_QUEUE_BATCHES))
+    if s.block_close_ms is not None:
+        c.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                       str(int(s.block_close_ms) * 1000))  # microseconds
+
+
+def v2v_block_close_ms(lease_ms: int) -> int:
+    """The V2V session's bound on BLOCK waits: half a lease, so a transmit thread stalled by
+    it (module notes) resumes before any other session's lease (the same length) expires."""
+    return max(10, lease_ms // 2)
 
 
 def endpoint_from_env(default: str = "tcp/127.0.0.1:7447") -> str:

@@ -71,14 +71,25 @@ def _resolve_id(args: argparse.Namespace) -> str:
     return vid
 
 
+def _zenoh_log_from_env() -> None:
+    """Zenoh's own (Rust) log when ``RUST_LOG`` is set (e.g. ``zenoh=debug``: links, leases)."""
+    import os
+
+    if os.environ.get("RUST_LOG"):
+        import zenoh
+
+        zenoh.try_init_log_from_env()
+
+
 def run(args: argparse.Namespace) -> int:
     import os
 
     from services.node.brain import VehicleBrain
     from services.node.node import NodeSettings, VehicleNode
-    from services.zconfig import ZenohSettings
+    from services.zconfig import ZenohSettings, v2v_block_close_ms
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
+    _zenoh_log_from_env()
     # the query worker and the control thread must get the interpreter quickly while the
     # perception thread crunches a frame (default switch interval: 5 ms)
     sys.setswitchinterval(0.0005)
@@ -97,8 +108,10 @@ def run(args: argparse.Namespace) -> int:
         sim = None
         if sim_ep and tuple(sim_ep) != connect:
             sim = ZenohSettings(mode="client", connect=tuple(sim_ep), lease_ms=args.lease_ms, tls=tls)
-        settings = NodeSettings(ZenohSettings(mode="client", connect=connect, lease_ms=args.lease_ms, tls=tls),
-                                sim_zenoh=sim)
+        # the V2V link can saturate: bound its BLOCK waits (services.zconfig, module notes)
+        v2v = ZenohSettings(mode="client", connect=connect, lease_ms=args.lease_ms, tls=tls,
+                            block_close_ms=v2v_block_close_ms(args.lease_ms))
+        settings = NodeSettings(v2v, sim_zenoh=sim)
     except (ValueError, OSError) as e:
         print(f"v2v vehicle: {e}", file=sys.stderr)
         return 2

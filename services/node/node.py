@@ -42,10 +42,15 @@ class NodeSettings:
     query_wait_fraction: float = 0.75
     """A neighbour asking for a frame we have not received yet waits at most this share of
     the query deadline for it to arrive."""
+    sensor_silence_s: float = 1.5
+    """No LiDAR frame from the sensor bus for this long after the first one is a sensor-bus
+    outage: counted (``sensor_silence``) and logged once per outage (issue 7)."""
 
     def __post_init__(self) -> None:
         if not (0 < self.open_timeout_s <= 600 and 0 < self.map_timeout_s <= 600):
             raise ValueError("timeouts must be in (0, 600] s")
+        if not (0.2 <= self.sensor_silence_s <= 600):
+            raise ValueError("sensor_silence_s must be in [0.2, 600] s")
         if not (8 <= self.inbox_size <= 100_000):
             raise ValueError("inbox_size must be in [8, 100000]")
 
@@ -75,6 +80,9 @@ class VehicleNode:
         self.limit_occupied = RateLimiter(rate_hz=50.0, burst=50.0)
         self.limit_queries = RateLimiter(rate_hz=50.0, burst=50.0)
         self._stop = threading.Event()
+        self._last_lidar: float | None = None
+        """monotonic time of the newest LiDAR frame from the sensor bus (None: none yet)."""
+        self._silent_since: float | None = None
         self._encode_kw = {} if signer is None else {"signer": signer.name, "sign": signer.sign}
         self.brain.set_codec(encode_kw=self._encode_kw, verifier=verifier)
 
@@ -84,6 +92,24 @@ class VehicleNode:
             self.inbox.put_nowait(item)
         except queue.Full:
             self.counters["inbox_overflow"] += 1
+
+    def _on_lidar_sample(self, sample) -> None:
+        self._last_lidar = time.monotonic()
+        self._enqueue(("lidar", sample.payload.to_bytes()))
+
+    def _check_sensor_bus(self, now: float) -> None:
+        """Count and log a sensor-bus outage (no LiDAR frame for ``sensor_silence_s``) once,
+        and its end with its length."""
+        last = self._last_lidar
+        if last is None:
+            return
+        if self._silent_since is None and now - last > self.settings.sensor_silence_s:
+            self._silent_since = last
+            self.counters["sensor_silence"] += 1
+            log.warning("%s: no sensor frame for %.1f s", self.brain.vehicle_id, now - last)
+        elif self._silent_since is not None and last > self._silent_since:
+            log.warning("%s: sensor frames back after %.1f s", self.brain.vehicle_id, last - self._silent_since)
+            self._silent_since = None
 
     def _on_occupied(self, sample) -> None:
         """Neighbours' occupied areas: rate-limited per sender key before anything else."""
@@ -131,7 +157,10 @@ class VehicleNode:
                 payload = self.brain.answer_query(
                     str(q.parameters),
                     wait_s=self.settings.query_wait_fraction * self.brain.config.query_deadline_s)
-                q.reply(q.key_expr, payload, priority=self._interactive, express=True)
+                # DROP, never BLOCK (services.zconfig, module notes): a reply that cannot be
+                # queued is a late neighbour for the asker, i.e. UNVERIFIED (fail-safe)
+                q.reply(q.key_expr, payload, priority=self._interactive, express=True,
+                        congestion_control=self._drop)
                 self.counters["queries_answered"] += 1
                 self.bytes_sent["scan_reply"] += len(payload)
             except QueryRefused as e:
@@ -187,6 +216,7 @@ class VehicleNode:
 
         vid = self.brain.vehicle_id
         self._interactive = zenoh.Priority.INTERACTIVE_HIGH
+        self._drop = zenoh.CongestionControl.DROP
         session = self._open(self.settings.zenoh)
         # the sensor bus: the harness's world, on-board in a real car (same session if unset)
         sim = session if self.settings.sim_zenoh is None else self._open(self.settings.sim_zenoh)
@@ -211,8 +241,7 @@ class VehicleNode:
             pub = {"scan": publishers("scan", [session]), "occupied": publishers("occupied", [session]),
                    "cmd": publishers("cmd", [sim]), "fdii": publishers("fdii", buses)}
             decls += [p for ps in pub.values() for p in ps]
-            decls.append(sim.declare_subscriber(
-                keys.sim_vehicle_key(vid, "lidar"), lambda s: self._enqueue(("lidar", s.payload.to_bytes()))))
+            decls.append(sim.declare_subscriber(keys.sim_vehicle_key(vid, "lidar"), self._on_lidar_sample))
             decls.append(sim.declare_subscriber(
                 keys.sim_vehicle_key(vid, "state"), lambda s: self._enqueue_state(s.payload.to_bytes())))
             decls.append(session.declare_subscriber(
@@ -237,7 +266,9 @@ class VehicleNode:
                 try:
                     item = self.inbox.get(timeout=self.settings.poll_s)
                 except queue.Empty:
+                    self._check_sensor_bus(time.monotonic())
                     continue
+                self._check_sensor_bus(time.monotonic())
                 for it in self._coalesce(item):
                     self._dispatch(session, pub, it)
             return 0
@@ -349,7 +380,11 @@ class VehicleNode:
             session.get(f"{keys.vehicle_key(nb, 'scan')}?{params}",
                         handler=lambda r, nb=nb: replies.put((nb, r)),
                         timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode(),
-                        priority=self._interactive, express=True)
+                        priority=self._interactive, express=True,
+                        # DROP: zenoh's BLOCK default for queries waits on a saturated link
+                        # and can stall every session of the process (services.zconfig);
+                        # a dropped query is a late neighbour, i.e. UNVERIFIED (fail-safe)
+                        congestion_control=self._drop)
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
         deadline = t0 + self.brain.config.query_deadline_s

@@ -71,11 +71,10 @@ def test_secure_partition(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> No
 
 #: Cases whose liveness (hangs, recovery) is a known, open issue: reported, not asserted.
 #: Their safety rules (no crash, no collision, no wrong verdict, no wrong all-clear) still are.
-KNOWN_LIVENESS = {
-    "bandwidth-6mbit": "README known issue: after the 6 Mbit/s cap lifts, one vehicle can stop "
-                       "receiving its sensor frames (py-spy: its loop idles on an empty inbox), "
-                       "so it stops reporting; about half of the runs on the 2-core machine",
-}
+#: (bandwidth-6mbit was one until its cause was fixed: a BLOCK query/reply on the saturated
+#: V2V link stalled zenoh's one transmit thread, and with it the sensor-bus session; see
+#: services/zconfig.py.)
+KNOWN_LIVENESS: dict[str, str] = {}
 
 
 def _assert_rules(case, s) -> None:

@@ -4,6 +4,11 @@ The compose file sets the TCP retransmission-timeout floor of every host on the 
 (``sysctls: net.ipv4.tcp_rto_min_us``), the namespace runner applies a service's
 ``sysctls:`` in its namespace as the Docker engine does, and every connecting zenoh session
 retries a stuck link handshake after a short open timeout.
+
+Saturation tuning (bandwidth-6mbit): every zenoh session of a process shares one transmit
+thread, so the V2V sessions (vehicles' and V2V routers') bound how long a BLOCK message may
+wait for queue space below the lease, and interactive queues hold bursts of express
+queries/replies (which are DROP, never BLOCK). The sensor bus keeps zenoh's defaults.
 """
 
 from __future__ import annotations
@@ -15,7 +20,10 @@ import pytest
 from deploy import netns
 from deploy.compose import ComposeError, load_compose, plan_hosts
 from deploy.runner import Swarm
-from services.zconfig import OPEN_TIMEOUT_MS, ZenohSettings, build_config
+import json5
+
+from services.zconfig import (INTERACTIVE_QUEUE_BATCHES, OPEN_TIMEOUT_MS, ZenohSettings, build_config,
+                              v2v_block_close_ms)
 
 REPO = Path(__file__).resolve().parents[2]
 RTO_MIN = ("net.ipv4.tcp_rto_min_us", "20000")
@@ -55,6 +63,58 @@ def test_connecting_sessions_retry_a_stuck_handshake() -> None:
     client = build_config(ZenohSettings(connect=("tcp/127.0.0.1:7447",)))
     assert client.get_json("transport/unicast/open_timeout") == str(OPEN_TIMEOUT_MS)
     assert OPEN_TIMEOUT_MS < 1000  # shorter than the kernel's SYN retransmission timeout
+
+
+BLOCK_KEY = "transport/link/tx/queue/congestion_control/block/wait_before_close"
+
+
+def test_v2v_sessions_bound_block_waits_below_the_lease() -> None:
+    lease = 500
+    v2v = build_config(ZenohSettings(connect=("tcp/127.0.0.1:7447",), lease_ms=lease,
+                                     block_close_ms=v2v_block_close_ms(lease)))
+    assert int(v2v.get_json(BLOCK_KEY)) == 1000 * v2v_block_close_ms(lease) < 1000 * lease
+    sensor = build_config(ZenohSettings(connect=("tcp/127.0.0.1:7447",), lease_ms=lease))
+    assert int(sensor.get_json(BLOCK_KEY)) == 5_000_000  # zenoh's default, untouched
+    for cfg in (v2v, sensor):
+        assert int(cfg.get_json("transport/link/tx/queue/size/interactive_high")) == INTERACTIVE_QUEUE_BATCHES
+    with pytest.raises(ValueError, match="block_close_ms"):
+        ZenohSettings(connect=("tcp/127.0.0.1:7447",), lease_ms=lease, block_close_ms=lease)
+
+
+@pytest.mark.parametrize("name", ["router", "router-b"])
+def test_v2v_router_files_bound_block_waits_below_their_lease(name: str) -> None:
+    tx = json5.loads((REPO / f"deploy/zenoh/{name}.json5").read_text())["transport"]["link"]["tx"]
+    assert tx["queue"]["congestion_control"]["block"]["wait_before_close"] < 1000 * tx["lease"]
+    assert tx["queue"]["size"]["interactive_high"] == INTERACTIVE_QUEUE_BATCHES
+
+
+def test_vehicle_cli_bounds_only_the_v2v_session(monkeypatch: pytest.MonkeyPatch) -> None:
+    import argparse
+
+    from services.node import cli, node
+
+    seen = {}
+
+    class FakeNode:
+        def __init__(self, brain, settings, **kw):
+            seen["settings"] = settings
+
+        def stop(self):
+            pass
+
+        def run(self):
+            return 0
+
+    monkeypatch.setattr(node, "VehicleNode", FakeNode)
+    monkeypatch.setattr(cli.signal, "signal", lambda *a: None)
+    monkeypatch.setattr(cli.sys, "setswitchinterval", lambda s: None)
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    args = p.parse_args(["--id", "A", "--connect", "tcp/10.0.0.1:7447", "--sim-connect", "tcp/10.0.0.2:7447"])
+    assert cli.run(args) == 0
+    s = seen["settings"]
+    assert s.zenoh.block_close_ms == v2v_block_close_ms(s.zenoh.lease_ms)
+    assert s.sim_zenoh is not None and s.sim_zenoh.block_close_ms is None
 
 
 @pytest.mark.netns
