@@ -10,8 +10,8 @@ services.fdii.scan_match calls, computed with fewer numpy calls:
 - ``hbar_gemm``: hbar_rows of rows taken out of a larger batch (one row evaluated as two).
 - ``inside_any_blocks``: scan_match.inside_any (P cap (cup_m U_jm) with tolerance) for points
   stored as blocks sorted by y (the cells of each victim area a, row by row).
-- ``clip_many``: [clip_by_halfplanes(job) for job in jobs], geometry.clip_by_halfplanes_many's
-  lockstep with finished clips set aside.
+- ``clip_many``: [clip_by_halfplanes(job) for job in jobs], every Sutherland-Hodgman step
+  of all clips in lockstep, with finished clips set aside.
 """
 
 from __future__ import annotations
@@ -124,9 +124,11 @@ def inside_any_blocks(xy: np.ndarray, block_ends: list[int], areas: list[Area], 
 def clip_many(jobs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]) -> list[np.ndarray]:
     """[clip_by_halfplanes(s, a, b, h) for (s, a, b, h) in jobs]: the same polygons, bit for bit.
 
-    geometry.clip_by_halfplanes_many's lockstep (the clips a cap U_jm, a cap hull of Theorem
-    1, every Sutherland-Hodgman step of all clips at once, _clip_py's rule on all vertices
-    with the same float operations), with the clips ordered by how many half-planes cut
+    The lockstep of the clips a cap U_jm, a cap hull of Theorem 1 of a whole frame: every
+    Sutherland-Hodgman step of all clips at once, geometry._clip_py's rule on all vertices
+    with the same float operations -- vertex i kept if d_i = a0 x_i + a1 y_i + b <= 0, the
+    crossing x_i + t (x_{i+1} - x_i), t = d_i / (d_i - d_{i+1}), listed right after it --
+    so the vertices are the same; the clips are ordered by how many half-planes cut
     them: the clips still running at step k are then a prefix of the order, so a finished
     clip's vertices are set aside by cutting off the tail, and a step only touches running
     clips (no mask of finished ones). The tests before clipping are clip_by_halfplanes's:

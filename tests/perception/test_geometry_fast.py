@@ -299,16 +299,18 @@ def _clip_jobs(rng: np.random.Generator, n_jobs: int) -> list:
 
 @settings(max_examples=120, deadline=None)
 @given(seeds, st.integers(1, 150))
-def test_clip_by_halfplanes_many_is_clip_by_halfplanes(seed: int, n_jobs: int) -> None:
-    """The lockstep clips of a frame == one clip_by_halfplanes each (below _MANY_MIN too)."""
+def test_clip_many_is_clip_by_halfplanes(seed: int, n_jobs: int) -> None:
+    """The lockstep clips of a frame (services.fdii._region_fast.clip_many) == one
+    clip_by_halfplanes each (below _MANY_MIN too)."""
     import services.perception.geometry as geo
+    from services.fdii._region_fast import clip_many
 
     jobs = _clip_jobs(np.random.default_rng(seed), n_jobs)
     ref = [geo.clip_by_halfplanes(*j) for j in jobs]
     saved = geo._MANY_MIN
     try:
         geo._MANY_MIN = 0
-        got = geo.clip_by_halfplanes_many(jobs)
+        got = clip_many(jobs)
     finally:
         geo._MANY_MIN = saved
     assert len(got) == len(ref)
