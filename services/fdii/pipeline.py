@@ -77,7 +77,7 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
             margin = kb.pose_margin_m(k_sigma) + s.noise_bound_m
             bodies.append(body_area(kb.footprint_m, vehicle_id, i, margin))
             shadows.append(body_shadow_area(kb.footprint_m, kb.size.height_m, xyz, s.max_range_m, vehicle_id, i,
-                                            margin))
+                                            margin, k_sigma * s.pose_position_stddev_m))
     clutter = []
     if p.clutter_idx.size:
         labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)

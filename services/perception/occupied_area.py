@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from proto.scan import SensorModel
-from services.perception.geometry import EMPTY, convex_hull, halfplanes, halfplanes_many, inflate, inflate_many
+from services.perception.geometry import (EMPTY, convex_hull, halfplanes, halfplanes_many, inflate, inflate_many,
+                                          regular_polygon)
 from services.perception.oblique_projection import oblique_projection, vertical_projection
 from services.perception.simplify import simplify_outer, simplify_outer_many
 
@@ -340,7 +341,7 @@ def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m
 
 
 def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.ndarray, max_range_m: float,
-                     source_vehicle: str, index: int, margin_m: float) -> Area:
+                     source_vehicle: str, index: int, margin_m: float, sensor_margin_m: float = 0.0) -> Area:
     """What a reported vehicle body hides from a sensor: the body box (footprint inflated by
     the pose margin, up to ``height_m``) with its shadow, conv(F cup O^p(F x {height})).
 
@@ -349,16 +350,26 @@ def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.nd
     and of its top face's oblique projection (Lemma 1's U with the body's own geometry, not
     with sampled points: a roof between two rings still casts its whole shadow). A top at
     or above the sensor height casts to the maximum range, pushed out by 1/cos(half the
-    body's angular width) so the hull's chord does not cut the arc."""
+    body's angular width) so the hull's chord does not cut the arc.
+
+    ``sensor_margin_m``: the bound on the sensor's own position (k sigma_pos). The
+    projection of a top vertex is affine in the sensor position, so the shadows of every
+    sensor position in that disc lie in the hull of the shadows cast from the vertices of
+    the octagon around it."""
     fp = inflate(convex_hull(np.asarray(footprint_m, np.float64)), max(margin_m, 1e-3))
-    s = np.asarray(sensor_xyz, np.float64)
-    rel = fp - s[None, :2]
+    s0 = np.asarray(sensor_xyz, np.float64)
+    rel = fp - s0[None, :2]
     ang = np.arctan2(rel[:, 1], rel[:, 0])
     span = float(np.ptp(np.unwrap(ang - ang[0])))
     top = np.column_stack([fp, np.full(fp.shape[0], float(height_m))])
     reach_m = max_range_m / math.cos(min(span, 3.0) / 2.0) if span < math.pi else max_range_m * 10.0
-    proj = oblique_projection(top, s, reach_m)
-    poly = convex_hull(np.vstack([fp, proj]))
+    if sensor_margin_m > 0:
+        ring = regular_polygon(s0[:2], sensor_margin_m, 8, outer=True)
+        sensors = [np.array([x, y, s0[2]]) for x, y in ring]
+    else:
+        sensors = [s0]
+    proj = [oblique_projection(top, s, reach_m) for s in sensors]
+    poly = convex_hull(np.vstack([fp, *proj]))
     a, b = halfplanes(poly)
     return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
 

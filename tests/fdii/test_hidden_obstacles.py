@@ -104,25 +104,29 @@ def test_beyond_range_pieces_cover_the_area_outside_the_victims_range(cx, cy, w,
 @settings(max_examples=80, deadline=None)
 @given(bx=st.floats(-30.0, 30.0), by=st.floats(-30.0, 30.0), yaw=st.floats(-3.2, 3.2), length=st.floats(2.0, 12.0),
        width=st.floats(1.5, 3.0), height=st.floats(1.0, 3.5), h=st.floats(1.4, 2.2), r=st.floats(30.0, 80.0),
-       margin=st.floats(0.0, 0.5), seed=st.integers(0, 10_000))
-def test_body_shadow_contains_every_ray_the_body_stops(bx, by, yaw, length, width, height, h, r, margin, seed):
+       margin=st.floats(0.0, 0.5), sensor_margin=st.floats(0.0, 0.6), seed=st.integers(0, 10_000))
+def test_body_shadow_contains_every_ray_the_body_stops(bx, by, yaw, length, width, height, h, r, margin,
+                                                        sensor_margin, seed):
     """Every ground point behind the body (its ray to the sensor meets the body box) within
-    the sensor's range lies in body_shadow_area: the whole shadow, not only sampled rays."""
+    the sensor's range lies in body_shadow_area: the whole shadow, not only sampled rays,
+    and from wherever the sensor really is within its position bound."""
     from services.perception.geometry import oriented_rectangle
     from services.perception.occupied_area import body_shadow_area
 
     fp = oriented_rectangle(np.array([bx, by]), length, width, yaw)
     if points_in_convex(np.zeros((1, 2)), fp, 0.5)[0]:
         return  # the sensor inside the body: not a neighbour's body
-    area = body_shadow_area(fp, height, np.array([0.0, 0.0, h]), r, "A", 0, margin)
+    area = body_shadow_area(fp, height, np.array([0.0, 0.0, h]), r, "A", 0, margin, sensor_margin)
     rng = np.random.default_rng(seed)
+    phi, rho = rng.uniform(0, 2 * np.pi), sensor_margin * np.sqrt(rng.uniform())
+    sensor = np.array([rho * np.cos(phi), rho * np.sin(phi), h])  # where the sensor really is
     # points of the body box, and the ray from the sensor through each, continued to the ground
     u, v = rng.uniform(-0.5, 0.5, 300), rng.uniform(-0.5, 0.5, 300)
     c, s_ = np.cos(yaw), np.sin(yaw)
     q = np.column_stack([bx + u * length * c - v * width * s_, by + u * length * s_ + v * width * c,
                          rng.uniform(0.0, height, 300)])
     t = rng.uniform(1.0, 30.0, 300)
-    ray = np.array([0.0, 0.0, h]) + t[:, None] * (q - np.array([0.0, 0.0, h]))
+    ray = sensor + t[:, None] * (q - sensor)
     keep = (ray[:, 2] >= 0.0) & (np.hypot(ray[:, 0], ray[:, 1]) <= r)
     pts = np.vstack([q[:, :2], ray[keep, :2]])
     assert points_in_convex(pts, area.polygon_m, 1e-6).all()
