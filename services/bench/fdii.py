@@ -93,7 +93,7 @@ def frames(channels: int, columns: int, n_nb: int, n_scans: int = N_SCANS, seed:
                   for o in others]
         p = perceive(me.ranges_m, me.extra_points_m, me.sensor, me.pose, sim.sim_map, pc, me.body_pose, me.body,
                      bodies)
-        roi = _roi(victim_areas(p, "V0", as_known_bodies(bodies), pc.k_sigma, pc.cluster_cell_m).all)
+        roi = _roi(victim_areas(p, "V0", as_known_bodies(bodies), pc.k_sigma, pc.cluster_cell_m, sim.sim_map).all)
         replies = []
         for o in others:
             start, count = column_window(o, roi)

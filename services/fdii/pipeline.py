@@ -20,7 +20,9 @@ from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, 
 from services.perception.bodies import KnownBody
 from services.perception.geometry import halfplanes, regular_polygon, subtract_convex
 from services.perception.cluster import grid_components, split_labels
-from services.perception.occupied_area import Area, body_area, body_shadow_area, occupied_area, occupied_areas
+from services.perception.occupied_area import (Area, body_area, body_shadow_area, occupied_area, occupied_areas,
+                                              wall_shadow)
+from services.perception.prune import wall_footprint
 from services.perception.pipeline import Perception, perceive
 
 
@@ -50,7 +52,7 @@ class VictimAreas:
 
 
 def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float,
-                 cell_m: float = 0.4) -> VictimAreas:
+                 cell_m: float = 0.4, static_map: SimMap | None = None) -> VictimAreas:
     """U_Ak = hull(P(O^b_k) cup O^p_k) + zeta_h from the victim's sensor; bodies: reported
     footprints; the shadows of the bodies and the clutter clusters (grid cell ``cell_m``,
     the perception's ``cluster_cell_m``) the same way.
@@ -78,6 +80,8 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
             bodies.append(body_area(kb.footprint_m, vehicle_id, i, margin))
             shadows.append(body_shadow_area(kb.footprint_m, kb.size.height_m, xyz, s.max_range_m, vehicle_id, i,
                                             margin, k_sigma * s.pose_position_stddev_m))
+    if static_map is not None and static_map.walls and shadows:
+        shadows = _off_the_walls(shadows, static_map, xyz, s.max_range_m, k_sigma * s.pose_position_stddev_m)
     clutter = []
     if p.clutter_idx.size:
         labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)
@@ -85,6 +89,24 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
         clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i) for i, c in enumerate(cl)],
                                  xyz, s, vehicle_id, k_sigma)
     return VictimAreas(boxes, res, bodies, shadows, [a for a in clutter if not a.empty])
+
+
+def _off_the_walls(shadows: list[Area], static_map: SimMap, xyz: np.ndarray, max_range_m: float,
+                   sensor_margin_m: float) -> list[Area]:
+    """The shadows minus what the default map's walls hide anyway (wall_shadow: for every
+    sensor position within the bound): the region behind a wall is no one's view and no
+    area of the unsafe region, with or without a vehicle in front of it."""
+    walls = [wall_shadow(wall_footprint(w), w.height_m, xyz, max_range_m, sensor_margin_m) for w in static_map.walls]
+    out = []
+    for a in shadows:
+        pieces = [a.polygon_m]
+        for poly, wa, wb in walls:
+            pieces = [q for pc_ in pieces for q in subtract_convex(pc_, poly, (wa, wb))]
+        for q in pieces:
+            if q.shape[0] >= 3:
+                qa, qb = halfplanes(q)
+                out.append(Area(q, qa, qb, a.source_vehicle, a.tag, a.index, a.inflation_m))
+    return out
 
 
 #: The decision for a body's shadow: real (a vehicle that reports itself), shrunk like a REAL area.
@@ -208,7 +230,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
                                       static_map, pc, victim.body_pose, victim.body, others,
                                       column_start=victim.column_start)
-    va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m)
+    va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m, static_map)
     t1, c1 = time.perf_counter(), time.thread_time()
     roi = [a.polygon_m for a in [*va.boxes, *va.residual, *va.shadows, *va.clutter]]
     nbs: list[NeighbourData] = []

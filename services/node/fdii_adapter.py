@@ -19,6 +19,7 @@ from proto.sim import SimLidar, SimMap, SimState
 from services.fdii import FdiiConfig, NeighbourView, occupied_areas_message, run_fdii, victim_areas
 from services.perception import perceive
 from services.perception.bodies import KnownBody
+from services.perception.prune import wall_footprint
 
 
 def neighbour_view(sf: ScanFrame) -> NeighbourView:
@@ -55,7 +56,7 @@ class FdiiStage:
                      self.config.perception, lidar.body_pose, lidar.body, bodies)
         self._perceived_with = {b.vehicle_id: (b.pose.x_m, b.pose.y_m, b.pose.yaw_rad) for b in bodies}
         areas = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma,
-                             self.config.perception.cluster_cell_m).all
+                             self.config.perception.cluster_cell_m, static_map).all
         return p, occupied_areas_message(lidar.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, areas)
 
     def assess(self, lidar: SimLidar, perception, views: list[NeighbourView], missing: list[str],
@@ -93,11 +94,8 @@ class FdiiStage:
 
 
 def wall_polygon(w) -> np.ndarray:
-    """A wall's footprint: the rectangle around its centre line, CCW."""
-    s, e = np.asarray(w.start_m, float), np.asarray(w.end_m, float)
-    d = (e - s) / np.linalg.norm(e - s)
-    n = np.array([-d[1], d[0]]) * (0.5 * w.thickness_m)
-    return np.array([s - n, e - n, e + n, s + n])
+    """A wall's footprint: the rectangle around its centre line, CCW (prune.wall_footprint)."""
+    return wall_footprint(w)
 
 
 def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:

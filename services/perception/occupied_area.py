@@ -374,6 +374,29 @@ def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.nd
     return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
 
 
+#: body_shadow_area's smallest footprint inflation [m] (wall_shadow takes it back).
+_WALL_INFLATION_M = 1e-3
+
+
+def wall_shadow(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.ndarray, max_range_m: float,
+                sensor_margin_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What a default-map wall hides from the sensor, for every sensor position within
+    ``sensor_margin_m``: (polygon, a_l, b_l) of body_shadow_area of the wall's prism with its
+    half-planes moved inward by the largest shift of its boundary, sensor_margin (1 + R/d)
+    (a boundary ray turns about the wall's end by at most sensor_margin / d, d the wall's
+    distance, so a point at most R beyond it moves by at most sensor_margin R / d; the
+    footprint's own 1 mm inflation in body_shadow_area moves it the same way)."""
+    area = body_shadow_area(footprint_m, height_m, sensor_xyz, max_range_m, "map", -1, _WALL_INFLATION_M)
+    s = np.asarray(sensor_xyz, np.float64)[:2]
+    fp = np.asarray(footprint_m, np.float64)
+    e = np.roll(fp, -1, axis=0) - fp
+    t = np.clip(((s - fp) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0.0, 1.0)
+    d = float(np.min(np.hypot(*(fp + t[:, None] * e - s).T)))
+    reach = float(np.max(np.hypot(*(area.polygon_m - s).T)))
+    m = (sensor_margin_m + _WALL_INFLATION_M) * (1.0 + reach / max(d, 1e-3)) + 1e-6
+    return area.polygon_m, area.a_l, area.b_l + m
+
+
 def _project(s, dx: np.ndarray, dy: np.ndarray, d: np.ndarray, reach: np.ndarray, k: np.ndarray) -> np.ndarray:
     """World xy of points k pushed out from the sensor s to their radial reach (the
     oblique projection O^p or the vertical projection, whichever ``reach`` holds); a point

@@ -13,6 +13,14 @@ def ground_mask(points_m: np.ndarray, zeta_z_m: float) -> np.ndarray:
     return points_m[:, 2] <= zeta_z_m
 
 
+def wall_footprint(w) -> np.ndarray:  # noqa: ANN001
+    """A default-map wall's footprint: the rectangle around its centre line, CCW."""
+    s, e = np.asarray(w.start_m, float), np.asarray(w.end_m, float)
+    d = (e - s) / np.linalg.norm(e - s)
+    n = np.array([-d[1], d[0]]) * (0.5 * w.thickness_m)
+    return np.array([s - n, e - n, e + n, s + n])
+
+
 def map_margin(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor, base_m: float, k_sigma: float) -> np.ndarray:
     """Per point, how far off a wall a return of the wall may land in the world frame: the map
     margin and zeta_n plus the stated pose bound at the point's distance, k (sigma_pos +

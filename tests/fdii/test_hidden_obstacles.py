@@ -14,7 +14,7 @@ from hypothesis import given, settings, strategies as st
 from services.fdii import FdiiConfig, run_fdii
 from services.fdii.pipeline import beyond_range_pieces, victim_areas
 from services.perception import PerceptionConfig, perceive
-from services.perception.geometry import convex_hull, points_in_convex, polygon_area, subtract_convex
+from services.perception.geometry import convex_hull, halfplanes, points_in_convex, polygon_area, subtract_convex
 from services.perception.occupied_area import Area
 
 from .harness_scenes import covered, fdii_for, frames, scenario, view_of
@@ -130,3 +130,42 @@ def test_body_shadow_contains_every_ray_the_body_stops(bx, by, yaw, length, widt
     keep = (ray[:, 2] >= 0.0) & (np.hypot(ray[:, 0], ray[:, 1]) <= r)
     pts = np.vstack([q[:, :2], ray[keep, :2]])
     assert points_in_convex(pts, area.polygon_m, 1e-6).all()
+
+
+@settings(max_examples=80, deadline=None)
+@given(wx=st.floats(-30.0, 30.0), wy=st.floats(3.0, 30.0), yaw=st.floats(-3.2, 3.2), length=st.floats(2.0, 40.0),
+       height=st.floats(0.8, 5.0), h=st.floats(1.4, 2.2), r=st.floats(30.0, 80.0),
+       sensor_margin=st.floats(0.0, 0.6), seed=st.integers(0, 10_000))
+def test_what_a_wall_hides_is_hidden_from_every_sensor_position(wx, wy, yaw, length, height, h, r, sensor_margin,
+                                                                seed):
+    """Every ground point in wall_shadow's shrunk region is hidden by the wall from wherever
+    the sensor really is within its position bound (its ray meets the wall's prism), so
+    taking it out of a body's shadow removes no view."""
+    from services.perception.geometry import oriented_rectangle
+    from services.perception.occupied_area import wall_shadow
+
+    fp = oriented_rectangle(np.array([wx, wy]), length, 0.5, yaw)
+    if points_in_convex(np.zeros((1, 2)), fp, 1.0)[0]:
+        return
+    poly, a, b = wall_shadow(fp, height, np.array([0.0, 0.0, h]), r, sensor_margin)
+    rng = np.random.default_rng(seed)
+    phi, rho = rng.uniform(0, 2 * np.pi), sensor_margin * np.sqrt(rng.uniform())
+    sensor = np.array([rho * np.cos(phi), rho * np.sin(phi), h])
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    p = rng.uniform(lo, hi, (3000, 2))
+    p = p[((p @ a.T + b) <= 0).all(axis=1) & (np.hypot(p[:, 0], p[:, 1]) <= r)]
+    fa, fb = halfplanes(fp)
+    t0 = max(0.0, 1.0 - height / h)  # the part of the ray at or below the wall's top
+    for q in p[:60]:
+        # Cyrus-Beck: the ray's sub-segment t in [t0, 1] against the footprint's half-planes
+        d = q - sensor[:2]
+        num, den = sensor[:2] @ fa.T + fb, fa @ d
+        lo_t, hi_t = t0, 1.0
+        for n_, d_ in zip(num, den):
+            if abs(d_) < 1e-15:
+                assert n_ <= 1e-9, (q, sensor)
+            elif d_ > 0:
+                hi_t = min(hi_t, -n_ / d_)
+            else:
+                lo_t = max(lo_t, -n_ / d_)
+        assert lo_t <= hi_t + 1e-9, (q, sensor)
