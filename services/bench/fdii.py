@@ -56,9 +56,10 @@ def _roi(areas) -> tuple[float, float, float, float] | None:  # noqa: ANN001
     """The world box the victim asks about, as the node builds it: the bounding box of its
     occupied areas (obstacles, residual clusters with their shadows, reported bodies) plus a
     margin; None when there is nothing to verify."""
-    if not areas:
+    polys = [a.polygon_m for a in areas if not a.empty]
+    if not polys:
         return None
-    allp = np.vstack([a.polygon_m for a in areas if not a.empty])
+    allp = np.vstack(polys)
     return (float(allp[:, 0].min() - ROI_MARGIN_M), float(allp[:, 1].min() - ROI_MARGIN_M),
             float(allp[:, 0].max() + ROI_MARGIN_M), float(allp[:, 1].max() + ROI_MARGIN_M))
 

@@ -96,7 +96,8 @@ def _off_the_walls(shadows: list[Area], static_map: SimMap, xyz: np.ndarray, max
     """The shadows minus what the default map's walls hide anyway (wall_shadow: for every
     sensor position within the bound): the region behind a wall is no one's view and no
     area of the unsafe region, with or without a vehicle in front of it."""
-    walls = [wall_shadow(wall_footprint(w), w.height_m, xyz, max_range_m, sensor_margin_m) for w in static_map.walls]
+    walls = [wall_shadow(wall_footprint(w), w.height_m, xyz, max_range_m, sensor_margin_m) for w in static_map.walls
+             if math.hypot(w.end_m[0] - w.start_m[0], w.end_m[1] - w.start_m[1]) > 1e-9]
     out = []
     for a in shadows:
         pieces = [a.polygon_m]
@@ -203,7 +204,9 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
-    pieces += beyond_range_pieces(nbs, p.sensor_xyz, p.sensor.max_range_m)
+    # the range disc of the nearest position the victim may really be at (its pose bound)
+    near_m = max(p.sensor.max_range_m - pc.k_sigma * p.sensor.pose_position_stddev_m, 0.0)
+    pieces += beyond_range_pieces(nbs, p.sensor_xyz, near_m)
     unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
     return verdicts, unsafe
 

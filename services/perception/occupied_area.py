@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from proto.scan import SensorModel
-from services.perception.geometry import (EMPTY, convex_hull, halfplanes, halfplanes_many, inflate, inflate_many,
-                                          regular_polygon)
+from services.perception.geometry import (EMPTY, clip_convex, convex_hull, halfplanes, halfplanes_many, inflate,
+                                          inflate_many, regular_polygon)
 from services.perception.oblique_projection import oblique_projection, vertical_projection
 from services.perception.simplify import simplify_outer, simplify_outer_many
 
@@ -342,36 +342,52 @@ def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m
 
 def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.ndarray, max_range_m: float,
                      source_vehicle: str, index: int, margin_m: float, sensor_margin_m: float = 0.0) -> Area:
-    """What a reported vehicle body hides from a sensor: the body box (footprint inflated by
-    the pose margin, up to ``height_m``) with its shadow, conv(F cup O^p(F x {height})).
+    """What a reported vehicle body hides from a sensor within its range: the body box
+    (footprint F inflated by the pose margin, up to ``height_m`` = H) with its shadow.
 
-    Exact for a convex prism lit from one point: the set of ground points whose ray to the
-    sensor meets the prism is the central projection of the prism, the hull of its footprint
-    and of its top face's oblique projection (Lemma 1's U with the body's own geometry, not
-    with sampled points: a roof between two rings still casts its whole shadow). A top at
-    or above the sensor height casts to the maximum range, pushed out by 1/cos(half the
-    body's angular width) so the hull's chord does not cut the arc.
+    A ground point s + mu (f - s), f in F, is hidden by the prism iff mu <= k = h / (h - H)
+    (its ray passes over f at height h (1 - 1/mu) <= H); the union over mu in [1, lam] of
+    these homothets of F about s is conv(F cup s + lam (F - s)) (the projection of a
+    perspective cone). Within range R only mu <= R / dist(s, F) matters, so one uniform
+    lam = min(k, R / dist(s, F)) (k = inf for a top at or above the sensor) gives a hull that
+    holds the whole shadow up to R (a roof between two rings still casts its whole shadow),
+    which is then clipped to the polygon circumscribing the range disc.
 
-    ``sensor_margin_m``: the bound on the sensor's own position (k sigma_pos). The
-    projection of a top vertex is affine in the sensor position, so the shadows of every
-    sensor position in that disc lie in the hull of the shadows cast from the vertices of
-    the octagon around it."""
+    ``sensor_margin_m``: the bound delta on the sensor's own position (k sigma_pos). With
+    lam taken for the nearest sensor position (dist - delta) and R + delta, s + lam (f - s)
+    is affine in s, so the shadows of every sensor position in the disc lie in the hull of
+    those cast from the vertices of the octagon around it."""
     fp = inflate(convex_hull(np.asarray(footprint_m, np.float64)), max(margin_m, 1e-3))
     s0 = np.asarray(sensor_xyz, np.float64)
-    rel = fp - s0[None, :2]
-    ang = np.arctan2(rel[:, 1], rel[:, 0])
-    span = float(np.ptp(np.unwrap(ang - ang[0])))
-    top = np.column_stack([fp, np.full(fp.shape[0], float(height_m))])
-    reach_m = max_range_m / math.cos(min(span, 3.0) / 2.0) if span < math.pi else max_range_m * 10.0
-    if sensor_margin_m > 0:
-        ring = regular_polygon(s0[:2], sensor_margin_m, 8, outer=True)
-        sensors = [np.array([x, y, s0[2]]) for x, y in ring]
+    delta = max(float(sensor_margin_m), 0.0)
+    reach_m = float(max_range_m) + delta
+    d = _distance_to_convex(s0[:2], fp) - delta
+    lam = reach_m / d if d > 1e-3 else reach_m / 1e-3
+    drop = float(s0[2]) - float(height_m)
+    if drop > 1e-9:
+        lam = min(lam, float(s0[2]) / drop)
+    lam = max(lam, 1.0)
+    if delta > 0:
+        sensors = regular_polygon(s0[:2], delta, 8, outer=True)
     else:
-        sensors = [s0]
-    proj = [oblique_projection(top, s, reach_m) for s in sensors]
+        sensors = s0[None, :2]
+    proj = [sc[None, :] + lam * (fp - sc[None, :]) for sc in sensors]
     poly = convex_hull(np.vstack([fp, *proj]))
+    disc = regular_polygon(s0[:2], reach_m, 32, outer=True)
+    cut = clip_convex(poly, disc)
+    poly = cut if cut.shape[0] >= 3 else poly
     a, b = halfplanes(poly)
     return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
+
+
+def _distance_to_convex(p: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point p to a convex polygon (0 inside)."""
+    a, b = halfplanes(poly)
+    if a.shape[0] and float((a @ p + b).max()) <= 0.0:
+        return 0.0
+    e = np.roll(poly, -1, axis=0) - poly
+    t = np.clip(((p - poly) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-18), 0.0, 1.0)
+    return float(np.min(np.hypot(*(poly + t[:, None] * e - p).T)))
 
 
 #: body_shadow_area's smallest footprint inflation [m] (wall_shadow takes it back).
@@ -382,18 +398,19 @@ def wall_shadow(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.ndarray
                 sensor_margin_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What a default-map wall hides from the sensor, for every sensor position within
     ``sensor_margin_m``: (polygon, a_l, b_l) of body_shadow_area of the wall's prism with its
-    half-planes moved inward by the largest shift of its boundary, sensor_margin (1 + R/d)
-    (a boundary ray turns about the wall's end by at most sensor_margin / d, d the wall's
-    distance, so a point at most R beyond it moves by at most sensor_margin R / d; the
-    footprint's own 1 mm inflation in body_shadow_area moves it the same way)."""
+    half-planes moved inward by the largest shift of its boundary.
+
+    body_shadow_area's nominal region is s + mu (f - s) with mu <= k (hidden, for the
+    nominal sensor); the same f and mu from a sensor displaced by delta moves the point by at
+    most (mu - 1) delta <= delta R / d (d the wall's distance, R the region's reach), and the
+    footprint's 1 mm inflation (an octagon: up to 1 mm / cos(pi / 8)) moves it the same way.
+    Shrunk by (delta + that) (1 + R / d), the region is hidden from every such sensor."""
     area = body_shadow_area(footprint_m, height_m, sensor_xyz, max_range_m, "map", -1, _WALL_INFLATION_M)
     s = np.asarray(sensor_xyz, np.float64)[:2]
-    fp = np.asarray(footprint_m, np.float64)
-    e = np.roll(fp, -1, axis=0) - fp
-    t = np.clip(((s - fp) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-12), 0.0, 1.0)
-    d = float(np.min(np.hypot(*(fp + t[:, None] * e - s).T)))
+    d = _distance_to_convex(s, np.asarray(footprint_m, np.float64))
     reach = float(np.max(np.hypot(*(area.polygon_m - s).T)))
-    m = (sensor_margin_m + _WALL_INFLATION_M) * (1.0 + reach / max(d, 1e-3)) + 1e-6
+    slack = _WALL_INFLATION_M / math.cos(math.pi / 8.0)
+    m = (sensor_margin_m + slack) * (1.0 + reach / max(d, 1e-3)) + 1e-6
     return area.polygon_m, area.a_l, area.b_l + m
 
 

@@ -14,7 +14,7 @@ from hypothesis import given, settings, strategies as st
 from services.fdii import FdiiConfig, run_fdii
 from services.fdii.pipeline import beyond_range_pieces, victim_areas
 from services.perception import PerceptionConfig, perceive
-from services.perception.geometry import convex_hull, halfplanes, points_in_convex, polygon_area, subtract_convex
+from services.perception.geometry import convex_hull, halfplanes, points_in_convex, polygon_area
 from services.perception.occupied_area import Area
 
 from .harness_scenes import covered, fdii_for, frames, scenario, view_of
@@ -65,7 +65,8 @@ def test_clutter_returns_stay_unsafe_without_a_view():
 
     a2 = replace(a, extra_points_m=np.concatenate([a.extra_points_m, extra]))
     rep = run_fdii(view_of(a2), [], FdiiConfig(), sim.sim_map, 0, 0)
-    world = np.array([a.pose.x_m + 6.0, a.pose.y_m + 5.0])
+    c, s_ = np.cos(a.pose.yaw_rad), np.sin(a.pose.yaw_rad)
+    world = np.array([a.pose.x_m + 6.0 * c - 5.0 * s_, a.pose.y_m + 6.0 * s_ + 5.0 * c])
     assert rep.attack_class in ("NONE", "UNVERIFIED")
     inside = [u for u in rep.unsafe_region if (world @ u.a_l.T + u.b_l).max() <= 1e-6]
     assert inside, "a clutter return left the unsafe region"
@@ -98,7 +99,6 @@ def test_beyond_range_pieces_cover_the_area_outside_the_victims_range(cx, cy, w,
         assert points_in_convex(p.polygon_m, poly, 1e-6).all()
     if np.hypot(poly[:, 0], poly[:, 1]).max() <= r * 0.99:
         assert not pieces
-    assert len(subtract_convex(poly, poly)) == 0
 
 
 @settings(max_examples=80, deadline=None)
@@ -109,7 +109,9 @@ def test_body_shadow_contains_every_ray_the_body_stops(bx, by, yaw, length, widt
                                                         sensor_margin, seed):
     """Every ground point behind the body (its ray to the sensor meets the body box) within
     the sensor's range lies in body_shadow_area: the whole shadow, not only sampled rays,
-    and from wherever the sensor really is within its position bound."""
+    and from wherever the sensor really is within its position bound. Besides random rays
+    through the box, the far edge itself: the rays over the top face's boundary, continued
+    to the ground or to the range, where a hull of capped projections would cut inside."""
     from services.perception.geometry import oriented_rectangle
     from services.perception.occupied_area import body_shadow_area
 
@@ -127,8 +129,19 @@ def test_body_shadow_contains_every_ray_the_body_stops(bx, by, yaw, length, widt
                          rng.uniform(0.0, height, 300)])
     t = rng.uniform(1.0, 30.0, 300)
     ray = sensor + t[:, None] * (q - sensor)
-    keep = (ray[:, 2] >= 0.0) & (np.hypot(ray[:, 0], ray[:, 1]) <= r)
-    pts = np.vstack([q[:, :2], ray[keep, :2]])
+    keep = (ray[:, 2] >= 0.0) & (np.hypot(*(ray[:, :2] - sensor[:2]).T) <= r)
+    # the top face's boundary, each point's ray continued to its ground hit or to the range
+    w = np.linspace(0.0, 1.0, 41)[:, None]
+    edge = np.concatenate([fp + w_ * (np.roll(fp, -1, axis=0) - fp) for w_ in w])
+    top = np.column_stack([edge, np.full(len(edge), height)])
+    dxy = top[:, :2] - sensor[:2]
+    dist = np.hypot(dxy[:, 0], dxy[:, 1])
+    mu_ground = h / (h - height) if height < h else np.inf
+    mu = np.minimum(mu_ground, r / np.maximum(dist, 1e-9)) * (1 - 1e-9)
+    far = sensor[:2] + mu[:, None] * dxy
+    far = far[mu >= 1.0]
+    pts = np.vstack([q[:, :2], ray[keep, :2], far])
+    pts = pts[np.hypot(*(pts - sensor[:2]).T) <= r]
     assert points_in_convex(pts, area.polygon_m, 1e-6).all()
 
 
