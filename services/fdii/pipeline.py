@@ -122,6 +122,8 @@ def beyond_range_pieces(nbs: list[NeighbourData], sensor_xyz: np.ndarray, max_ra
     box, not a reported body), the part of U_jm outside the victim's range disc is kept
     (``neighbour``: seen only by a neighbour), as the exact convex pieces of U_jm minus the
     n-gon inscribed in the disc (a superset of U_jm minus the disc)."""
+    if not max_range_m > 0.0:  # no range at all (or a pose bound beyond it): every U^u_j whole
+        return [Piece(a.polygon_m, "neighbour") for nb in nbs for a in nb.residual_areas if not a.empty]
     disc = regular_polygon(sensor_xyz[:2], max_range_m, sides)
     planes = halfplanes(disc)
     out = []

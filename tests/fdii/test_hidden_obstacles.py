@@ -182,3 +182,10 @@ def test_what_a_wall_hides_is_hidden_from_every_sensor_position(wx, wy, yaw, len
             else:
                 lo_t = max(lo_t, -n_ / d_)
         assert lo_t <= hi_t + 1e-9, (q, sensor)
+
+
+def test_beyond_range_pieces_with_no_range_keep_every_area_whole():
+    """A pose bound as large as the range leaves no disc the victim surely sees: U^u_j whole."""
+    poly = np.array([[1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0]])
+    pieces = beyond_range_pieces([SimpleNamespace(residual_areas=[_area(poly)])], np.zeros(3), 0.0)
+    assert len(pieces) == 1 and np.array_equal(pieces[0].polygon_m, poly)
