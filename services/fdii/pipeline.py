@@ -110,8 +110,9 @@ def _off_the_walls(shadows: list[Area], static_map: SimMap, xyz: np.ndarray, max
     return out
 
 
-#: The decision for a body's shadow: real (a vehicle that reports itself), shrunk like a REAL area.
-_SHADOW = Decision("REAL", "NONE", (), None)
+#: The decision for a body's shadow and a clutter cluster: real, never an attack, shrunk like
+#: a REAL area; no verdict row of its own.
+_UNSEEN = Decision("REAL", "NONE", (), None)
 
 
 def beyond_range_pieces(nbs: list[NeighbourData], sensor_xyz: np.ndarray, max_range_m: float,
@@ -186,7 +187,7 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     subjects += [("residual", i, a, d) for i, (a, d) in enumerate(zip(va.residual, res_dec))]
     # what the reported bodies hide from the victim and the clutter clusters: real (never an
     # attack), shrunk only where a neighbour sees (Theorem 1); no verdict of their own
-    subjects += [("shadow", a.index, a, _SHADOW) for a in [*va.shadows, *va.clutter]]
+    subjects += [("unseen", a.index, a, _UNSEEN) for a in [*va.shadows, *va.clutter]]
     todo = [k for k, (_, _, a, d) in enumerate(subjects) if needs_cells(a, d.verdict)]
     cells = dict(zip(todo, area_cells_many([subjects[k][2] for k in todo], config.sample_spacing_m)))
     evidence: dict[int, dict] = {k: {} for k in todo}
@@ -201,7 +202,7 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     regions = regions_for_areas(plans, nbs, views, config.sample_spacing_m, pc.k_sigma)
     for (kind, i, a, d), (ps, ov) in zip(subjects, regions):
         pieces += ps
-        if kind != "shadow":
+        if kind != "unseen":
             verdicts.append(verdict_of(kind, i, d, a.polygon_m, ov))
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))

@@ -19,6 +19,7 @@ from proto.sim import SimLidar, SimMap, SimState
 from services.fdii import FdiiConfig, NeighbourView, occupied_areas_message, run_fdii, victim_areas
 from services.perception import perceive
 from services.perception.bodies import KnownBody
+from services.perception.geometry import boundary_distance
 from services.perception.prune import wall_footprint
 
 
@@ -88,22 +89,6 @@ class FdiiStage:
         if report is not None:
             polys += [u.vertices_m for u in report.unsafe_region if u.vertices_m.shape[0] >= 3]
         if static_map is not None:
-            polys += [wall_polygon(w) for w in static_map.walls]
-        polys.sort(key=lambda v: _distance_to_polygon(ego, v))
+            polys += [wall_footprint(w) for w in static_map.walls]
+        polys.sort(key=lambda v: boundary_distance(ego, v))  # an ego inside is nearest its own edge
         return polys[: self.max_polygons]
-
-
-def wall_polygon(w) -> np.ndarray:
-    """A wall's footprint: the rectangle around its centre line, CCW (prune.wall_footprint)."""
-    return wall_footprint(w)
-
-
-def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:
-    """Distance from point p to a convex polygon's boundary segments (0 inside is not needed
-    for ordering: an ego inside a polygon is at distance <= its nearest edge)."""
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
-    q = a + t[:, None] * ab
-    return float(np.min(np.hypot(q[:, 0] - p[0], q[:, 1] - p[1])))

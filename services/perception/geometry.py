@@ -524,6 +524,23 @@ def subtract_convex(subject: np.ndarray, hole: np.ndarray,
     return pieces
 
 
+def boundary_distance(p: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point p to the boundary segments of a polygon (also when p is inside)."""
+    a = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+    ab = np.roll(a, -1, axis=0) - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    q = a + t[:, None] * ab
+    return float(np.min(np.hypot(q[:, 0] - p[0], q[:, 1] - p[1])))
+
+
+def point_distance(p: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point p to a convex polygon: 0 inside, else boundary_distance."""
+    a, b = halfplanes(poly)
+    if a.shape[0] and float((a @ p + b).max()) <= 0.0:
+        return 0.0
+    return boundary_distance(p, poly)
+
+
 def bbox_overlap(p: np.ndarray, q: np.ndarray, margin_m: float = 0.0) -> bool:
     """Axis-aligned bounding boxes of two polygons overlap (cheap pre-test)."""
     (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()

@@ -9,7 +9,7 @@ import numpy as np
 
 from proto.scan import SensorModel
 from services.perception.geometry import (EMPTY, clip_convex, convex_hull, halfplanes, halfplanes_many, inflate,
-                                          inflate_many, regular_polygon)
+                                          inflate_many, point_distance, regular_polygon)
 from services.perception.oblique_projection import oblique_projection, vertical_projection
 from services.perception.simplify import simplify_outer, simplify_outer_many
 
@@ -361,7 +361,7 @@ def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.nd
     s0 = np.asarray(sensor_xyz, np.float64)
     delta = max(float(sensor_margin_m), 0.0)
     reach_m = float(max_range_m) + delta
-    d = _distance_to_convex(s0[:2], fp) - delta
+    d = point_distance(s0[:2], fp) - delta
     lam = reach_m / d if d > 1e-3 else reach_m / 1e-3
     drop = float(s0[2]) - float(height_m)
     if drop > 1e-9:
@@ -378,16 +378,6 @@ def body_shadow_area(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.nd
     poly = cut if cut.shape[0] >= 3 else poly
     a, b = halfplanes(poly)
     return Area(poly, a, b, source_vehicle, "body", index, float(margin_m))
-
-
-def _distance_to_convex(p: np.ndarray, poly: np.ndarray) -> float:
-    """Distance from point p to a convex polygon (0 inside)."""
-    a, b = halfplanes(poly)
-    if a.shape[0] and float((a @ p + b).max()) <= 0.0:
-        return 0.0
-    e = np.roll(poly, -1, axis=0) - poly
-    t = np.clip(((p - poly) * e).sum(axis=1) / np.maximum((e * e).sum(axis=1), 1e-18), 0.0, 1.0)
-    return float(np.min(np.hypot(*(poly + t[:, None] * e - p).T)))
 
 
 #: body_shadow_area's smallest footprint inflation [m] (wall_shadow takes it back).
@@ -407,7 +397,7 @@ def wall_shadow(footprint_m: np.ndarray, height_m: float, sensor_xyz: np.ndarray
     Shrunk by (delta + that) (1 + R / d), the region is hidden from every such sensor."""
     area = body_shadow_area(footprint_m, height_m, sensor_xyz, max_range_m, "map", -1, _WALL_INFLATION_M)
     s = np.asarray(sensor_xyz, np.float64)[:2]
-    d = _distance_to_convex(s, np.asarray(footprint_m, np.float64))
+    d = point_distance(s, np.asarray(footprint_m, np.float64))
     reach = float(np.max(np.hypot(*(area.polygon_m - s).T)))
     slack = _WALL_INFLATION_M / math.cos(math.pi / 8.0)
     m = (sensor_margin_m + slack) * (1.0 + reach / max(d, 1e-3)) + 1e-6
