@@ -216,8 +216,12 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
 
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
              static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
-             cpu_stage_ms: dict[str, float] | None = None) -> FdiiReport:
+             cpu_stage_ms: dict[str, float] | None = None, areas: VictimAreas | None = None) -> FdiiReport:
     """FDII of one frame of ``victim`` (its perception is computed unless given).
+
+    ``areas``: the victim's areas already built by :func:`victim_areas` from
+    ``victim.perception`` with exactly the bodies these ``neighbours`` report (the caller
+    checks that); used only together with ``victim.perception``.
 
     ``neighbours``: the frames that arrived (each with pose, sensor and body); ``missing``:
     neighbours that were expected but are missing or late (reported; where only they could
@@ -236,7 +240,9 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
                                       static_map, pc, victim.body_pose, victim.body, others,
                                       column_start=victim.column_start)
-    va = victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m, static_map)
+    if areas is None or victim.perception is None:
+        areas = victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m, static_map)
+    va = areas
     t1, c1 = time.perf_counter(), time.thread_time()
     roi = [a.polygon_m for a in [*va.boxes, *va.residual, *va.shadows, *va.clutter]]
     nbs: list[NeighbourData] = []

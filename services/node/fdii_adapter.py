@@ -41,6 +41,10 @@ def neighbour_view(sf: ScanFrame) -> NeighbourView:
                          dec.extra_points_m, sf.column_start)
 
 
+def _body_key(kb: KnownBody) -> str:
+    return kb.vehicle_id
+
+
 class FdiiStage:
     """Perception of our own scan, FDII with the neighbours' frames, and the region for MPC."""
 
@@ -49,16 +53,19 @@ class FdiiStage:
         self.max_polygons = max_polygons
         self._bodies: dict[str, KnownBody] = {}
         self._perceived_with: dict[str, tuple[float, float, float]] = {}
+        self._own_areas: tuple[object, list[KnownBody], object] | None = None
+        """(perception, the bodies it was perceived with, its VictimAreas) of our last frame."""
 
     def perceive_own(self, lidar: SimLidar, static_map: SimMap) -> tuple[object, OccupiedAreas]:
         """Perception of our own frame with the neighbours' last reported bodies."""
-        bodies = list(self._bodies.values())
+        bodies = sorted(self._bodies.values(), key=_body_key)  # the order run_fdii explains them in
         p = perceive(lidar.ranges_m, lidar.extra_points_m, lidar.sensor, lidar.pose, static_map,
                      self.config.perception, lidar.body_pose, lidar.body, bodies)
         self._perceived_with = {b.vehicle_id: (b.pose.x_m, b.pose.y_m, b.pose.yaw_rad) for b in bodies}
-        areas = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma,
-                             self.config.perception.cluster_cell_m, static_map).all
-        return p, occupied_areas_message(lidar.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, areas)
+        va = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma,
+                          self.config.perception.cluster_cell_m, static_map)
+        self._own_areas = (p, bodies, va)
+        return p, occupied_areas_message(lidar.vehicle_id, lidar.seq, lidar.stamp_ns, lidar.pose, va.all)
 
     def assess(self, lidar: SimLidar, perception, views: list[NeighbourView], missing: list[str],
                static_map: SimMap) -> FdiiReport:
@@ -66,6 +73,8 @@ class FdiiStage:
 
         Our perception is reused when it already explained every replying neighbour's body
         at the pose it reports now; otherwise run_fdii perceives again with the fresh bodies.
+        Its areas (body shadows included) are reused only when the replying neighbours report
+        exactly the bodies it was built with (run_fdii would build the same areas).
         """
         for v in views:
             kb = v.known_body()
@@ -77,7 +86,13 @@ class FdiiStage:
                     for vid, xyz in fresh.items())
         victim = NeighbourView(lidar.vehicle_id, lidar.ranges_m, lidar.sensor, lidar.pose, lidar.body_pose,
                                lidar.body, lidar.extra_points_m, 0, perception if reuse else None)
-        return run_fdii(victim, views, self.config, static_map, lidar.seq, lidar.stamp_ns, tuple(sorted(set(missing))))
+        areas = None
+        if reuse and self._own_areas is not None and self._own_areas[0] is perception:
+            replying = [kb for kb in (v.known_body() for v in views) if kb is not None]
+            if sorted(replying, key=_body_key) == self._own_areas[1]:
+                areas = self._own_areas[2]
+        return run_fdii(victim, views, self.config, static_map, lidar.seq, lidar.stamp_ns, tuple(sorted(set(missing))),
+                        areas=areas)
 
     def unsafe_polygons(self, report: FdiiReport | None, state: SimState,
                         static_map: SimMap | None = None) -> list[np.ndarray]:

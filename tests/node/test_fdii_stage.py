@@ -1,0 +1,60 @@
+"""FdiiStage reuses its own frame's areas only when run_fdii would build the same ones."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+import services.fdii.pipeline as pipeline
+from proto.scan import Pose
+from services.bench.e2e import street_scenario
+from services.fdii import NeighbourView, run_fdii
+from services.node.fdii_adapter import FdiiStage
+from sim_harness.engine import Simulation
+
+
+def _view(m) -> NeighbourView:  # noqa: ANN001
+    return NeighbourView(m.vehicle_id, m.ranges_m, m.sensor, m.pose, m.body_pose, m.body, m.extra_points_m)
+
+
+def _frames(n: int):
+    sc = street_scenario(2, 1.0)
+    sim = Simulation(sc, np.random.default_rng(sc.seed))
+    out = []
+    while len(out) < n and not sim.done:
+        ob = sim.observe()
+        if ob.lidar:
+            out.append(ob.lidar)
+        sim.step({})
+    return sim.sim_map, out
+
+
+def _summary(rep):  # noqa: ANN001
+    return (rep.attack_class, [(v.subject, v.index, v.verdict, v.attack_class) for v in rep.verdicts],
+            [(u.source, np.asarray(u.vertices_m).tobytes()) for u in rep.unsafe_region])
+
+
+def test_areas_reused_only_for_the_same_bodies(monkeypatch) -> None:
+    smap, frames = _frames(2)
+    calls = []
+    orig = pipeline.victim_areas
+    monkeypatch.setattr(pipeline, "victim_areas", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    stage = FdiiStage()
+    for lidar in frames:  # the second frame is perceived with B's body from the first reply
+        p, _ = stage.perceive_own(lidar["A"], smap)
+        calls.clear()
+        got = stage.assess(lidar["A"], p, [_view(lidar["B"])], [], smap)
+    assert calls == [], "B did not move: run_fdii must reuse the areas perceive_own built"
+    fresh = run_fdii(_view(frames[-1]["A"]), [_view(frames[-1]["B"])], stage.config, smap, got.seq, got.stamp_ns)
+    assert _summary(got) == _summary(fresh)
+    # B now reports itself 0.5 mm away: the perception may be reused, its body shadows not
+    lidar = frames[-1]
+    b = lidar["B"]
+    moved = dataclasses.replace(b, body_pose=Pose(b.body_pose.x_m + 5e-4, b.body_pose.y_m, 0.0, b.body_pose.yaw_rad))
+    p, _ = stage.perceive_own(lidar["A"], smap)
+    calls.clear()
+    got = stage.assess(lidar["A"], p, [_view(moved)], [], smap)
+    assert calls == [1]
+    victim = dataclasses.replace(_view(lidar["A"]), perception=p)
+    assert _summary(got) == _summary(run_fdii(victim, [_view(moved)], stage.config, smap, got.seq, got.stamp_ns))
