@@ -66,10 +66,12 @@ def run_inprocess(scenario, record_path: str | Path | None = None, brains: dict[
             timings: dict[str, float] = {}
             if obs.lidar:
                 t0 = time.perf_counter()
-                frames = {}
-                for vid in ids:
-                    if vid in obs.lidar:
-                        frames[vid] = brains[vid].on_lidar(encode(obs.lidar[vid]))
+                lidars = {vid: brains[vid].receive_lidar(encode(obs.lidar[vid])) for vid in ids if vid in obs.lidar}
+                # the early queries (brain.plan_prefetch), answered before anyone perceives,
+                # as the node sends them before perceiving
+                early = {vid: _ask(brains, vid, brains[vid].plan_prefetch(l, [i for i in ids if i != vid]))
+                         for vid, l in lidars.items() if l is not None}
+                frames = {vid: (None if l is None else brains[vid].perceive_frame(l)) for vid, l in lidars.items()}
                 for vid, f in frames.items():  # occupied areas reach everyone (pose tracking)
                     if f is None:
                         continue
@@ -83,6 +85,10 @@ def run_inprocess(scenario, record_path: str | Path | None = None, brains: dict[
                     for nb, params in brains[vid].plan_queries(f, [i for i in ids if i != vid]):
                         if drop_neighbours is not None and drop_neighbours(obs.tick, vid, nb):
                             missing.append(nb)
+                            continue
+                        first = early.get(vid, {}).get(nb)
+                        if first is not None and brains[vid].covers(first, f, nb):
+                            replies[nb] = first      # the early answer covers this frame's ROI
                             continue
                         try:
                             replies[nb] = brains[nb].answer_query(params)
@@ -117,3 +123,14 @@ def run_inprocess(scenario, record_path: str | Path | None = None, brains: dict[
             writer.close()
     res.failures = list(sim.failures)
     return res
+
+
+def _ask(brains: dict, vid: str, plans: list[tuple[str, str]]) -> dict[str, bytes]:
+    """The answers to ``vid``'s queries (refused ones left out: they are asked again)."""
+    out = {}
+    for nb, params in plans:
+        try:
+            out[nb] = brains[nb].answer_query(params)
+        except QueryRefused:
+            pass
+    return out

@@ -38,6 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flood", action="store_true", help="also run with a 50x flooding sender")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default="out/bench-e2e", help="logs of the started processes")
+    p.add_argument("--vehicle-config", default=None,
+                   help="YAML of VehicleConfig fields for every vehicle (e.g. 'prefetch: false' to compare)")
 
 
 def street_scenario(n: int, duration_s: float):
@@ -68,7 +70,8 @@ def _pct(xs: list[float], q: float) -> float:
     return float(s[min(len(s) - 1, int(round(q * (len(s) - 1))))])
 
 
-def run_case(n: int, seconds: float, warmup_s: float, out: Path, flood: bool = False) -> dict:
+def run_case(n: int, seconds: float, warmup_s: float, out: Path, flood: bool = False,
+             vehicle_config: str | None = None) -> dict:
     """One case: start router + vehicles, play realtime, measure, stop everything."""
     import zenoh
 
@@ -93,7 +96,8 @@ def run_case(n: int, seconds: float, warmup_s: float, out: Path, flood: bool = F
         if not wait_for_port(port, timeout_s=15):
             raise RuntimeError("router did not start")
         for vid in ids:
-            group.start(f"vehicle-{vid}", v2v_argv("vehicle", "--id", vid, "--connect", ep))
+            extra = ("--config", vehicle_config) if vehicle_config else ()
+            group.start(f"vehicle-{vid}", v2v_argv("vehicle", "--id", vid, "--connect", ep, *extra))
         session = zenoh.open(build_config(ZenohSettings(connect=(ep,))))
         flood_stop = threading.Event()
         try:
@@ -231,8 +235,8 @@ def run(args: argparse.Namespace) -> int:
     for n in counts:
         for flood in ([False, True] if args.flood else [False]):
             print(f"e2e: {n} vehicles{' + flood' if flood else ''} ...", file=sys.stderr, flush=True)
-            rows.append(run_case(n, args.seconds, args.warmup_s, Path(args.out), flood))
-    result = {"machine": _machine(), "shared_memory": False, "cases": rows}
+            rows.append(run_case(n, args.seconds, args.warmup_s, Path(args.out), flood, args.vehicle_config))
+    result = {"machine": _machine(), "shared_memory": False, "vehicle_config": args.vehicle_config, "cases": rows}
     if len(rows) >= 1:
         result.update({k: rows[0][k] for k in ("p50_ms", "p99_ms", "missed_frames")})
         result["vehicles"] = rows[0]["vehicles"]

@@ -67,6 +67,12 @@ class VehicleConfig:
     """Margin around our boxes and residual clusters in the region we ask about [m]."""
     max_stamp_skew_s: float = 0.15
     """A neighbour frame further than this from our stamp is stale: not used [s]."""
+    prefetch_margin_m: float = 2.0
+    """Early query: before perceiving a frame we already ask for the previous frame's ROI
+    grown by this much (what we and the obstacles move in one LiDAR period); an answer
+    that does not cover the new ROI is asked again (``plan_topups``) [m]."""
+    prefetch: bool = True
+    """Send the early query at all (False: ask only after perceiving, one round trip more)."""
     controller: str = "auto"
     """``auto`` (the model the harness reports), or ``none``."""
 
@@ -74,12 +80,14 @@ class VehicleConfig:
         keys.check_vehicle_id(self.vehicle_id)
         checks = {"comm_range_m": (1.0, 10_000.0), "query_deadline_s": (0.001, 5.0),
                   "history_s": (0.05, 60.0), "codec_step_m": (0.001, 0.1),
-                  "roi_margin_m": (0.0, 50.0),
+                  "roi_margin_m": (0.0, 50.0), "prefetch_margin_m": (0.0, 50.0),
                   "max_stamp_skew_s": (0.0, 10.0)}
         for name, (lo, hi) in checks.items():
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"VehicleConfig.{name}={v!r} must be in [{lo}, {hi}]")
+        if not isinstance(self.prefetch, bool):
+            raise ValueError("VehicleConfig.prefetch must be true or false")
         if self.controller not in ("auto", "none"):
             raise ValueError("VehicleConfig.controller must be 'auto' or 'none'")
 
@@ -135,6 +143,8 @@ class VehicleBrain:
         self._latest_stamp_ns = -1
         self._body = None
         self._guard = None
+        self._stored: dict[int, StoredFrame] = {}
+        self._last_roi: tuple[float, float, float, float] | None = None
 
     def set_codec(self, encode_kw: dict[str, Any], verifier=None) -> None:
         """Secure mode (issue 8): sign what we send; accept neighbours' messages only if
@@ -190,6 +200,12 @@ class VehicleBrain:
 
     def on_lidar(self, data: bytes) -> OwnFrame | None:
         """Our own scan: store it (encoded for the V2V link on first use), perceive it."""
+        lidar = self.receive_lidar(data)
+        return None if lidar is None else self.perceive_frame(lidar)
+
+    def receive_lidar(self, data: bytes) -> SimLidar | None:
+        """Decode and store our own scan (neighbours may ask for it from now on); None
+        before the default map arrived."""
         lidar: SimLidar = decode(data, SimLidar)
         if lidar.vehicle_id != self.vehicle_id:
             raise WireError(f"SimLidar for {lidar.vehicle_id} on {self.vehicle_id}'s key", "params")
@@ -207,8 +223,16 @@ class VehicleBrain:
         self._latest_lidar_seq = lidar.seq
         self._latest_stamp_ns = lidar.stamp_ns
         self._body = lidar.body
+        self._stored[lidar.seq] = stored
+        return lidar
+
+    def perceive_frame(self, lidar: SimLidar) -> OwnFrame:
+        """Perception of our stored scan: occupied areas and the region we ask about."""
+        stored = self._stored.pop(lidar.seq)
+        self._stored.clear()
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
         roi = self._roi(occupied)
+        self._last_roi = roi
         return OwnFrame(lidar, stored, occupied, encode(occupied, **self._encode_kw), perception, roi,
                         encode_kw=self._encode_kw)
 
@@ -238,12 +262,47 @@ class VehicleBrain:
         Not asked: neighbours beyond ``comm_range_m`` or whose LiDAR cannot reach our ROI
         (no view overlap). A neighbour whose position we do not know yet is asked.
         """
-        from proto.keys import ScanQuery
-
         if frame.roi_m is None:
             return []
-        params = ScanQuery(frame.lidar.stamp_ns, frame.roi_m).to_parameters()
-        me = frame.lidar.pose
+        return self._plans(frame.lidar, frame.roi_m, alive)
+
+    def plan_prefetch(self, lidar: SimLidar, alive: list[str]) -> list[tuple[str, str]]:
+        """The early queries for our new frame, sent before we perceive it: the previous
+        frame's ROI grown by ``prefetch_margin_m`` (none on the first frame, after a frame
+        with nothing to verify, or with ``prefetch`` off). An answer counts only if it
+        covers the ROI of the frame as perceived (:meth:`covers`); else it is asked again."""
+        if not self.config.prefetch or self._last_roi is None:
+            return []
+        m = self.config.prefetch_margin_m
+        x0, y0, x1, y1 = self._last_roi
+        return self._plans(lidar, (x0 - m, y0 - m, x1 + m, y1 + m), alive)
+
+    def covers(self, data: bytes, frame: OwnFrame, nb: str) -> bool:
+        """Whether ``nb``'s answer (bytes of its ScanFrame) holds every column of its scan
+        that sees our ROI: the columns it would send for the ROI itself (column_window from
+        the pose it reports). False for an answer that does not decode (it is asked again;
+        the second answer's errors are counted where it is used)."""
+        if frame.roi_m is None:
+            return True
+        try:
+            sf: ScanFrame = self._decode_v2v(data, ScanFrame, expect_vehicle=nb, ordered=False)
+        except WireError:
+            return False
+        n = sf.sensor.columns
+        if sf.column_count >= n:
+            return True
+        start, count = column_window(sf, frame.roi_m)
+        if count >= n:
+            return False
+        lo = (start - sf.column_start) % n
+        return lo + count <= sf.column_count
+
+    def _plans(self, lidar: SimLidar, roi_m: tuple[float, float, float, float],
+               alive: list[str]) -> list[tuple[str, str]]:
+        from proto.keys import ScanQuery
+
+        params = ScanQuery(lidar.stamp_ns, roi_m).to_parameters()
+        me = lidar.pose
         out = []
         for nb in alive:
             if nb == self.vehicle_id:
@@ -254,10 +313,10 @@ class VehicleBrain:
                 if d > self.config.comm_range_m:
                     self.counters["skip_out_of_comm_range"] += 1
                     continue
-                x0, y0, x1, y1 = frame.roi_m
+                x0, y0, x1, y1 = roi_m
                 dx = max(x0 - known[1], 0.0, known[1] - x1)
                 dy = max(y0 - known[2], 0.0, known[2] - y1)
-                if math.hypot(dx, dy) > frame.lidar.sensor.max_range_m * 2.0:
+                if math.hypot(dx, dy) > lidar.sensor.max_range_m * 2.0:
                     self.counters["skip_no_view_overlap"] += 1
                     continue
             out.append((nb, params))

@@ -370,34 +370,67 @@ class VehicleNode:
                 log.warning("%s: dropped bad %s (%s): %s", self.brain.vehicle_id, kind, e.cause, e)
 
     def _on_lidar(self, session, pub, data: bytes) -> None:
-        frame = self.brain.on_lidar(data)
-        if frame is None:
+        lidar = self.brain.receive_lidar(data)
+        if lidar is None:
             return
         replies: queue.Queue = queue.Queue()
-        plans = self.brain.plan_queries(frame, sorted(self.alive))
-        t0 = time.perf_counter()
-        for nb, params in plans:
+        deadline_s = self.brain.config.query_deadline_s
+
+        def ask(nb: str, params: str, early: bool, timeout_s: float) -> None:
             session.get(f"{keys.vehicle_key(nb, 'scan')}?{params}",
-                        handler=lambda r, nb=nb: replies.put((nb, r)),
-                        timeout=self.brain.config.query_deadline_s, attachment=self.brain.vehicle_id.encode(),
+                        handler=lambda r, nb=nb: replies.put((nb, early, r)),
+                        timeout=timeout_s, attachment=self.brain.vehicle_id.encode(),
                         priority=self._interactive, express=True,
                         # DROP: zenoh's BLOCK default for queries waits on a saturated link
                         # and can stall every session of the process (services.zconfig);
                         # a dropped query is a late neighbour, i.e. UNVERIFIED (fail-safe)
                         congestion_control=self._drop)
+
+        # the early queries fly while we perceive (brain.plan_prefetch); their answers wait
+        # in ``replies`` until we know our ROI
+        early = dict(self.brain.plan_prefetch(lidar, sorted(self.alive)))
+        t_early = time.perf_counter()
+        for nb, params in early.items():
+            ask(nb, params, True, 2.0 * deadline_s + 0.1)
+        self.counters["queries_prefetched"] += len(early)
+        frame = self.brain.perceive_frame(lidar)
+        plans = dict(self.brain.plan_queries(frame, sorted(self.alive)))
+        t0 = time.perf_counter()
+        for nb, params in plans.items():
+            if nb not in early:
+                ask(nb, params, False, deadline_s)
         got: dict[str, bytes] = {}
         errors: dict[str, str] = {}
-        deadline = t0 + self.brain.config.query_deadline_s
-        pending = {nb for nb, _ in plans}
+        deadline = t0 + deadline_s
+        pending = set(plans)
+        asked_again: set[str] = set()
         while pending and time.perf_counter() < deadline:
             try:
-                nb, r = replies.get(timeout=max(0.0, deadline - time.perf_counter()))
+                nb, was_early, r = replies.get(timeout=max(0.0, deadline - time.perf_counter()))
             except queue.Empty:
                 break
-            if nb not in pending:
+            if nb not in pending or (was_early and nb in asked_again):
+                continue
+            if was_early and r.ok is not None:
+                data = r.ok.payload.to_bytes()
+                if not self.brain.covers(data, frame, nb):
+                    # our ROI moved out of what we asked for early: ask for this frame's
+                    ask(nb, plans[nb], False, max(0.001, deadline - time.perf_counter()))
+                    asked_again.add(nb)
+                    self.counters["queries_asked_again"] += 1
+                    continue
+                self.reply_ms.append((time.perf_counter() - t_early) * 1e3)
+                got[nb] = data
+                pending.discard(nb)
+                continue
+            if was_early and nb not in asked_again:
+                # an early refusal (e.g. no frame yet) is asked again with this frame's ROI
+                ask(nb, plans[nb], False, max(0.001, deadline - time.perf_counter()))
+                asked_again.add(nb)
+                self.counters["queries_asked_again"] += 1
                 continue
             pending.discard(nb)
-            self.reply_ms.append((time.perf_counter() - t0) * 1e3)
+            self.reply_ms.append((time.perf_counter() - (t_early if nb in early else t0)) * 1e3)
             if r.ok is not None:
                 got[nb] = r.ok.payload.to_bytes()
             else:

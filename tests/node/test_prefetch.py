@@ -1,0 +1,111 @@
+"""The early query: asked before perceiving, used only when it covers the frame's ROI."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from proto.envelope import decode, encode
+from proto.keys import parse_scan_query
+from proto.scan import ScanFrame
+from services.bench.e2e import street_scenario
+from services.node.brain import VehicleBrain, VehicleConfig
+from services.node.frames import column_window
+from sim_harness.engine import Simulation
+
+
+def _world(n_frames: int = 2):
+    sc = street_scenario(2, 1.0)
+    sim = Simulation(sc, np.random.default_rng(sc.seed))
+    frames = []
+    while len(frames) < n_frames and not sim.done:
+        ob = sim.observe()
+        if ob.lidar:
+            frames.append(ob.lidar)
+        sim.step({})
+    return sim.sim_map, frames
+
+
+@pytest.fixture(scope="module")
+def world():
+    return _world()
+
+
+def _brains(smap, **kw):
+    out = {}
+    for vid in "AB":
+        b = VehicleBrain(VehicleConfig(vid, **kw))
+        b.on_map(encode(smap))
+        out[vid] = b
+    return out
+
+
+def test_prefetch_asks_for_the_last_roi_grown(world) -> None:
+    smap, frames = world
+    br = _brains(smap)
+    a = br["A"]
+    first = a.receive_lidar(encode(frames[0]["A"]))
+    assert a.plan_prefetch(first, ["B"]) == []          # nothing known yet: ask after perceiving
+    f0 = a.perceive_frame(first)
+    assert f0.roi_m is not None
+    nxt = a.receive_lidar(encode(frames[1]["A"]))
+    plans = a.plan_prefetch(nxt, ["A", "B"])
+    assert [nb for nb, _ in plans] == ["B"]
+    q = parse_scan_query(plans[0][1])
+    m = a.config.prefetch_margin_m
+    assert q.stamp_ns == nxt.stamp_ns
+    assert np.allclose(q.roi_m, (f0.roi_m[0] - m, f0.roi_m[1] - m, f0.roi_m[2] + m, f0.roi_m[3] + m), atol=1e-3)  # mm on the wire
+    off = _brains(smap, prefetch=False)["A"]
+    off.perceive_frame(off.receive_lidar(encode(frames[0]["A"])))
+    assert off.plan_prefetch(off.receive_lidar(encode(frames[1]["A"])), ["B"]) == []
+
+
+def _answer(b: VehicleBrain, stamp_ns: int, roi) -> bytes:
+    from proto.keys import ScanQuery
+
+    return b.answer_query(ScanQuery(stamp_ns, roi).to_parameters())
+
+
+def _columns(sf: ScanFrame) -> set[int]:
+    n = sf.sensor.columns
+    return {(sf.column_start + i) % n for i in range(sf.column_count)}
+
+
+def test_covers_refuses_junk_and_accepts_everything_without_roi(world) -> None:
+    smap, frames = world
+    br = _brains(smap)
+    fa = br["A"].on_lidar(encode(frames[0]["A"]))
+    br["B"].receive_lidar(encode(frames[0]["B"]))
+    assert not br["A"].covers(b"\x00junk", fa, "B")
+    data = _answer(br["B"], fa.lidar.stamp_ns, (-47.0, 136.0, -46.0, 137.0))
+    assert br["A"].covers(data, dataclasses.replace(fa, roi_m=None), "B")
+    assert not br["A"].covers(data, fa, "A")             # not from the vehicle it claims
+    small = (-47.0, 136.0, -46.0, 137.0)
+    assert br["A"].covers(data, dataclasses.replace(fa, roi_m=small), "B")
+    grown = _answer(br["B"], fa.lidar.stamp_ns, (-49.0, 134.0, -44.0, 139.0))
+    assert br["A"].covers(grown, dataclasses.replace(fa, roi_m=small), "B")
+    assert not br["A"].covers(data, dataclasses.replace(fa, roi_m=(-49.0, 134.0, -44.0, 139.0)), "B")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(st.floats(-80, 30), st.floats(125, 150), st.floats(0.5, 30), st.floats(0.5, 15)),
+       st.tuples(st.floats(-80, 30), st.floats(125, 150), st.floats(0.5, 30), st.floats(0.5, 15)))
+def test_covers_means_every_column_of_the_roi_is_there(world, r1, r2) -> None:
+    smap, frames = world
+    br = _brains(smap)
+    fa = br["A"].on_lidar(encode(frames[0]["A"]))
+    br["B"].receive_lidar(encode(frames[0]["B"]))
+    roi1 = (r1[0], r1[1], r1[0] + r1[2], r1[1] + r1[3])
+    roi2 = (r2[0], r2[1], r2[0] + r2[2], r2[1] + r2[3])
+    early = _answer(br["B"], fa.lidar.stamp_ns, roi1)
+    direct = decode(_answer(br["B"], fa.lidar.stamp_ns, roi2), ScanFrame)
+    got = decode(early, ScanFrame)
+    ok = br["A"].covers(early, dataclasses.replace(fa, roi_m=roi2), "B")
+    assert ok == (_columns(direct) <= _columns(got))
+    if roi1 == roi2:
+        assert ok
+    assert column_window(got, roi2)[1] == direct.column_count
