@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, replace
@@ -96,8 +97,9 @@ def _off_the_walls(shadows: list[Area], static_map: SimMap, xyz: np.ndarray, max
     """The shadows minus what the default map's walls hide anyway (wall_shadow: for every
     sensor position within the bound): the region behind a wall is no one's view and no
     area of the unsafe region, with or without a vehicle in front of it."""
-    walls = [wall_shadow(wall_footprint(w), w.height_m, xyz, max_range_m, sensor_margin_m) for w in static_map.walls
-             if math.hypot(w.end_m[0] - w.start_m[0], w.end_m[1] - w.start_m[1]) > 1e-9]
+    key = (float(xyz[0]), float(xyz[1]), float(xyz[2]), float(max_range_m), float(sensor_margin_m))
+    walls = [_wall_shadow_at((tuple(w.start_m), tuple(w.end_m), w.height_m, w.thickness_m), key)
+             for w in static_map.walls if math.hypot(w.end_m[0] - w.start_m[0], w.end_m[1] - w.start_m[1]) > 1e-9]
     out = []
     for a in shadows:
         pieces = [a.polygon_m]
@@ -107,6 +109,22 @@ def _off_the_walls(shadows: list[Area], static_map: SimMap, xyz: np.ndarray, max
             if q.shape[0] >= 3:
                 qa, qb = halfplanes(q)
                 out.append(Area(q, qa, qb, a.source_vehicle, a.tag, a.index, a.inflation_m))
+    return out
+
+
+@functools.lru_cache(maxsize=256)
+def _wall_shadow_at(wall: tuple, at: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """wall_shadow of one default-map wall (start, end, height, thickness) from the sensor
+    at (x, y, z) with (max range, pose bound): a pure function of those numbers, kept for a
+    vehicle that stands still (read-only arrays)."""
+    from proto.sim import Wall
+
+    start, end, height, thickness = wall
+    x, y, z, max_range_m, margin_m = at
+    out = wall_shadow(wall_footprint(Wall(start, end, height, thickness)), height, np.array([x, y, z]),
+                      max_range_m, margin_m)
+    for arr in out:
+        arr.flags.writeable = False
     return out
 
 
