@@ -156,7 +156,7 @@ class Simulation:
         scans = dict(zip(self.vehicle_ids, self.caster.cast(scene, reqs, self.rng)))
         t1 = time.perf_counter()
         footprints = self.world.footprints()
-        a = sc.attack
+        a = self._attack_now(reqs)
         active = a is not None and a.active(stamp / 1e9)
         lidar, vtruth = {}, {}
         for v, req in zip(sc.vehicles, reqs):
@@ -169,7 +169,7 @@ class Simulation:
                 dirs_w = world_directions(req.dirs, req.yaw_rad)
                 if a.kind == "NEO":
                     tp = attacker.apply_neo(ranges, dirs_w, origin, a, v.lidar.range, v.lidar.noise_stddev, self.rng)
-                    frac, best = self._pra_visibility(scene, reqs, v.id, poses)
+                    frac, best = self._pra_visibility(scene, reqs, v.id, poses, a)
                     m = tp.spoofed_mask
                     fake = origin[None, :] + dirs_w.reshape(m.shape + (3,))[m] * tp.ranges_m[m][:, None]
                     nb_ids = T.neighbours_in_range({k: q[:2] for k, q in poses.items()}, v.id, sc.comm_range)
@@ -182,7 +182,7 @@ class Simulation:
                     label = "NEO" if tp.spoofed_mask.any() else "NONE"
                 else:
                     tp = attacker.apply_pra(ranges, dirs_w, origin, req.yaw_rad, a, v.lidar.range, self.rng)
-                    frac, best = self._pra_visibility(scene, reqs, v.id, poses)
+                    frac, best = self._pra_visibility(scene, reqs, v.id, poses, a)
                     info = {"pra_visible_fraction": frac, "pra_best_neighbour": best}
                     label = T.pra_label(frac) if tp.spoofed_mask.any() else "NONE"
                 ranges, extra, mask = tp.ranges_m, tp.extra_points_m, tp.spoofed_mask
@@ -218,8 +218,21 @@ class Simulation:
         return lidar, T.FrameTruth(self.tick, stamp, footprints, vtruth), {
             "cast_ms": (t1 - t0) * 1e3, "attack_truth_ms": (t2 - t1) * 1e3}
 
-    def _pra_visibility(self, scene, reqs, victim: str, poses) -> tuple[float, str | None]:
+    def _attack_now(self, reqs):  # noqa: ANN001, ANN202
+        """The scenario's attack as it is this frame: a tracking PRA's cylinder moved onto
+        the victim's line of sight to its target (not active when it cannot be placed)."""
         a = self.scenario.attack
+        if a is None or a.track is None:
+            return a
+        req = next(r for r, vid in zip(reqs, self.vehicle_ids) if vid == a.victim)
+        ob = next(o for o in self.scenario.obstacles if o.id == a.track)
+        radius = ob.radius if ob.kind != "box" else 0.5 * math.hypot(ob.size[0], ob.size[1])
+        c = attacker.tracking_center((req.x_m, req.y_m), self.world.obstacle_xy[a.track], radius, a)
+        if c is None:
+            return dataclasses.replace(a, start_s=0.0, end_s=0.0)   # never active
+        return dataclasses.replace(a, center=c)
+
+    def _pra_visibility(self, scene, reqs, victim: str, poses, a) -> tuple[float, str | None]:  # noqa: ANN001
         nbs = T.neighbours_in_range({k: p[:2] for k, p in poses.items()}, victim, self.scenario.comm_range)
         pts, hs = T.spoof_area_samples(a.center, a.radius, a.height)
         best, best_id = 0.0, None

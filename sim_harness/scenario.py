@@ -76,6 +76,12 @@ class AttackConfig:
     size: tuple[float, float, float] | None = None
     """AO: a box (length, width, height) instead of a cylinder."""
     yaw: float = 0.0
+    track: str | None = None
+    """PRA: an obstacle id to keep hidden. The spoof cylinder then follows the victim, on its
+    sensor's line of sight to that obstacle, ``standoff_m`` ahead (``center`` is only where
+    it starts); a frame where it cannot sit between them within ``max_angle_deg`` is not
+    attacked (see :func:`sim_harness.attacker.tracking_center`)."""
+    standoff_m: float = 4.0
 
     def active(self, t_s: float) -> bool:
         return t_s >= self.start_s and (self.end_s is None or t_s < self.end_s)
@@ -169,7 +175,8 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
             end_s=o.get("end_s", positive(0.0), None), point_budget=o.get("point_budget", integer, 200),
             max_angle_deg=o.get("max_angle_deg", positive(0.0, 360.0), 45.0),
             reflectivity=o.get("reflectivity", positive(0.0, 1.0), 1.0), size=o.get("size", vec(3), None),
-            yaw=o.get("yaw", num, 0.0))
+            yaw=o.get("yaw", num, 0.0), track=o.get("track", string, None),
+            standoff_m=o.get("standoff_m", positive(0.5, 100.0), 4.0))
         o.done()
     else:
         top.used.add("attack")

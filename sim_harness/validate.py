@@ -84,6 +84,11 @@ def _check_attack(sc, src: str) -> None:
         raise ScenarioError(src, "attack.point_budget", "must be at least 1")
     if a.size is not None and (a.kind != "AO" or min(a.size) <= 0):
         raise ScenarioError(src, "attack.size", "only an AO object can be a box, with positive sizes")
+    if a.track is not None:
+        if a.kind != "PRA":
+            raise ScenarioError(src, "attack.track", "only a PRA can follow an obstacle")
+        if a.track not in {o.id for o in sc.obstacles}:
+            raise ScenarioError(src, "attack.track", f"{a.track!r} is not an obstacle")
     if a.kind in ("NEO", "PRA"):
         if a.reflectivity != 1.0:
             raise ScenarioError(src, "attack.reflectivity", "only meaningful for AO")

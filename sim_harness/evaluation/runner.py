@@ -108,7 +108,10 @@ def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
 
     ``control`` as published (pedestrian near the straight line to the goal, B parked ahead);
     ``control-neo``: a fake obstacle (NEO, r 0.6 m) on A's path past the pedestrian;
-    ``control-pra``: a spoof cylinder (PRA, r 0.8 m) between A and the pedestrian, hiding it.
+    ``control-pra``: a spoof cylinder (PRA, r 0.8 m) between A and the pedestrian, hiding it;
+    ``control-pra-follow``: the same spoofer keeps the cylinder on A's line of sight to the
+    pedestrian as A drives (``attack.track``), so the pedestrian stays hidden from A until
+    it is too close to fit the cylinder in between.
     Derived from scenarios/paper/control.yaml; ``expect`` dropped (labels come from the harness).
     """
     base = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
@@ -121,6 +124,9 @@ def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
     pra = copy.deepcopy({**base, "name": "closed-control-pra"})
     pra["attack"] = {"kind": "PRA", "victim": "A", "center": [-11.6, 136.63], "radius": 0.8, "height": 1.8}
     out.append(parse_scenario(pra, "closed-loop:control-pra"))
+    follow = copy.deepcopy({**base, "name": "closed-control-pra-follow"})
+    follow["attack"] = {**pra["attack"], "track": "ped1", "standoff_m": 3.5}
+    out.append(parse_scenario(follow, "closed-loop:control-pra-follow"))
     return out
 
 
