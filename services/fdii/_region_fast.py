@@ -25,14 +25,16 @@ from services.perception.occupied_area import Area
 
 def hbar_rows(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """geometry.hbar(points_xy, a, b), the same floats: h = s a^T + b (the same gemm), and
-    max_l h_l along the contiguous transposed copy (numpy's row-wise max over a few
-    columns is several times slower than the column-wise one). One row (a gemv) or one
-    plane: geometry.hbar itself."""
+    max_l h_l along a contiguous transposed array (numpy's row-wise max over a few
+    columns is several times slower than the column-wise one); the transposition and the
+    + b_l are one pass (the same IEEE sums, written to the transposed layout). One row (a
+    gemv) or one plane: geometry.hbar itself."""
     if points_xy.shape[0] < 2 or a.shape[0] < 2:
         return hbar(points_xy, a, b)
     h = points_xy @ a.T
-    h += b[None, :]
-    return h.T.copy().max(axis=0)
+    t = np.empty((h.shape[1], h.shape[0]))
+    np.add(h.T, b[:, None], out=t)
+    return t.max(axis=0)
 
 
 def hbar_gemm(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

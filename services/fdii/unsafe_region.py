@@ -435,12 +435,118 @@ def pieces_for(area: Area, nb: NeighbourData, i_j: np.ndarray, blind_j: np.ndarr
         if near.size:
             out += _verified_pieces(area, [nb.areas[i] for i in near.tolist()], hi - lo, (a_hi - a_lo)[near],
                                     batch)
+    return out + _view_pieces(p, lo, hi, i_j, blind_j, batch)
+
+
+def _view_pieces(p: np.ndarray, lo: np.ndarray, hi: np.ndarray, i_j: np.ndarray, blind_j: np.ndarray,
+                 batch: ClipBatch | None = None) -> list[Piece]:
+    """The unverified pieces of victim area p (bounding box lo, hi) for neighbour j: a \\ I_j
+    (subtract_convex), then a cap blind_j (a pending clip if ``batch``)."""
+    out: list[Piece] = []
     if not _inside_inscribed(p, i_j):  # else a \ I_j is empty: subtract_convex gives no piece
         out += [Piece(q, "unverified") for q in subtract_convex(p, i_j, _view_halfplanes(i_j))]
     if p.shape[0] >= 3 and blind_j.shape[0] >= 3 and _box_meets(lo, hi, blind_j):  # clip_convex(p, blind_j)
         nb_blind = (batch or ClipBatch(immediate=True)).add(p, *_view_halfplanes(blind_j))
         if _kept(nb_blind):
             out.append(Piece(nb_blind, "unverified"))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class AreaStack:
+    """The areas U_j of several neighbours j one after another (neighbour by neighbour, each
+    in its ``areas`` order): their bounding boxes (lo, hi) and extents hi - lo (the values
+    NeighbourData.bounds gives), where each neighbour's start (``starts``, one more than
+    neighbours), and which are too small for the batched a cap U_jm (< 3 vertices or < 2
+    half-planes: _verified_pieces takes the pairwise path for them)."""
+
+    areas: list[Area]
+    lo: np.ndarray
+    hi: np.ndarray
+    ext: np.ndarray
+    starts: list[int]
+    n_vert: list[int]
+    n_plane: list[int]
+    tiny: np.ndarray
+
+
+def area_stack(neighbours: list[NeighbourData]) -> AreaStack:
+    """AreaStack of the neighbours' U_j (computed once per list of neighbours)."""
+    for held, stack in _AREA_STACKS:
+        if len(held) == len(neighbours) and all(x is y for x, y in zip(held, neighbours)):
+            return stack
+    areas = [u for nb in neighbours for u in nb.areas]
+    starts = [0, *accumulate(len(nb.areas) for nb in neighbours)]
+    bounds = [nb.bounds for nb in neighbours if nb.areas]
+    lo = np.concatenate([b[0] for b in bounds]) if bounds else np.zeros((0, 2))
+    hi = np.concatenate([b[1] for b in bounds]) if bounds else np.zeros((0, 2))
+    n_vert = [u.polygon_m.shape[0] for u in areas]
+    n_plane = [u.a_l.shape[0] for u in areas]
+    tiny = (np.array(n_vert, dtype=np.int64) < 3) | (np.array(n_plane, dtype=np.int64) < 2)
+    stack = AreaStack(areas, lo, hi, hi - lo, starts, n_vert, n_plane, tiny)
+    _AREA_STACKS[:] = [(list(neighbours), stack)]
+    return stack
+
+
+#: The last AreaStack built, with the neighbours it holds (one per frame).
+_AREA_STACKS: list[tuple[list[NeighbourData], AreaStack]] = []
+
+
+def verified_pieces_many(a: Area, stack: AreaStack, which: list[int], box: tuple[np.ndarray, np.ndarray],
+                         batch: ClipBatch | None = None) -> list[list[Piece]]:
+    """[the verified pieces pieces_for gives for neighbour k (a cap U_km for the U_km whose
+    bounding box meets a's)] for k in ``which`` (indices into the neighbours of ``stack``).
+
+    One vectorised bounding-box test against every neighbour's U_j; then the neighbours with
+    a tiny near U_km (or a tiny a) go through _verified_pieces one by one, and all others'
+    separating-edge tests and the h_l each clip starts from come from two matrix products
+    for all of them at once (the rows of a's h_l, the columns of each U_km's: the same
+    values as the products _verified_pieces forms neighbour by neighbour)."""
+    batch = ClipBatch(immediate=True) if batch is None else batch
+    out: list[list[Piece]] = [[] for _ in which]
+    pa = a.polygon_m
+    if pa.shape[0] < 3 or not stack.areas or not which:
+        return out
+    lo, hi = box
+    near = np.flatnonzero((stack.lo[:, 0] <= hi[0]) & (lo[0] <= stack.hi[:, 0]) & (stack.lo[:, 1] <= hi[1])
+                          & (lo[1] <= stack.hi[:, 1]))
+    if near.size == 0:
+        return out
+    cut = np.searchsorted(near, stack.starts).tolist()
+    ea = hi - lo
+    small_a = a.a_l.shape[0] < 2
+    sel: list[np.ndarray] = []  # the near U of the batched neighbours, neighbour by neighbour
+    owner: list[int] = []
+    for w, k in enumerate(which):
+        if cut[k + 1] == cut[k]:
+            continue
+        idx = near[cut[k]:cut[k + 1]]
+        if small_a or stack.tiny[idx].any():  # tiny shapes: the pairwise path
+            out[w] = _verified_pieces(a, [stack.areas[i] for i in idx.tolist()], ea, stack.ext[idx], batch)
+            continue
+        sel.append(idx)
+        owner += [w] * idx.size
+    if not sel:
+        return out
+    idx = np.concatenate(sel) if len(sel) > 1 else sel[0]
+    ids = idx.tolist()
+    us = [stack.areas[i] for i in ids]
+    rs = [0, *accumulate(stack.n_vert[i] for i in ids)]
+    cs = [0, *accumulate(stack.n_plane[i] for i in ids)]
+    hu = np.concatenate([u.polygon_m for u in us]) @ a.a_l.T + a.b_l[None, :]  # U_km's vertices in a's h_l
+    ha = pa @ np.concatenate([u.a_l for u in us]).T + np.concatenate([u.b_l for u in us])[None, :]
+    sep_u = (np.minimum.reduceat(hu, rs[:-1], axis=0) >= 0).any(axis=1)
+    sep_a = np.logical_or.reduceat(ha.min(axis=0) >= 0, cs[:-1])
+    eus = stack.ext[idx]
+    small = (ea[0] * ea[1] <= eus[:, 0] * eus[:, 1]).tolist()
+    for k in np.flatnonzero(~(sep_u | sep_a)).tolist():
+        u = us[k]
+        if small[k]:
+            q = batch.add(pa, u.a_l, u.b_l, ha[:, cs[k]:cs[k + 1]])
+        else:
+            q = batch.add(u.polygon_m, a.a_l, a.b_l, hu[rs[k]:rs[k + 1]])
+        if _kept(q):
+            out[owner[k]].append(Piece(q, "verified"))
     return out
 
 
@@ -585,7 +691,6 @@ def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], view
     if verdict in ("UNVERIFIED", "DISAGREE"):
         return [Piece(area.polygon_m, "unverified" if verdict == "UNVERIFIED" else "disagree")], True
     pieces: list[Piece] = []
-    used = False
     if cells is None:
         cells, evidence = area_cells(area, spacing_m), None
     evs = []
@@ -595,16 +700,20 @@ def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], view
             i_j, blind_j = views[nb.vehicle_id]
             ev = cell_evidence([cells], nb, i_j, blind_j, k_sigma)[0]
         evs.append(ev)
-    box = area.polygon_m.min(axis=0), area.polygon_m.max(axis=0)
-    for nb, (unseen, any_seen) in zip(neighbours, _unseen_pieces_many(area, cells, evs, batch)):
-        if not any_seen:
-            continue  # j had no view of a: its silence is no evidence
-        used = True
-        i_j, blind_j = views[nb.vehicle_id]
-        pieces += pieces_for(area, nb, i_j, blind_j, batch, box)
-        pieces += [Piece(q, "unverified") for q in unseen]
-    if not used:
+    unseen = _unseen_pieces_many(area, cells, evs, batch)
+    # j had no view of a (no cell seen): its silence is no evidence
+    which = [k for k, (_, any_seen) in enumerate(unseen) if any_seen]
+    if not which:
         return [Piece(area.polygon_m, "unverified")], True
+    p = area.polygon_m
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    # pieces_for(area, nb, ...) of every such neighbour, the a cap U_jm of all of them at once
+    verified = verified_pieces_many(area, area_stack(neighbours), which, (lo, hi), batch)
+    for k, ver in zip(which, verified):
+        i_j, blind_j = views[neighbours[k].vehicle_id]
+        pieces += ver
+        pieces += _view_pieces(p, lo, hi, i_j, blind_j, batch)
+        pieces += [Piece(q, "unverified") for q in unseen[k][0]]
     return pieces, False
 
 

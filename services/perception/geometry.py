@@ -325,12 +325,15 @@ def halfplanes_many(polys: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarra
     with np.errstate(divide="ignore", invalid="ignore"):
         a = n / norm[:, None]
     b = -(a[:, 0] * p[:, 0] + a[:, 1] * p[:, 1])
-    for i, s0, c in zip(idx, starts.tolist(), counts.tolist()):
-        k = keep[s0:s0 + c]
-        if k.all():
-            out[i] = (a[s0:s0 + c], b[s0:s0 + c])
+    # which polygons keep every edge (one reduceat instead of an all() per polygon)
+    whole = np.logical_and.reduceat(keep, starts).tolist()
+    for i, s0, c, w in zip(idx, starts.tolist(), counts.tolist(), whole):
+        e0 = s0 + c
+        if w:
+            out[i] = (a[s0:e0], b[s0:e0])
         else:
-            out[i] = (a[s0:s0 + c][k], b[s0:s0 + c][k])
+            k = keep[s0:e0]
+            out[i] = (a[s0:e0][k], b[s0:e0][k])
     return out
 
 
