@@ -667,7 +667,13 @@ def regions_for_areas(subjects: list[tuple[Area, str, AreaCells | None, dict | N
     of all areas and neighbours, a cap the hulls of unseen cells) is planned first and run in
     one batch (ClipBatch, _region_fast.clip_many)."""
     batch = ClipBatch()
-    plans = [_plan_region(a, v, neighbours, views, spacing_m, k_sigma, c, e, batch) for a, v, c, e in subjects]
+    preps = [_prepare_region(a, v, neighbours, views, spacing_m, k_sigma, c, e) for a, v, c, e in subjects]
+    todo = [i for i, pr in enumerate(preps) if not isinstance(pr, tuple)]
+    # the unseen pieces of every area and neighbour in one pass (unseen_pieces_frame)
+    unseen = unseen_pieces_frame([(subjects[i][0], preps[i].cells, preps[i].evidence) for i in todo], batch)
+    plans: list = list(preps)
+    for i, un in zip(todo, unseen):
+        plans[i] = _assemble_region(subjects[i][0], un, neighbours, views, batch)
     batch.run()
     return [_finish_region(p, batch) for p in plans]
 
@@ -686,11 +692,29 @@ def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], view
                  batch: ClipBatch) -> tuple[list[Piece], bool]:
     """region_for_area's pieces, the clips sent to ``batch`` (pending pieces); and whether
     they are final (a whole or empty area: overlap 0)."""
+    prep = _prepare_region(area, verdict, neighbours, views, spacing_m, k_sigma, cells, evidence)
+    if isinstance(prep, tuple):
+        return prep
+    return _assemble_region(area, _unseen_pieces_many(area, prep.cells, prep.evidence, batch), neighbours, views,
+                            batch)
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """A victim area that may shrink: its cells and their evidence per neighbour (in order)."""
+
+    cells: AreaCells
+    evidence: list[tuple[np.ndarray, np.ndarray]]
+
+
+def _prepare_region(area: Area, verdict: str, neighbours: list[NeighbourData], views: dict[str, tuple],
+                    spacing_m: float, k_sigma: float, cells: AreaCells | None, evidence: dict | None
+                    ) -> tuple[list[Piece], bool] | _Prepared:
+    """The final plan of a whole or empty area, or its cells and their cell_evidence per neighbour."""
     if area.empty:
         return [], True
     if verdict in ("UNVERIFIED", "DISAGREE"):
         return [Piece(area.polygon_m, "unverified" if verdict == "UNVERIFIED" else "disagree")], True
-    pieces: list[Piece] = []
     if cells is None:
         cells, evidence = area_cells(area, spacing_m), None
     evs = []
@@ -700,7 +724,14 @@ def _plan_region(area: Area, verdict: str, neighbours: list[NeighbourData], view
             i_j, blind_j = views[nb.vehicle_id]
             ev = cell_evidence([cells], nb, i_j, blind_j, k_sigma)[0]
         evs.append(ev)
-    unseen = _unseen_pieces_many(area, cells, evs, batch)
+    return _Prepared(cells, evs)
+
+
+def _assemble_region(area: Area, unseen: list[tuple[list, bool]], neighbours: list[NeighbourData],
+                     views: dict[str, tuple], batch: ClipBatch) -> tuple[list[Piece], bool]:
+    """_plan_region's pieces of a prepared area from its unseen pieces per neighbour: per
+    neighbour j with a view of a, a cap U_jm, a \\ I_j, a cap blind_j and the unseen pieces."""
+    pieces: list[Piece] = []
     # j had no view of a (no cell seen): its silence is no evidence
     which = [k for k, (_, any_seen) in enumerate(unseen) if any_seen]
     if not which:
@@ -772,35 +803,148 @@ def _unseen_pieces_many(area: Area, cl: AreaCells, evidence: list[tuple[np.ndarr
     return res
 
 
+def unseen_pieces_frame(items: list[tuple[Area, AreaCells, list[tuple[np.ndarray, np.ndarray]]]],
+                        batch: ClipBatch | None = None) -> list[list[tuple[list[np.ndarray], bool]]]:
+    """[_unseen_pieces_many(a, cells, evidence, batch) for (a, cells, evidence) in items]: the
+    same pieces, every area's unseen grids of every neighbour labelled in one call.
+
+    The grids (one per area a and neighbour j that saw some cell of a and left some unseen,
+    area by area, neighbour by neighbour) are laid out one below the other in one array as
+    wide as the widest, a blank row between two: 8-connected groups never cross it, and the
+    raster order of a grid's cells (hence the order its groups are numbered in) is its own,
+    so the groups and their order are those of _unseen_pieces_many, numbered on. Rows ends,
+    corners and hulls are taken as there (the same points in the same order per group);
+    the hulls are clipped to their area by _clip_many (_clip_to of every area at once)."""
+    res: list[list[tuple[list[np.ndarray], bool]]] = []
+    grids = []  # (item, neighbour, unseen cell indices)
+    for t, (area, cl, evidence) in enumerate(items):
+        if not evidence:
+            res.append([])
+            continue
+        seen = np.array([sn for _, sn in evidence])
+        any_seen = seen.any(axis=1)
+        res.append([([], bool(x)) for x in any_seen.tolist()])
+        unseen = np.array([judged for judged, _ in evidence]) & ~seen
+        todo = np.nonzero(unseen.any(axis=1) & any_seen)[0]
+        if todo.size == 0:
+            continue
+        jj, cc = np.nonzero(unseen[todo])
+        grids.append((t, todo, jj, cc))
+    if not grids:
+        return res
+    width = max(items[t][1].nx for t, _, _, _ in grids)
+    # per grid (t, todo[q]): its first canvas row; every unseen cell's grid, canvas row and column
+    g_t, g_rows, r0 = [], [], 0
+    flats, cells_g, centres, halves, nys = [], [], [], [], []
+    n_grid = 0
+    for t, todo, jj, cc in grids:
+        cl = items[t][1]
+        flat = cl.flat[cc]
+        base = r0 + jj * (cl.ny + 1)
+        g_rows.append(base + flat // cl.nx)
+        flats.append(flat % cl.nx)
+        cells_g.append(n_grid + jj)
+        centres.append(cl.centres_m[cc])
+        halves.append(np.full(cc.size, 0.5 * cl.step))
+        nys.append(flat // cl.nx)
+        g_t += [t] * todo.size
+        n_grid += todo.size
+        r0 += todo.size * (cl.ny + 1)
+    row = np.concatenate(g_rows)
+    col = np.concatenate(flats)
+    grid_of = np.concatenate(cells_g)
+    canvas = np.zeros((r0, width), dtype=bool)
+    canvas[row, col] = True
+    labels, n_lab = ndimage.label(canvas, structure=_EIGHT)
+    lab = labels[row, col]
+    # the hull of a group of cells is the hull of the first and last cell of each of its rows;
+    # sorting by (label, canvas position) is each grid's sort by (label, flat index)
+    order = np.lexsort((col, row, lab))
+    lab_o, row_o = lab[order], row[order]
+    key_new = np.concatenate(([True], (lab_o[1:] != lab_o[:-1]) | (row_o[1:] != row_o[:-1])))
+    first = key_new
+    last = np.concatenate((key_new[1:], [True]))
+    ends = first | last
+    end_lab = lab_o[ends]
+    sel = order[ends]
+    ctr = np.concatenate(centres)[sel]
+    half = np.concatenate(halves)[sel]
+    corners = _CORNER_SIGNS[None, :, :] * half[:, None, None]
+    pts = (ctr[:, None, :] + corners).reshape(-1, 2)
+    bounds = (4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))).tolist()
+    hulls = [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)]
+    # grid q holds the labels first_lab[q] + 1 .. first_lab[q + 1] (numbered on grid by grid)
+    g_start = np.searchsorted(grid_of, np.arange(n_grid))
+    first_lab = [0, *np.maximum.reduceat(lab, g_start).tolist()]
+    lab_grid = np.repeat(np.arange(n_grid), np.diff(first_lab))  # the grid of each label (from 1)
+    per_item: dict[int, list[int]] = {}
+    for i, q in enumerate(lab_grid.tolist()):
+        per_item.setdefault(g_t[q], []).append(i)
+    clipped: list = [EMPTY] * n_lab
+    ts = list(per_item)
+    for t, qs in zip(ts, clip_to_many([items[t][0] for t in ts], [[hulls[i] for i in per_item[t]] for t in ts],
+                                      batch)):
+        for i, q in zip(per_item[t], qs):
+            clipped[i] = q
+    q = 0
+    for t, todo, _, _ in grids:
+        for k in todo.tolist():
+            res[t][k] = ([c for c in clipped[first_lab[q]:first_lab[q + 1]] if _kept(c)], res[t][k][1])
+            q += 1
+    return res
+
+
+#: 8-connectivity in a plane; the signs of a cell's corners about its centre (as unseen_pieces lists them).
+_EIGHT = np.ones((3, 3), dtype=int)
+_CORNER_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
 def _clip_to(area: Area, hulls: list[np.ndarray], batch: ClipBatch | None = None) -> list[np.ndarray]:
-    """[clip_convex(a, hull) for hull in hulls] (the same polygons): the hulls' half-planes in
-    one pass and a's vertices against all of them in one matrix product. ``batch``: where the
-    clips go (default: run now)."""
+    """[clip_convex(a, hull) for hull in hulls] (the same polygons): clip_to_many of one area."""
+    return clip_to_many([area], [hulls], batch)[0]
+
+
+def clip_to_many(areas: list[Area], hulls: list[list[np.ndarray]], batch: ClipBatch | None = None
+                 ) -> list[list[np.ndarray]]:
+    """[[clip_convex(a, hull) for hull in hs] for a, hs in zip(areas, hulls)] (the same
+    polygons): the bounding-box tests and the hulls' half-planes of all areas in one pass
+    each, and per area a's vertices against all its hulls' h_l in one matrix product (a
+    hull with fewer than 2 half-planes among them: each clip computes its own h_l).
+    ``batch``: where the clips go (default: run now)."""
     batch = ClipBatch(immediate=True) if batch is None else batch
-    p = area.polygon_m
-    out = [EMPTY] * len(hulls)
-    if p.shape[0] < 3:
+    out = [[EMPTY] * len(hs) for hs in hulls]
+    # every (area, hull) pair whose hull has >= 3 vertices, of an area with >= 3 vertices
+    pairs = [(t, i) for t, (a, hs) in enumerate(zip(areas, hulls)) if a.polygon_m.shape[0] >= 3
+             for i, h in enumerate(hs) if h.shape[0] >= 3]
+    if not pairs:
         return out
-    (plx, ply), (phx, phy) = p.min(axis=0).tolist(), p.max(axis=0).tolist()
-    big = [i for i, h in enumerate(hulls) if h.shape[0] >= 3]
-    idx = []
-    if big:  # bbox_overlap(p, hull) for every hull of >= 3 vertices at once
-        v = np.concatenate([hulls[i] for i in big])
-        st = np.cumsum([0] + [hulls[i].shape[0] for i in big[:-1]])
-        (qlx, qly), (qhx, qhy) = np.minimum.reduceat(v, st, axis=0).T, np.maximum.reduceat(v, st, axis=0).T
-        ok = (plx <= qhx) & (qlx <= phx) & (ply <= qhy) & (qly <= phy)
-        idx = [i for i, o in zip(big, ok.tolist()) if o]
-    if not idx:
+    polys = [hulls[t][i] for t, i in pairs]
+    v = np.concatenate(polys)
+    st = np.cumsum([0] + [h.shape[0] for h in polys[:-1]])
+    (qlx, qly), (qhx, qhy) = np.minimum.reduceat(v, st, axis=0).T, np.maximum.reduceat(v, st, axis=0).T
+    used = sorted({t for t, _ in pairs})
+    box = {t: (areas[t].polygon_m.min(axis=0).tolist(), areas[t].polygon_m.max(axis=0).tolist()) for t in used}
+    ab = np.array([[*box[t][0], *box[t][1]] for t, _ in pairs])  # each pair's area box (plx, ply, phx, phy)
+    # bbox_overlap(a, hull) of every pair at once
+    ok = ((ab[:, 0] <= qhx) & (qlx <= ab[:, 2]) & (ab[:, 1] <= qhy) & (qly <= ab[:, 3])).tolist()
+    keep = [pr for pr, o in zip(pairs, ok) if o]
+    if not keep:
         return out
-    planes = halfplanes_many([hulls[i] for i in idx])
-    if min(a.shape[0] for a, _ in planes) < 2:  # a degenerate hull: one clip each
-        for i, (a, b) in zip(idx, planes):
-            out[i] = batch.add(p, a, b)
-        return out
-    cs = np.cumsum([0] + [a.shape[0] for a, _ in planes]).tolist()
-    h_all = p @ np.concatenate([a for a, _ in planes]).T + np.concatenate([b for _, b in planes])[None, :]
-    for j, (i, (a, b)) in enumerate(zip(idx, planes)):
-        out[i] = batch.add(p, a, b, h_all[:, cs[j]:cs[j + 1]])
+    planes = halfplanes_many([hulls[t][i] for t, i in keep])
+    per_area: dict[int, list[int]] = {}
+    for j, (t, _) in enumerate(keep):
+        per_area.setdefault(t, []).append(j)
+    for t, js in per_area.items():
+        p = areas[t].polygon_m
+        pl = [planes[j] for j in js]
+        if min(a.shape[0] for a, _ in pl) < 2:  # a degenerate hull: one clip each
+            for j, (a, b) in zip(js, pl):
+                out[t][keep[j][1]] = batch.add(p, a, b)
+            continue
+        cs = [0, *accumulate(a.shape[0] for a, _ in pl)]
+        h_all = p @ np.concatenate([a for a, _ in pl]).T + np.concatenate([b for _, b in pl])[None, :]
+        for k, (j, (a, b)) in enumerate(zip(js, pl)):
+            out[t][keep[j][1]] = batch.add(p, a, b, h_all[:, cs[k]:cs[k + 1]])
     return out
 
 

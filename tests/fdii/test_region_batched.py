@@ -9,8 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.fdii.neighbour import area_bounds
-from services.fdii.unsafe_region import _verified_pieces, area_stack, verified_pieces_many
-from services.perception.geometry import convex_hull, halfplanes
+from services.fdii.unsafe_region import (_unseen_pieces_many, _verified_pieces, area_cells, area_stack, clip_to_many,
+                                        unseen_pieces_frame, verified_pieces_many)
+from services.perception.geometry import clip_convex, convex_hull, halfplanes
 from services.perception.occupied_area import Area, body_area
 
 seeds = st.integers(0, 2**32 - 1)
@@ -71,3 +72,41 @@ def test_area_stack_is_cached_per_neighbour_list() -> None:
     assert s.starts == [0, *np.cumsum([len(nb.areas) for nb in nbs]).tolist()]
     assert [u.a_l.shape[0] for u in s.areas] == s.n_plane
     assert all(np.array_equal(halfplanes(u.polygon_m)[0], u.a_l) for u in s.areas if u.a_l.shape[0])
+
+
+@settings(max_examples=100, deadline=None)
+@given(seeds, st.integers(1, 5), st.integers(1, 4))
+def test_unseen_pieces_frame_matches_per_area(seed: int, n_areas: int, n_nb: int) -> None:
+    rng = np.random.default_rng(seed)
+    items = []
+    for _ in range(n_areas):
+        a = _area(rng, 4.0)
+        if a.a_l.shape[0] == 0:
+            continue
+        cl = area_cells(a, float(rng.uniform(0.1, 0.5)), int(rng.integers(30, 400)))
+        n = cl.centres_m.shape[0]
+        dens = rng.uniform(0.0, 1.0, 2)
+        ev = [(rng.uniform(size=n) < dens[0], rng.uniform(size=n) < dens[1]) for _ in range(n_nb)]
+        items.append((a, cl, ev))
+    got = unseen_pieces_frame(items)
+    ref = [_unseen_pieces_many(a, cl, ev) for a, cl, ev in items]
+    assert len(got) == len(ref)
+    for g, r in zip(got, ref):
+        assert [x[1] for x in g] == [x[1] for x in r]
+        for (gp, _), (rp, _) in zip(g, r):
+            assert len(gp) == len(rp) and all(np.array_equal(x, y) for x, y in zip(gp, rp))
+
+
+@settings(max_examples=100, deadline=None)
+@given(seeds, st.integers(1, 5))
+def test_clip_to_many_matches_per_area(seed: int, n_areas: int) -> None:
+    rng = np.random.default_rng(seed)
+    areas = [_area(rng) for _ in range(n_areas)]
+    hulls = [[convex_hull(rng.normal(size=(int(rng.integers(1, 40)), 2)) * 2 + rng.uniform(-6, 6, 2))
+              for _ in range(int(rng.integers(0, 6)))] for _ in areas]
+    got = clip_to_many(areas, hulls)
+    for a, hs, g in zip(areas, hulls, got):
+        assert len(g) == len(hs)
+        for q, h in zip(g, hs):
+            ref = clip_convex(a.polygon_m, h)
+            assert q.shape == ref.shape and np.array_equal(q, ref)
