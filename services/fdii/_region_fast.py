@@ -148,20 +148,26 @@ def clip_many(jobs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | 
     n_j = len(idx)
     n = np.array([jobs[j][0].shape[0] for j in idx], dtype=np.int64)
     m = np.array([jobs[j][1].shape[0] for j in idx], dtype=np.int64)
-    width, m_max = int(n.max()), int(m.max())
-    # h of every job, its rows padded with copies of its first row (the same minima and maxima)
-    hh = np.zeros((n_j, width, m_max))
-    ab = np.zeros((n_j, m_max, 3))
-    for r, j in enumerate(idx):
+    m_max = int(m.max())
+    # min and max over the vertices of every h_l of every job: each job's h^T flattened, one
+    # segment per (job, plane) (exact minima and maxima), laid out (job, plane) padded to m_max
+    hts = []
+    for j in idx:
         s, a, b, h = jobs[j]
-        h = s @ a.T + b[None, :] if h is None else h
-        hh[r, :s.shape[0], :a.shape[0]] = h
-        hh[r, s.shape[0]:, :a.shape[0]] = h[0]
-        ab[r, :a.shape[0], :2] = a
-        ab[r, :a.shape[0], 2] = b
+        hts.append((s @ a.T + b[None, :] if h is None else h).T.ravel())
+    seg = np.repeat(n, m)  # every (job, plane) segment's length
+    seg_start = np.cumsum(seg) - seg
+    flat = np.concatenate(hts)
     plane_ok = np.arange(m_max)[None, :] < m[:, None]
-    empty = ((hh.min(axis=1) > 0) & plane_ok).any(axis=1)
-    cut = (hh.max(axis=1) > -_NO_CUT_M) & plane_ok
+    h_min = np.zeros((n_j, m_max))
+    h_max = np.zeros((n_j, m_max))
+    h_min[plane_ok] = np.minimum.reduceat(flat, seg_start)
+    h_max[plane_ok] = np.maximum.reduceat(flat, seg_start)
+    ab = np.zeros((n_j, m_max, 3))
+    ab[plane_ok, :2] = np.concatenate([jobs[j][1] for j in idx])
+    ab[plane_ok, 2] = np.concatenate([jobs[j][2] for j in idx])
+    empty = ((h_min > 0) & plane_ok).any(axis=1)
+    cut = (h_max > -_NO_CUT_M) & plane_ok
     k_all = cut.sum(axis=1)
     for r in np.nonzero(~empty & (k_all == 0))[0].tolist():
         s = jobs[idx[r]][0]

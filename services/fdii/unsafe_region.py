@@ -683,7 +683,10 @@ def _finish_region(plan: tuple[list[Piece], bool], batch: ClipBatch) -> tuple[li
     pieces, final = plan
     if final:
         return pieces, 0.0
-    out = [Piece(q, p.source) for p in pieces for q in (batch.polygon(p.polygon_m),) if q.shape[0] >= 3]
+    # a piece already final is kept as it is (the same polygon and source); a pending one gets its clip
+    out = [p if not isinstance(p.polygon_m, _Pending) else Piece(batch.polygon(p.polygon_m), p.source)
+           for p in pieces]
+    out = [p for p in out if p.polygon_m.shape[0] >= 3]
     return out, float(sum(polygon_area(p.polygon_m) for p in out if p.source == "verified"))
 
 
