@@ -8,6 +8,8 @@ the unsafe polygons the controller should respect.
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from proto.errors import WireError
@@ -21,6 +23,7 @@ from services.perception import perceive
 from services.perception.bodies import KnownBody
 from services.perception.geometry import boundary_distance
 from services.perception.prune import wall_footprint
+from services.perception.reuse import same_explanation
 
 
 def neighbour_view(sf: ScanFrame) -> NeighbourView:
@@ -52,7 +55,8 @@ class FdiiStage:
         self.config = config or FdiiConfig()
         self.max_polygons = max_polygons
         self._bodies: dict[str, KnownBody] = {}
-        self._perceived_with: dict[str, tuple[float, float, float]] = {}
+        self.counters: Counter[str] = Counter()
+        """perception_reused / perceived_again per frame (how often run_fdii perceives twice)."""
         self._own_areas: tuple[object, list[KnownBody], object] | None = None
         """(perception, the bodies it was perceived with, its VictimAreas) of our last frame."""
 
@@ -61,7 +65,6 @@ class FdiiStage:
         bodies = sorted(self._bodies.values(), key=_body_key)  # the order run_fdii explains them in
         p = perceive(lidar.ranges_m, lidar.extra_points_m, lidar.sensor, lidar.pose, static_map,
                      self.config.perception, lidar.body_pose, lidar.body, bodies)
-        self._perceived_with = {b.vehicle_id: (b.pose.x_m, b.pose.y_m, b.pose.yaw_rad) for b in bodies}
         va = victim_areas(p, lidar.vehicle_id, bodies, self.config.perception.k_sigma,
                           self.config.perception.cluster_cell_m, static_map)
         self._own_areas = (p, bodies, va)
@@ -71,26 +74,25 @@ class FdiiStage:
                static_map: SimMap) -> FdiiReport:
         """run_fdii on our frame and the neighbours' frames that arrived in time.
 
-        Our perception is reused when it already explained every replying neighbour's body
-        at the pose it reports now; otherwise run_fdii perceives again with the fresh bodies.
+        Our perception is reused when the replying neighbours' bodies, where they report
+        them now, explain exactly the points it explained (perception.reuse.same_explanation:
+        then perceive() would give the same perception); otherwise run_fdii perceives again.
         Its areas (body shadows included) are reused only when the replying neighbours report
-        exactly the bodies it was built with (run_fdii would build the same areas).
+        exactly the bodies they were built with (run_fdii would build the same areas).
         """
         for v in views:
             kb = v.known_body()
             if kb is not None:
                 self._bodies[v.vehicle_id] = kb
-        fresh = {v.vehicle_id: (v.body_pose.x_m, v.body_pose.y_m, v.body_pose.yaw_rad) for v in views}
-        reuse = all(vid in self._perceived_with and
-                    max(abs(a - b) for a, b in zip(self._perceived_with[vid], xyz)) < 1e-3
-                    for vid, xyz in fresh.items())
+        replying = [kb for kb in (v.known_body() for v in views) if kb is not None]
+        reuse = perception is not None and same_explanation(perception, replying, self.config.perception)
+        self.counters["perception_reused" if reuse else "perceived_again"] += 1
         victim = NeighbourView(lidar.vehicle_id, lidar.ranges_m, lidar.sensor, lidar.pose, lidar.body_pose,
                                lidar.body, lidar.extra_points_m, 0, perception if reuse else None)
         areas = None
-        if reuse and self._own_areas is not None and self._own_areas[0] is perception:
-            replying = [kb for kb in (v.known_body() for v in views) if kb is not None]
-            if sorted(replying, key=_body_key) == self._own_areas[1]:
-                areas = self._own_areas[2]
+        if reuse and self._own_areas is not None and self._own_areas[0] is perception \
+                and sorted(replying, key=_body_key) == self._own_areas[1]:
+            areas = self._own_areas[2]
         return run_fdii(victim, views, self.config, static_map, lidar.seq, lidar.stamp_ns, tuple(sorted(set(missing))),
                         areas=areas)
 
