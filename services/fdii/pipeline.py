@@ -72,6 +72,22 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
     boxes = [replace(p.box_areas_m[(i, k_sigma)], source_vehicle=vehicle_id) if (i, k_sigma) in p.box_areas_m else
              batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma)
              for i, b in enumerate(p.boxes)]
+    bodies, shadows = _body_areas(p, vehicle_id, known, k_sigma, static_map)
+    clutter = []
+    if p.clutter_idx.size:
+        labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)
+        cl = [p.clutter_idx[c] for c in split_labels(labels, k)]
+        clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i) for i, c in enumerate(cl)],
+                                 xyz, s, vehicle_id, k_sigma)
+    return VictimAreas(boxes, res, bodies, shadows, [a for a in clutter if not a.empty])
+
+
+def _body_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float,
+                static_map: SimMap | None) -> tuple[list[Area], list[Area]]:
+    """The reported bodies P(body) + their pose margin, and what each hides from the victim
+    (body_shadow_area, minus what the default map's walls hide anyway), for the bodies the
+    perception explained points by (``known`` gives where they are)."""
+    s, xyz = p.sensor, p.sensor_xyz
     by_id = {kb.vehicle_id: kb for kb in known}
     bodies, shadows = [], []
     for i, b in enumerate(p.bodies):
@@ -83,13 +99,16 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
                                             margin, k_sigma * s.pose_position_stddev_m))
     if static_map is not None and static_map.walls and shadows:
         shadows = _off_the_walls(shadows, static_map, xyz, s.max_range_m, k_sigma * s.pose_position_stddev_m)
-    clutter = []
-    if p.clutter_idx.size:
-        labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)
-        cl = [p.clutter_idx[c] for c in split_labels(labels, k)]
-        clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i) for i, c in enumerate(cl)],
-                                 xyz, s, vehicle_id, k_sigma)
-    return VictimAreas(boxes, res, bodies, shadows, [a for a in clutter if not a.empty])
+    return bodies, shadows
+
+
+def with_bodies(va: VictimAreas, p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma: float,
+                static_map: SimMap | None = None) -> VictimAreas:
+    """victim_areas(p, vehicle_id, known, ...) from ``va`` = victim_areas(p, ...) built with
+    other bodies: the areas of the points (U_Ak, U^u_A, clutter) depend on the points only
+    and are kept; the bodies' areas and shadows are built for ``known``."""
+    bodies, shadows = _body_areas(p, vehicle_id, known, k_sigma, static_map)
+    return replace(va, bodies=bodies, shadows=shadows)
 
 
 def _off_the_walls(shadows: list[Area], static_map: SimMap, xyz: np.ndarray, max_range_m: float,

@@ -19,6 +19,7 @@ from proto.scan import ScanFrame
 from proto.scan_codec import decode_scan
 from proto.sim import SimLidar, SimMap, SimState
 from services.fdii import FdiiConfig, NeighbourView, occupied_areas_message, run_fdii, victim_areas
+from services.fdii.pipeline import with_bodies
 from services.perception import perceive
 from services.perception.bodies import KnownBody
 from services.perception.geometry import boundary_distance
@@ -77,8 +78,9 @@ class FdiiStage:
         Our perception is reused when the replying neighbours' bodies, where they report
         them now, explain exactly the points it explained (perception.reuse.same_explanation:
         then perceive() would give the same perception); otherwise run_fdii perceives again.
-        Its areas (body shadows included) are reused only when the replying neighbours report
-        exactly the bodies they were built with (run_fdii would build the same areas).
+        Its areas are reused with it: whole when the replying neighbours report exactly the
+        bodies they were built with, else with the bodies' areas and shadows built again
+        (pipeline.with_bodies: run_fdii would build the same areas).
         """
         for v in views:
             kb = v.known_body()
@@ -90,9 +92,11 @@ class FdiiStage:
         victim = NeighbourView(lidar.vehicle_id, lidar.ranges_m, lidar.sensor, lidar.pose, lidar.body_pose,
                                lidar.body, lidar.extra_points_m, 0, perception if reuse else None)
         areas = None
-        if reuse and self._own_areas is not None and self._own_areas[0] is perception \
-                and sorted(replying, key=_body_key) == self._own_areas[1]:
-            areas = self._own_areas[2]
+        if reuse and self._own_areas is not None and self._own_areas[0] is perception:
+            own, bodies, va = self._own_areas
+            pc = self.config.perception
+            areas = va if sorted(replying, key=_body_key) == bodies else \
+                with_bodies(va, own, lidar.vehicle_id, replying, pc.k_sigma, static_map)
         return run_fdii(victim, views, self.config, static_map, lidar.seq, lidar.stamp_ns, tuple(sorted(set(missing))),
                         areas=areas)
 

@@ -48,13 +48,18 @@ def test_areas_reused_only_for_the_same_bodies(monkeypatch) -> None:
     assert calls == [], "B did not move: run_fdii must reuse the areas perceive_own built"
     fresh = run_fdii(_view(frames[-1]["A"]), [_view(frames[-1]["B"])], stage.config, smap, got.seq, got.stamp_ns)
     assert _summary(got) == _summary(fresh)
-    # B now reports itself 0.5 mm away: the perception may be reused, its body shadows not
+    # B now reports itself elsewhere: 0.5 mm (the same points explained: the perception and
+    # the point areas are kept, B's body and shadow built again) or 1 m (perceived again);
+    # either way the report is run_fdii's from scratch
     lidar = frames[-1]
     b = lidar["B"]
-    moved = dataclasses.replace(b, body_pose=Pose(b.body_pose.x_m + 5e-4, b.body_pose.y_m, 0.0, b.body_pose.yaw_rad))
-    p, _ = stage.perceive_own(lidar["A"], smap)
-    calls.clear()
-    got = stage.assess(lidar["A"], p, [_view(moved)], [], smap)
-    assert calls == [1]
-    victim = dataclasses.replace(_view(lidar["A"]), perception=p)
-    assert _summary(got) == _summary(run_fdii(victim, [_view(moved)], stage.config, smap, got.seq, got.stamp_ns))
+    for dx, counter in ((5e-4, "perception_reused"), (1.0, "perceived_again")):
+        moved = dataclasses.replace(b, body_pose=Pose(b.body_pose.x_m + dx, b.body_pose.y_m, 0.0, b.body_pose.yaw_rad))
+        p, _ = stage.perceive_own(lidar["A"], smap)
+        before = stage.counters[counter]
+        calls.clear()
+        got = stage.assess(lidar["A"], p, [_view(moved)], [], smap)
+        assert stage.counters[counter] == before + 1
+        assert calls == ([] if counter == "perception_reused" else [1])
+        fresh = run_fdii(_view(lidar["A"]), [_view(moved)], stage.config, smap, got.seq, got.stamp_ns)
+        assert _summary(got) == _summary(fresh)
