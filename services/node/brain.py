@@ -71,6 +71,10 @@ class VehicleConfig:
     """Early query: before perceiving a frame we already ask for the previous frame's ROI
     grown by this much (what we and the obstacles move in one LiDAR period); an answer
     that does not cover the new ROI is asked again (``plan_topups``) [m]."""
+    max_neighbours: int = 0
+    """Ask at most this many neighbours per frame, nearest first (0: every neighbour in range
+    with a view). Fewer answers cost less CPU and bandwidth in dense traffic; what only the
+    others could see stays UNVERIFIED (never "no obstacle")."""
     prefetch: bool = True
     """Send the early query at all (False: ask only after perceiving, one round trip more)."""
     controller: str = "auto"
@@ -86,6 +90,9 @@ class VehicleConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"VehicleConfig.{name}={v!r} must be in [{lo}, {hi}]")
+        if isinstance(self.max_neighbours, bool) or not isinstance(self.max_neighbours, int) \
+                or not 0 <= self.max_neighbours <= 1000:
+            raise ValueError(f"VehicleConfig.max_neighbours={self.max_neighbours!r} must be an integer in [0, 1000]")
         if not isinstance(self.prefetch, bool):
             raise ValueError("VehicleConfig.prefetch must be true or false")
         if self.controller not in ("auto", "none"):
@@ -320,6 +327,13 @@ class VehicleBrain:
                     self.counters["skip_no_view_overlap"] += 1
                     continue
             out.append((nb, params))
+        k = self.config.max_neighbours
+        if k and len(out) > k:
+            def dist(item: tuple[str, str]) -> float:   # a neighbour whose position we do not know goes last
+                known = self.neighbour_poses.get(item[0])
+                return math.inf if known is None else math.hypot(known[1] - me.x_m, known[2] - me.y_m)
+            out = sorted(out, key=lambda it: (dist(it), it[0]))[:k]
+            self.counters["skip_max_neighbours"] += 1
         return out
 
     def answer_query(self, parameters: str, wait_s: float = 0.0) -> bytes:

@@ -109,3 +109,19 @@ def test_covers_means_every_column_of_the_roi_is_there(world, r1, r2) -> None:
     if roi1 == roi2:
         assert ok
     assert column_window(got, roi2)[1] == direct.column_count
+
+
+def test_max_neighbours_asks_the_nearest(world) -> None:
+    smap, frames = world
+    a = VehicleBrain(VehicleConfig("A", max_neighbours=1))
+    a.on_map(encode(smap))
+    f = a.on_lidar(encode(frames[0]["A"]))
+    a.neighbour_poses.update({"B": (0, f.lidar.pose.x_m + 30.0, f.lidar.pose.y_m),
+                              "C": (0, f.lidar.pose.x_m + 5.0, f.lidar.pose.y_m)})
+    assert [nb for nb, _ in a.plan_queries(f, ["B", "C", "D"])] == ["C"]   # D: position unknown, last
+    every = VehicleBrain(VehicleConfig("A"))
+    every.on_map(encode(smap))
+    g = every.on_lidar(encode(frames[0]["A"]))
+    assert [nb for nb, _ in every.plan_queries(g, ["B", "C", "D"])] == ["B", "C", "D"]
+    with pytest.raises(ValueError):
+        VehicleConfig("A", max_neighbours=-1)
