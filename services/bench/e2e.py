@@ -190,7 +190,9 @@ def _summarise(ids, published, arrived, status, flood) -> dict:
         per[vid] = {"p50_ms": _pct(lat, 0.5), "p99_ms": _pct(lat, 0.99), "frames": len(seqs), "missed_frames": m,
                     "bytes_sent_per_frame": (sum(sent.values()) / frames) if sent else None,
                     "bytes_sent_per_frame_by_topic": {k: v / frames for k, v in sent.items()},
-                    "rate_limited": {k: v for k, v in st.get("counters", {}).items() if k.startswith("rate_limited")}}
+                    "rate_limited": {k: v for k, v in st.get("counters", {}).items() if k.startswith("rate_limited")},
+                    "stage_p50_ms": {k[:-3]: st[k]["p50"] for k in ("inbox_ms", "perceive_ms", "wait_ms", "fdii_ms",
+                                                                    "command_ms") if k in st}}
     return {"vehicles_n": len(ids), "flood": flood, "p50_ms": _pct(lat_all, 0.5), "p99_ms": _pct(lat_all, 0.99),
             "missed_frames": missed, "frames": sum(p["frames"] for p in per.values()), "vehicles": per}
 
@@ -246,7 +248,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"machine: {result['machine']}; shared memory off; realtime, {LIDAR_HZ:.0f} Hz LiDAR")
     print(f"{'vehicles':>8} {'flood':>6} {'frames':>7} {'p50 ms':>8} {'p99 ms':>8} {'missed':>7}  bytes/frame per vehicle")
     for r in rows:
+        stages = "; ".join(f"{v}: " + " ".join(f"{k} {x:.1f}" for k, x in p["stage_p50_ms"].items())
+                           for v, p in r["vehicles"].items())
         bpf = ", ".join(f"{v}:{(p['bytes_sent_per_frame'] or 0) / 1e3:.0f}k" for v, p in r["vehicles"].items())
         print(f"{r['vehicles_n']:>8} {str(r['flood']):>6} {r['frames']:>7} {r['p50_ms']:>8.1f} {r['p99_ms']:>8.1f} "
               f"{r['missed_frames']:>7}  {bpf}")
+        print(f"{'':>8} per-vehicle p50 stages (ms): {stages}")
     return 0

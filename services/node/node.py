@@ -55,6 +55,11 @@ class NodeSettings:
             raise ValueError("inbox_size must be in [8, 100000]")
 
 
+#: Stages of a frame in the status (``stage_ms``): LiDAR sample in -> our loop takes it
+#: (inbox), our perception (perceive), waiting for the neighbours' answers after it (wait),
+#: decoding them and FDII (fdii), the new report -> its command is sent (command).
+_STAGES = ("inbox", "perceive", "wait", "fdii", "command")
+
 #: Marker in the state queue: replan from the newest state (a new FDII report arrived).
 _REPLAN = object()
 
@@ -73,6 +78,9 @@ class VehicleNode:
         self.alive: set[str] = set()
         self.reply_ms: deque[float] = deque(maxlen=1000)
         self.frame_ms: deque[float] = deque(maxlen=1000)
+        self.stage_ms: dict[str, deque[float]] = {k: deque(maxlen=1000) for k in _STAGES}
+        """Where a frame's time goes, per frame (``_STAGES``); in the status as p50/p95."""
+        self._replan_at: float | None = None
         self.bytes_sent: Counter[str] = Counter()
         from services.ratelimit import RateLimiter
 
@@ -95,7 +103,7 @@ class VehicleNode:
 
     def _on_lidar_sample(self, sample) -> None:
         self._last_lidar = time.monotonic()
-        self._enqueue(("lidar", sample.payload.to_bytes()))
+        self._enqueue(("lidar", sample.payload.to_bytes(), time.perf_counter()))
 
     def _check_sensor_bus(self, now: float) -> None:
         """Count and log a sensor-bus outage (no LiDAR frame for ``sensor_silence_s``) once,
@@ -202,7 +210,9 @@ class VehicleNode:
 
         st = self.brain.status(self.counters, sorted(self.alive))
         st["bytes_sent"] = dict(self.bytes_sent)
-        for name, values in (("reply_ms", self.reply_ms), ("frame_ms", self.frame_ms)):
+        series = [("reply_ms", self.reply_ms), ("frame_ms", self.frame_ms)]
+        series += [(f"{k}_ms", v) for k, v in self.stage_ms.items()]
+        for name, values in series:
             if values:
                 r = sorted(values)
                 st[name] = {"p50": r[len(r) // 2], "p95": r[int(0.95 * (len(r) - 1))], "max": r[-1], "n": len(r)}
@@ -350,6 +360,9 @@ class VehicleNode:
                 cmd = self.brain.on_state(data)
                 if cmd is not None:
                     self._put(pub, "cmd", cmd.data)
+                    t_replan, self._replan_at = self._replan_at, None
+                    if t_replan is not None:
+                        self.stage_ms["command"].append((time.perf_counter() - t_replan) * 1e3)
             except WireError as e:
                 self.counters[f"bad_state_{e.cause}"] += 1
 
@@ -357,6 +370,7 @@ class VehicleNode:
         kind = item[0]
         try:
             if kind == "lidar":
+                self.stage_ms["inbox"].append((time.perf_counter() - item[2]) * 1e3)
                 self._on_lidar(session, pub, item[1])
             elif kind == "occupied":
                 self.brain.on_neighbour_occupied(item[1], sender=item[2])
@@ -396,6 +410,7 @@ class VehicleNode:
         frame = self.brain.perceive_frame(lidar)
         plans = dict(self.brain.plan_queries(frame, sorted(self.alive)))
         t0 = time.perf_counter()
+        self.stage_ms["perceive"].append((t0 - t_early) * 1e3)
         for nb, params in plans.items():
             if nb not in early:
                 ask(nb, params, False, deadline_s)
@@ -439,7 +454,11 @@ class VehicleNode:
             self.counters["neighbour_late"] += 1
         for nb in errors:
             self.counters["neighbour_refused"] += 1
+        t_got = time.perf_counter()
+        self.stage_ms["wait"].append((t_got - t0) * 1e3)
         report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
+        self._replan_at = time.perf_counter()
+        self.stage_ms["fdii"].append((self._replan_at - t_got) * 1e3)
         with self._fdii_done:
             self._fdii_done.notify_all()
         try:
