@@ -23,9 +23,9 @@ from services.fdii._region_fast import clip_many, hbar_gemm, hbar_rows, inside_a
 from services.fdii.neighbour import NeighbourData
 from services.fdii.visibility import column_of, in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
-                                          convex_hulls, halfplanes, halfplanes_many, inflate, inflate_many,
-                                          points_in_convex, polygon_area, regular_polygon, sample_polygon,
-                                          subtract_convex)
+                                          convex_hull_many, convex_hulls, halfplanes, halfplanes_many, inflate,
+                                          inflate_many, points_in_convex, polygon_area, regular_polygon,
+                                          sample_polygon, subtract_convex)
 from services.perception.occupied_area import Area
 
 
@@ -875,7 +875,7 @@ def unseen_pieces_frame(items: list[tuple[Area, AreaCells, list[tuple[np.ndarray
     corners = _CORNER_SIGNS[None, :, :] * half[:, None, None]
     pts = (ctr[:, None, :] + corners).reshape(-1, 2)
     bounds = (4 * np.searchsorted(end_lab, np.arange(1, n_lab + 2))).tolist()
-    hulls = [convex_hull(pts[bounds[i]:bounds[i + 1]]) for i in range(n_lab)]
+    hulls = convex_hull_many([pts[bounds[i]:bounds[i + 1]] for i in range(n_lab)])
     # grid q holds the labels first_lab[q] + 1 .. first_lab[q + 1] (numbered on grid by grid)
     g_start = np.searchsorted(grid_of, np.arange(n_grid))
     first_lab = [0, *np.maximum.reduceat(lab, g_start).tolist()]

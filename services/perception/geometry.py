@@ -115,6 +115,80 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     return pts[vertices]  # qhull returns 2-D hulls counter-clockwise
 
 
+def _hull_of_candidates(pts: np.ndarray) -> np.ndarray:
+    """convex_hull's last step on its (filtered) candidates ``pts`` (>= 1 point)."""
+    if pts.shape[0] <= 64:
+        return _monotone_chain(pts)
+    try:
+        vertices = _qhull_vertices(pts)
+    except QhullError:  # collinear or coincident points
+        return _monotone_chain(pts)
+    return pts[vertices]
+
+
+def _hull_candidates_segments(v: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> list[np.ndarray]:
+    """[_hull_candidates(v[s:s + n]) for s, n in zip(starts, counts)] (every count >= 1): the
+    same candidate arrays, the Akl-Toussaint filter of all point sets in one pass.
+
+    The 8 directional extremes: _hull_candidates takes argmax over the points of
+    s . d_k, d_k in {0, +-1}^2 (one matrix product). Each such product is x, y, x + y, y - x
+    or a negation of one, rounded once whatever the order of the two exact terms (a BLAS
+    FMA included), so its argmax is the first maximum of x, -x, y, -y, x + y, -(x + y),
+    x - y or -(x - y) here (-a exact: the first maximum of -a is the first minimum of a).
+    The extremes in index order, their edges e = ext_{i+1} - ext_i and the cross products
+    e_x (p_y - v_y) - e_y (p_x - v_x) are the same elementwise floats; a set's edge list is
+    padded (to 8) with its first edge, which changes no any()."""
+    n_g = counts.size
+    g = np.repeat(np.arange(n_g), counts)
+    x, y = v[:, 0], v[:, 1]
+    s, d = x + y, x - y
+    # the 8 columns of _AT_DIRS in order: x, x + y, y, y - x, -x, -(x + y), -y, x - y
+    ext = np.stack([_segment_first_argmax(x, starts), _segment_first_argmax(s, starts),
+                    _segment_first_argmax(y, starts), _segment_first_argmax(-d, starts),
+                    _segment_first_argmax(-x, starts), _segment_first_argmax(-s, starts),
+                    _segment_first_argmax(-y, starts), _segment_first_argmax(d, starts)], axis=1)
+    ext.sort(axis=1)
+    new = np.ones(ext.shape, dtype=bool)
+    new[:, 1:] = ext[:, 1:] != ext[:, :-1]
+    n_ext = new.sum(axis=1)
+    # the distinct extremes of each set first (stable: their index order), its first repeated after
+    rank = np.argsort(~new, axis=1, kind="stable")
+    uniq = np.take_along_axis(ext, rank, axis=1)
+    col = np.arange(8)[None, :]
+    uniq = np.where(col < n_ext[:, None], uniq, uniq[:, :1])
+    nxt = np.where(col + 1 < n_ext[:, None], np.roll(uniq, -1, axis=1), uniq[:, :1])
+    # padding slots (col >= n_ext) repeat edge 0: vertex uniq[0], next uniq[1]
+    pad = col >= n_ext[:, None]
+    nxt = np.where(pad, uniq[:, 1:2], nxt)
+    ev = v[uniq]  # (G, 8, 2) edge start vertices
+    e = v[nxt] - ev
+    gi = g
+    cross = e[gi, :, 0] * (y[:, None] - ev[gi, :, 1])
+    cross -= e[gi, :, 1] * (x[:, None] - ev[gi, :, 0])
+    keep = (cross <= 1e-9).any(axis=1)
+    small = (n_ext < 3).tolist()
+    whole = np.logical_and.reduceat(keep, starts).tolist()
+    out = []
+    for j, (s0, n) in enumerate(zip(starts.tolist(), counts.tolist())):
+        p = v[s0:s0 + n]
+        out.append(p if small[j] or whole[j] else p[keep[s0:s0 + n]])
+    return out
+
+
+def convex_hull_many(point_sets: list[np.ndarray]) -> list[np.ndarray]:
+    """[convex_hull(p) for p in point_sets]: the same hulls (vertices, order), the
+    Akl-Toussaint filter of all sets above 64 points in one pass (_hull_candidates_segments)."""
+    ps = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in point_sets]
+    big = [i for i, p in enumerate(ps) if p.shape[0] > 64]
+    cand = list(ps)
+    if big:
+        counts = np.array([ps[i].shape[0] for i in big], dtype=np.int64)
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        for i, c in zip(big, _hull_candidates_segments(np.concatenate([ps[i] for i in big]), starts, counts)):
+            cand[i] = c
+    return [EMPTY if c.shape[0] == 0 else _hull_of_candidates(c) for c in cand]
+
+
 def _qhull_vertices(pts: np.ndarray) -> np.ndarray:
     """ConvexHull(pts).vertices (2-D: CCW): the same qhull run (options "i", required "Qt",
     triangulated) and the same extremes, without the facet arrays, volume and area

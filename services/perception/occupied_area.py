@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from proto.scan import SensorModel
-from services.perception.geometry import (EMPTY, clip_convex, convex_hull, halfplanes, halfplanes_many, inflate,
-                                          inflate_many, point_distance, regular_polygon)
+from services.perception.geometry import (EMPTY, clip_convex, convex_hull, convex_hull_many, halfplanes,
+                                          halfplanes_many, inflate, inflate_many, point_distance, regular_polygon)
 from services.perception.oblique_projection import oblique_projection, vertical_projection
 from services.perception.simplify import simplify_outer, simplify_outer_many
 
@@ -324,7 +324,7 @@ def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, 
     gs = sorted(hull_in)
     if not gs:
         return
-    hulls = simplify_outer_many([convex_hull(hull_in[g][0]) for g in gs], SIMPLIFY_M, max_vertices=12,
+    hulls = simplify_outer_many(convex_hull_many([hull_in[g][0] for g in gs]), SIMPLIFY_M, max_vertices=12,
                                 max_rounds=6)
     zs = [hull_in[g][1] for g in gs]
     polys = inflate_many(hulls, [max(z, 1e-3) for z in zs])
