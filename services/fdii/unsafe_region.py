@@ -333,10 +333,12 @@ def _in_disc_blocks(c: np.ndarray, bounds: np.ndarray, b_lo: np.ndarray, b_hi: n
         return np.ones(c.shape[0], dtype=bool)
     if outside.all():
         return np.zeros(c.shape[0], dtype=bool)
-    out = np.repeat(inside, np.diff(bounds))
+    sizes = np.diff(bounds)
+    out = np.repeat(inside, sizes)
     test = ~(inside | outside)
     if test.any():
-        idx = np.concatenate([np.arange(bounds[k], bounds[k + 1]) for k in np.flatnonzero(test).tolist()])
+        # the centres of the tested sets, set by set (ascending: the sets lie one after another)
+        idx = np.flatnonzero(np.repeat(test, sizes))
         out[idx] = _in_disc_polygon(c[idx], poly)
     return out
 
