@@ -133,20 +133,23 @@ def _hull_candidates_segments(v: np.ndarray, starts: np.ndarray, counts: np.ndar
     The 8 directional extremes: _hull_candidates takes argmax over the points of
     s . d_k, d_k in {0, +-1}^2 (one matrix product). Each such product is x, y, x + y, y - x
     or a negation of one, rounded once whatever the order of the two exact terms (a BLAS
-    FMA included), so its argmax is the first maximum of x, -x, y, -y, x + y, -(x + y),
-    x - y or -(x - y) here (-a exact: the first maximum of -a is the first minimum of a).
+    FMA included; fl(-x - y) = -fl(x + y), fl(x - y) = -fl(y - x)), so the same floats are
+    built here elementwise and each set's first maximum per direction taken by reduceat.
     The extremes in index order, their edges e = ext_{i+1} - ext_i and the cross products
     e_x (p_y - v_y) - e_y (p_x - v_x) are the same elementwise floats; a set's edge list is
     padded (to 8) with its first edge, which changes no any()."""
-    n_g = counts.size
-    g = np.repeat(np.arange(n_g), counts)
+    n = v.shape[0]
     x, y = v[:, 0], v[:, 1]
-    s, d = x + y, x - y
     # the 8 columns of _AT_DIRS in order: x, x + y, y, y - x, -x, -(x + y), -y, x - y
-    ext = np.stack([_segment_first_argmax(x, starts), _segment_first_argmax(s, starts),
-                    _segment_first_argmax(y, starts), _segment_first_argmax(-d, starts),
-                    _segment_first_argmax(-x, starts), _segment_first_argmax(-s, starts),
-                    _segment_first_argmax(-y, starts), _segment_first_argmax(d, starts)], axis=1)
+    dots = np.empty((n, 8))
+    dots[:, 0] = x
+    np.add(x, y, out=dots[:, 1])
+    dots[:, 2] = y
+    np.subtract(y, x, out=dots[:, 3])
+    np.negative(dots[:, :4], out=dots[:, 4:])
+    # each set's first maximum per column (np.argmax's), all sets at once
+    top = np.repeat(np.maximum.reduceat(dots, starts, axis=0), counts, axis=0)
+    ext = np.minimum.reduceat(np.where(dots == top, np.arange(n)[:, None], n), starts, axis=0)
     ext.sort(axis=1)
     new = np.ones(ext.shape, dtype=bool)
     new[:, 1:] = ext[:, 1:] != ext[:, :-1]
@@ -162,9 +165,8 @@ def _hull_candidates_segments(v: np.ndarray, starts: np.ndarray, counts: np.ndar
     nxt = np.where(pad, uniq[:, 1:2], nxt)
     ev = v[uniq]  # (G, 8, 2) edge start vertices
     e = v[nxt] - ev
-    gi = g
-    cross = e[gi, :, 0] * (y[:, None] - ev[gi, :, 1])
-    cross -= e[gi, :, 1] * (x[:, None] - ev[gi, :, 0])
+    cross = np.repeat(e[:, :, 0], counts, axis=0) * (y[:, None] - np.repeat(ev[:, :, 1], counts, axis=0))
+    cross -= np.repeat(e[:, :, 1], counts, axis=0) * (x[:, None] - np.repeat(ev[:, :, 0], counts, axis=0))
     keep = (cross <= 1e-9).any(axis=1)
     small = (n_ext < 3).tolist()
     whole = np.logical_and.reduceat(keep, starts).tolist()
