@@ -58,6 +58,8 @@ class FdiiStage:
         self._bodies: dict[str, KnownBody] = {}
         self.counters: Counter[str] = Counter()
         """perception_reused / perceived_again per frame (how often run_fdii perceives twice)."""
+        self.last_reused = False
+        """Whether the last assess kept the given perception (else run_fdii perceived again)."""
         self._own_areas: tuple[object, list[KnownBody], object] | None = None
         """(perception, the bodies it was perceived with, its VictimAreas) of our last frame."""
 
@@ -89,6 +91,7 @@ class FdiiStage:
         replying = [kb for kb in (v.known_body() for v in views) if kb is not None]
         reuse = perception is not None and same_explanation(perception, replying, self.config.perception)
         self.counters["perception_reused" if reuse else "perceived_again"] += 1
+        self.last_reused = reuse
         victim = NeighbourView(lidar.vehicle_id, lidar.ranges_m, lidar.sensor, lidar.pose, lidar.body_pose,
                                lidar.body, lidar.extra_points_m, 0, perception if reuse else None)
         areas = None

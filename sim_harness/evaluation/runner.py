@@ -52,11 +52,7 @@ class EvalStage(FdiiStage):
             others.append(self.drive)
         if others:
             ts = time.perf_counter()
-            fresh = {v.vehicle_id: (v.body_pose.x_m, v.body_pose.y_m, v.body_pose.yaw_rad)
-                     for v in views if v.body_pose is not None}
-            reuse = all(vid in self._perceived_with and
-                        max(abs(a - b) for a, b in zip(self._perceived_with[vid], xyz)) < 1e-3
-                        for vid, xyz in fresh.items())
+            reuse = self.last_reused   # the perception run_fdii used: this one, or perceived again
             victim = NeighbourView(lidar.vehicle_id, lidar.ranges_m, lidar.sensor, lidar.pose, lidar.body_pose,
                                    lidar.body, lidar.extra_points_m, 0)
             p = perception
