@@ -72,12 +72,6 @@ def run_inprocess(scenario, record_path: str | Path | None = None, brains: dict[
                 early = {vid: _ask(brains, vid, brains[vid].plan_prefetch(l, [i for i in ids if i != vid]))
                          for vid, l in lidars.items() if l is not None}
                 frames = {vid: (None if l is None else brains[vid].perceive_frame(l)) for vid, l in lidars.items()}
-                for vid, f in frames.items():  # occupied areas reach everyone (pose tracking)
-                    if f is None:
-                        continue
-                    for other in ids:
-                        if other != vid:
-                            brains[other].on_neighbour_occupied(f.occupied_bytes, sender=vid)
                 for vid, f in frames.items():
                     if f is None:
                         continue
@@ -99,6 +93,12 @@ def run_inprocess(scenario, record_path: str | Path | None = None, brains: dict[
                     res.reports[vid].append(report)
                     if writer is not None:
                         writer.report(report, obs.tick)
+                for vid, f in frames.items():  # then the occupied areas reach everyone (pose tracking),
+                    if f is None:               # as the node publishes them after its report
+                        continue
+                    for other in ids:
+                        if other != vid:
+                            brains[other].on_neighbour_occupied(f.occupied_bytes, sender=vid)
                 ms = (time.perf_counter() - t0) * 1e3
                 res.frame_ms.append(ms)
                 timings["vehicles_ms"] = ms

@@ -116,17 +116,19 @@ def apply_pra(ranges_m: np.ndarray, dirs_world: np.ndarray, origin_m: np.ndarray
     return Tamper(out, mask, sensor.astype(np.float32), 0)
 
 
-def tracking_center(sensor_xy, target_xy, target_radius_m: float, attack: AttackConfig) -> tuple[float, float] | None:
+def tracking_center(sensor_xy, target_xy, target_radius_m: float, attack: AttackConfig,
+                    body_clear_m: float = 0.0) -> tuple[float, float] | None:
     """Where a PRA that keeps ``attack.track`` hidden puts its spoof cylinder this frame: on
     the victim sensor's line of sight to the target, ``standoff_m`` ahead, pulled closer
     when the target is nearer (the cylinder stays 0.1 m clear of it). None when it cannot
     sit between them without spanning more than ``max_angle_deg`` from the sensor (the
-    spoofer's limit): that frame is not attacked and the target shows."""
+    spoofer's limit) or with its near edge within ``body_clear_m`` of the sensor (inside
+    the victim's own body): that frame is not attacked and the target shows."""
     sx, sy = float(sensor_xy[0]), float(sensor_xy[1])
     dx, dy = float(target_xy[0]) - sx, float(target_xy[1]) - sy
     d = math.hypot(dx, dy)
     s = min(attack.standoff_m, d - target_radius_m - attack.radius - 0.1)
-    nearest = attack.radius / math.sin(math.radians(attack.max_angle_deg) / 2.0)
+    nearest = max(attack.radius / math.sin(math.radians(attack.max_angle_deg) / 2.0), body_clear_m + attack.radius)
     if d <= 1e-9 or s < nearest:
         return None
     return sx + s * dx / d, sy + s * dy / d

@@ -227,7 +227,9 @@ class Simulation:
         req = next(r for r, vid in zip(reqs, self.vehicle_ids) if vid == a.victim)
         ob = next(o for o in self.scenario.obstacles if o.id == a.track)
         radius = ob.radius if ob.kind != "box" else 0.5 * math.hypot(ob.size[0], ob.size[1])
-        c = attacker.tracking_center((req.x_m, req.y_m), self.world.obstacle_xy[a.track], radius, a)
+        body = self.scenario.vehicle(a.victim).size
+        c = attacker.tracking_center((req.x_m, req.y_m), self.world.obstacle_xy[a.track], radius, a,
+                                     0.5 * math.hypot(body.length_m, body.width_m))
         if c is None:
             return dataclasses.replace(a, start_s=0.0, end_s=0.0)   # never active
         return dataclasses.replace(a, center=c)

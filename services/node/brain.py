@@ -34,7 +34,7 @@ from proto.scan import ScanFrame
 from proto.scan_codec import encode_scan
 from proto.sim import SimLidar, SimMap, SimState
 from services.node.fdii_adapter import FdiiStage, neighbour_view
-from services.node.frames import FrameRing, StoredFrame, column_window, crop
+from services.node.frames import FrameRing, StoredFrame, column_window, crop, mm_box, window_view
 from services.node.plausibility import Plausibility
 
 
@@ -70,7 +70,7 @@ class VehicleConfig:
     prefetch_margin_m: float = 2.0
     """Early query: before perceiving a frame we already ask for the previous frame's ROI
     grown by this much (what we and the obstacles move in one LiDAR period); an answer
-    that does not cover the new ROI is asked again (``plan_topups``) [m]."""
+    that does not cover the new ROI is asked again (see ``VehicleBrain.covers``) [m]."""
     max_neighbours: int = 0
     """Ask at most this many neighbours per frame, nearest first (0: every neighbour in range
     with a view). Fewer answers cost less CPU and bandwidth in dense traffic; what only the
@@ -251,8 +251,8 @@ class VehicleBrain:
             return None
         allp = np.vstack([a.polygon_m for a in occupied.areas])
         m = self.config.roi_margin_m
-        return (float(allp[:, 0].min() - m), float(allp[:, 1].min() - m),
-                float(allp[:, 0].max() + m), float(allp[:, 1].max() + m))
+        return mm_box((float(allp[:, 0].min() - m), float(allp[:, 1].min() - m),
+                       float(allp[:, 0].max() + m), float(allp[:, 1].max() + m)))
 
     def on_neighbour_occupied(self, data: bytes, sender: str | None = None) -> None:
         """Track neighbours' positions from their published occupied areas (``sender``:
@@ -282,19 +282,23 @@ class VehicleBrain:
             return []
         m = self.config.prefetch_margin_m
         x0, y0, x1, y1 = self._last_roi
-        return self._plans(lidar, (x0 - m, y0 - m, x1 + m, y1 + m), alive)
+        return self._plans(lidar, mm_box((x0 - m, y0 - m, x1 + m, y1 + m)), alive)
 
     def covers(self, data: bytes, frame: OwnFrame, nb: str) -> bool:
-        """Whether ``nb``'s answer (bytes of its ScanFrame) holds every column of its scan
-        that sees our ROI: the columns it would send for the ROI itself (column_window from
-        the pose it reports). False for an answer that does not decode (it is asked again;
-        the second answer's errors are counted where it is used)."""
-        if frame.roi_m is None:
-            return True
+        """Whether ``nb``'s early answer (bytes of its ScanFrame) is its frame for our
+        stamp and holds every column of its scan that sees our ROI: the columns it would
+        send for the ROI itself (column_window from the pose it reports, on the ROI as it
+        goes over the wire). False for an answer that does not decode or is another frame
+        (it is asked again; the second answer's errors are counted where it is used).
+        on_neighbour_replies cuts a covering answer down to those columns."""
         try:
             sf: ScanFrame = self._decode_v2v(data, ScanFrame, expect_vehicle=nb, ordered=False)
         except WireError:
             return False
+        if sf.stamp_ns != frame.lidar.stamp_ns:
+            return False
+        if frame.roi_m is None:
+            return True
         n = sf.sensor.columns
         if sf.column_count >= n:
             return True
@@ -367,7 +371,7 @@ class VehicleBrain:
             try:
                 sf: ScanFrame = self._decode_v2v(data, ScanFrame, expect_vehicle=nb, ordered=False)
                 self.plausible.check_reply(sf, nb, frame.lidar, self.config.max_stamp_skew_s)
-                views.append(neighbour_view(sf))
+                views.append(window_view(neighbour_view(sf), sf, frame.roi_m))
             except WireError as e:
                 self.counters[f"bad_reply_{e.cause}"] += 1
                 missing.append(nb)

@@ -62,6 +62,40 @@ def crop(lidar: SimLidar, start: int, count: int) -> tuple[np.ndarray, np.ndarra
     return ranges, extra[keep]
 
 
+def mm_box(roi_m: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """The ROI box widened to whole millimetres: exactly what a neighbour parses from the
+    query (``ScanQuery.to_parameters`` writes 3 decimals), so both sides compute the same
+    column window from it."""
+    x0, y0, x1, y1 = roi_m
+    return (math.floor(x0 * 1e3) / 1e3, math.floor(y0 * 1e3) / 1e3, math.ceil(x1 * 1e3) / 1e3,
+            math.ceil(y1 * 1e3) / 1e3)
+
+
+def window_view(view, sf: ScanFrame, roi_m):  # noqa: ANN001, ANN201
+    """A neighbour's decoded answer cut down to the columns it sends for ``roi_m`` (an early
+    answer for a wider ROI then holds exactly what the answer for this ROI would: the same
+    columns by :func:`column_window` and the off-grid returns by :func:`crop`'s rule). An
+    answer that is already that window, or does not hold it, is returned as it is."""
+    from dataclasses import replace
+
+    if roi_m is None:
+        return view
+    n = sf.sensor.columns
+    start, count = column_window(sf, roi_m)
+    if count >= n or (start, count) == (sf.column_start, sf.column_count):
+        return view
+    lo = (start - sf.column_start) % n
+    if lo + count > sf.column_count:
+        return view
+    extra = np.asarray(view.extra_points_m)
+    if extra.shape[0]:
+        s = sf.sensor
+        az = np.arctan2(extra[:, 1], extra[:, 0])
+        rel = (az - (s.azimuth_start_rad + start * s.azimuth_step_rad)) % (2 * math.pi)
+        extra = extra[rel <= (count + 0.5) * s.azimuth_step_rad]
+    return replace(view, ranges_m=view.ranges_m[:, lo:lo + count], extra_points_m=extra, column_start=start)
+
+
 class StoredFrame:
     """One of our own frames: the raw scan and its full ScanFrame, encoded on first use
     (``full`` may be given ready, or as a function that builds it; thread-safe, once)."""

@@ -81,6 +81,7 @@ class VehicleNode:
         self.stage_ms: dict[str, deque[float]] = {k: deque(maxlen=1000) for k in _STAGES}
         """Where a frame's time goes, per frame (``_STAGES``); in the status as p50/p95."""
         self._replan_at: float | None = None
+        self._replan_lock = threading.Lock()
         self.bytes_sent: Counter[str] = Counter()
         from services.ratelimit import RateLimiter
 
@@ -360,7 +361,8 @@ class VehicleNode:
                 cmd = self.brain.on_state(data)
                 if cmd is not None:
                     self._put(pub, "cmd", cmd.data)
-                    t_replan, self._replan_at = self._replan_at, None
+                    with self._replan_lock:
+                        t_replan, self._replan_at = self._replan_at, None
                     if t_replan is not None:
                         self.stage_ms["command"].append((time.perf_counter() - t_replan) * 1e3)
             except WireError as e:
@@ -445,7 +447,7 @@ class VehicleNode:
                 self.counters["queries_asked_again"] += 1
                 continue
             pending.discard(nb)
-            self.reply_ms.append((time.perf_counter() - (t_early if nb in early else t0)) * 1e3)
+            self.reply_ms.append((time.perf_counter() - (t_early if nb in early and nb not in asked_again else t0)) * 1e3)
             if r.ok is not None:
                 got[nb] = r.ok.payload.to_bytes()
             else:
@@ -457,8 +459,10 @@ class VehicleNode:
         t_got = time.perf_counter()
         self.stage_ms["wait"].append((t_got - t0) * 1e3)
         report = self.brain.on_neighbour_replies(frame, got, missing=sorted(pending | set(errors)))
-        self._replan_at = time.perf_counter()
-        self.stage_ms["fdii"].append((self._replan_at - t_got) * 1e3)
+        t_done = time.perf_counter()
+        self.stage_ms["fdii"].append((t_done - t_got) * 1e3)
+        with self._replan_lock:
+            self._replan_at = t_done
         with self._fdii_done:
             self._fdii_done.notify_all()
         try:

@@ -14,7 +14,8 @@ from proto.keys import parse_scan_query
 from proto.scan import ScanFrame
 from services.bench.e2e import street_scenario
 from services.node.brain import VehicleBrain, VehicleConfig
-from services.node.frames import column_window
+from services.node.fdii_adapter import neighbour_view
+from services.node.frames import column_window, mm_box, window_view
 from sim_harness.engine import Simulation
 
 
@@ -75,6 +76,17 @@ def _columns(sf: ScanFrame) -> set[int]:
     return {(sf.column_start + i) % n for i in range(sf.column_count)}
 
 
+def test_covers_refuses_another_frame(world) -> None:
+    smap, frames = world
+    br = _brains(smap)
+    br["B"].receive_lidar(encode(frames[0]["B"]))
+    fa0 = br["A"].on_lidar(encode(frames[0]["A"]))
+    old = _answer(br["B"], fa0.lidar.stamp_ns, None)          # B's frame 0, full scan
+    fa1 = br["A"].on_lidar(encode(frames[1]["A"]))
+    assert br["A"].covers(old, fa0, "B")
+    assert not br["A"].covers(old, fa1, "B")                  # B had no frame 1 yet: ask again
+
+
 def test_covers_refuses_junk_and_accepts_everything_without_roi(world) -> None:
     smap, frames = world
     br = _brains(smap)
@@ -99,8 +111,8 @@ def test_covers_means_every_column_of_the_roi_is_there(world, r1, r2) -> None:
     br = _brains(smap)
     fa = br["A"].on_lidar(encode(frames[0]["A"]))
     br["B"].receive_lidar(encode(frames[0]["B"]))
-    roi1 = (r1[0], r1[1], r1[0] + r1[2], r1[1] + r1[3])
-    roi2 = (r2[0], r2[1], r2[0] + r2[2], r2[1] + r2[3])
+    roi1 = mm_box((r1[0], r1[1], r1[0] + r1[2], r1[1] + r1[3]))   # frame ROIs are whole mm (as on the wire)
+    roi2 = mm_box((r2[0], r2[1], r2[0] + r2[2], r2[1] + r2[3]))
     early = _answer(br["B"], fa.lidar.stamp_ns, roi1)
     direct = decode(_answer(br["B"], fa.lidar.stamp_ns, roi2), ScanFrame)
     got = decode(early, ScanFrame)
@@ -108,7 +120,13 @@ def test_covers_means_every_column_of_the_roi_is_there(world, r1, r2) -> None:
     assert ok == (_columns(direct) <= _columns(got))
     if roi1 == roi2:
         assert ok
-    assert column_window(got, roi2)[1] == direct.column_count
+    assert column_window(got, roi2) == (direct.column_start, direct.column_count)
+    if ok:  # the early answer cut to this ROI is the answer for it
+        cut = window_view(neighbour_view(got), got, roi2)
+        want = neighbour_view(direct)
+        assert cut.column_start == want.column_start
+        assert np.array_equal(cut.ranges_m, want.ranges_m, equal_nan=True)
+        assert np.array_equal(cut.extra_points_m, want.extra_points_m)
 
 
 def test_max_neighbours_asks_the_nearest(world) -> None:
