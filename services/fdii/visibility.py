@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -33,6 +34,44 @@ class FreeSpace:
     first_return_m: np.ndarray
     near_m: float
     view_m: float
+
+    @cached_property
+    def free_min_table(self) -> list[np.ndarray]:
+        """Sparse table of ``free_m`` over the doubled (circular) columns: level k holds the
+        minimum of 2^k consecutive columns (window_min's range-minimum queries)."""
+        return _min_table(self.free_m)
+
+
+def _min_table(values: np.ndarray) -> list[np.ndarray]:
+    v = np.concatenate([values, values]).astype(np.float64)
+    table = [v]
+    span = 1
+    while 2 * span <= values.size:
+        prev = table[-1]
+        table.append(np.minimum(prev[:-span], prev[span:]))
+        span *= 2
+    return table
+
+
+def window_min(table: list[np.ndarray], n_columns: int, c_lo: np.ndarray, c_hi: np.ndarray) -> np.ndarray:
+    """min of the circular column values c_lo .. c_hi (inclusive, integers, c_hi >= c_lo; any
+    integer, taken modulo ``n_columns``); a window of at least ``n_columns`` is every column.
+
+    Range-minimum query on the sparse table ``table`` (_min_table): the window of length L
+    is covered by two blocks of 2^floor(log2 L) columns."""
+    lo = np.mod(c_lo, n_columns).astype(np.int64)
+    length = np.minimum(np.asarray(c_hi - c_lo, dtype=np.int64) + 1, n_columns)
+    k = np.floor(np.log2(np.maximum(length, 1))).astype(np.int64)
+    k = np.minimum(k, len(table) - 1)
+    out = np.empty(lo.shape, dtype=np.float64)
+    for level in np.unique(k).tolist():
+        m = k == level
+        span = 1 << level
+        t = table[level]
+        a = lo[m]
+        b = a + length[m] - span
+        out[m] = np.minimum(t[a], t[b])
+    return out
 
 
 def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: float) -> tuple[float, float]:
@@ -126,14 +165,47 @@ def column_of(fs: FreeSpace, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 
 
 def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
-                  columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+                  columns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                  lateral_m: np.ndarray | float | None = None) -> np.ndarray:
     """Points whose ground position the sensor's rays passed freely (silence is evidence there).
 
+    A point p at horizontal distance d from j's stated sensor position counts if
+    d >= near + margin and every column of j whose ray may pass through p's true position
+    returned free beyond d + margin. The true position of p relative to j's *true* sensor
+    lies within ``lateral_m`` across j's ray of where the stated poses put it (the victim's
+    bound on p plus j's pose term k (sigma_pos + sigma_yaw d); j's range noise zeta_n is
+    along the ray and is in ``margin_m`` only), i.e. within the bearing window
+    +- asin(lateral / d) about p's stated bearing. Lemma 2's "P(O) \\ U_j in j's free space"
+    needs j's rays through the whole window, so the free distance is the minimum over every
+    column that brackets the window (window_min): with lateral = 0 these are the two
+    columns bracketing p's bearing (the column gap d * step is in ``margin_m``). A window as
+    wide as the lateral bound itself (lateral >= d) gives no evidence.
+
+    Without ``lateral_m`` it is read from ``margin_m`` as every caller builds it,
+    margin_for(j, d) (+ the victim's bound): margin - zeta_n^j - d * step^j.
     ``columns``: column_of(fs, xy) if already computed."""
     if xy.shape[0] == 0:
         return np.zeros(0, dtype=bool)
     c0, c1, d = column_of(fs, xy) if columns is None else columns
+    step = fs.sensor.azimuth_step_rad
+    if lateral_m is None:
+        lateral_m = np.maximum(np.asarray(margin_m, dtype=np.float64) - fs.sensor.noise_bound_m - d * step, 0.0)
+    lat = np.broadcast_to(np.asarray(lateral_m, dtype=np.float64), d.shape)
+    wide = lat > 1e-12
+    if not wide.any():
+        free = np.minimum(fs.free_m[c0], fs.free_m[c1])
+        return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
     free = np.minimum(fs.free_m[c0], fs.free_m[c1])
+    k = np.nonzero(wide)[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(d[k] > 1e-9, lat[k] / d[k], np.inf)
+    reach = ratio < 1.0
+    half = np.arcsin(np.minimum(ratio, 1.0))
+    az = np.arctan2(xy[k, 1] - fs.sensor_xyz[1], xy[k, 0] - fs.sensor_xyz[0]) - fs.yaw_rad - fs.sensor.azimuth_start_rad
+    c_lo = np.floor((az - half) / step).astype(np.int64)
+    c_hi = np.floor((az + half) / step).astype(np.int64) + 1
+    w = window_min(fs.free_min_table, fs.sensor.columns, c_lo, c_hi)
+    free[k] = np.where(reach, w, 0.0)
     return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
 
 
