@@ -8,7 +8,7 @@ import numpy as np
 
 from proto.scan import SensorModel
 from services.fdii.neighbour import NeighbourData, area_bounds
-from services.fdii.visibility import beams_pass, column_of, in_free_space, margin_for, on_first_surface
+from services.fdii.visibility import beams_pass, beyond_range, column_of, in_free_space, margin_for, on_first_surface
 from services.perception.geometry import convex_hull, hbar, points_in_convex
 from services.perception.occupied_area import Area, angular_step, point_bound
 
@@ -17,7 +17,8 @@ from services.perception.occupied_area import Area, angular_step, point_bound
 class MatchEvidence:
     """Lemma 2 counts for one subject (box k or residual cluster) against one neighbour j.
 
-    ``inside``: |P(O) cap U_j| (points inside j's occupied areas); ``outside``: |P(O) \\ U_j|
+    ``inside``: |P(O) cap U_j| (points inside j's occupied areas, within j's range for
+    every pose within the bounds: visibility.beyond_range); ``outside``: |P(O) \\ U_j|
     restricted to j's free space (j's rays passed there: silence is evidence);
     ``unknown``: the rest (j had no view). ``on_surface``: points where j's first return
     lies on them (AO: the object is physically there).
@@ -196,7 +197,8 @@ def scan_match(points_m: np.ndarray, nb: NeighbourData, areas: list[Area], victi
         surf = int(on.sum())
         if surface_confirms:
             ins = ins | on
-    ins = ins & ~passed
+    # beyond j's range for every pose within the bounds: no view of j (visibility.beyond_range)
+    ins = ins & ~passed & ~beyond_range(nb.sensor, d_j, margin)
     out = (~ins & vis) | passed
     n = int(xy.shape[0])
     wit = 0 if witness_cell_m is None else witness_returns(xy, float(tol.max()) if n else 0.0, nb, k_sigma,
@@ -251,7 +253,7 @@ def scan_match_many(subjects: list[Subject], nb: NeighbourData, victim_xyz: np.n
         on = on_first_surface(nb.free, xy, depth, stol, cols) & ~passed & has_depth[seg]
         confirms = np.array([s.surface_confirms for s in subjects])[seg]
         ins = ins | (on & confirms)
-    ins = ins & ~passed
+    ins = ins & ~passed & ~beyond_range(nb.sensor, d_j, margin)
     out = (~ins & vis) | passed
     n_s = len(subjects)
     n_in = np.bincount(seg[ins], minlength=n_s).tolist()

@@ -221,6 +221,18 @@ def on_first_surface(fs: FreeSpace, xy: np.ndarray, depth_m: float, tol_m: np.nd
     return (s >= d - depth_m - tol_m) & (s <= d + tol_m)
 
 
+def beyond_range(sensor: SensorModel, distance_m: np.ndarray, margin_m: np.ndarray | float) -> np.ndarray:
+    """Points that lie beyond j's maximum range for every pose within the bounds:
+    d > max_range + margin (``margin_m``: j's visibility margin plus the victim's bound,
+    the same bound as in_free_space's).
+
+    The theorem only holds in I_A cap I_j: j's scan holds no return, no free space and no
+    shadow of its own beyond its range, so there a point inside U_j is inside only by the
+    inflation of Lemma 1 (zeta_h, a superset that reaches past the range) and is no view of
+    j either way (Lemma 2 counts it unknown, not inside)."""
+    return np.asarray(distance_m) > sensor.max_range_m + margin_m
+
+
 def margin_for(sensor: SensorModel, distance_m: np.ndarray, k_sigma: float) -> np.ndarray:
     """Visibility margin at a distance: zeta_n + k (sigma_pos + sigma_yaw d) + one column gap."""
     return (sensor.noise_bound_m + k_sigma * (sensor.pose_position_stddev_m + sensor.pose_yaw_stddev_rad * distance_m)
