@@ -1,0 +1,30 @@
+"""Generated scenes (v2v scenario generate --seed 2024) whose attack-free frames read as an
+attack under 0.2 m / 0.2 deg shared-pose noise and 100 ms latency before the lateral pose
+window of in_free_space (false NEO: gen-neo-2024-0000 B, gen-ao-2024-0001 D: a pedestrian
+seen through by a neighbour whose stated pose put it beside the pedestrian's columns) and
+the beyond-range rule of the scan match (false PRA3: gen-none-2024-0005 A, a cluster past
+B's range inside the inflation of the victim's body shadow)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from services.inprocess import run_inprocess
+from sim_harness.evaluation.runner import with_noise
+from sim_harness.scenario import load_scenario
+
+SCENES = Path(__file__).resolve().parent / "noise_scenes"
+ATTACKS = {"NEO", "PRA1", "PRA2", "PRA3"}
+
+
+@pytest.mark.parametrize("name", ["gen-neo-2024-0000", "gen-ao-2024-0001", "gen-none-2024-0005"])
+def test_attack_free_frames_under_pose_noise_are_no_attack(name: str) -> None:
+    sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
+    res = run_inprocess(sc)
+    for vid, reports in res.reports.items():
+        for rep in reports:
+            truth = next(t for t in res.truth if t.vehicles and t.vehicles[vid].seq == rep.seq).vehicles[vid]
+            if truth.label == "NONE":
+                assert rep.attack_class not in ATTACKS, (name, vid, rep.seq, rep.attack_class)
