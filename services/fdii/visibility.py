@@ -5,6 +5,9 @@ obstacle return in each column; beyond it, or where a beam that should meet the 
 gave nothing, or beyond the distance up to which its ground samples are dense enough to
 catch any obstacle of ``min_obstacle_height_m``, or nearer than its steepest beam meets
 the ground, it has no evidence. Columns it did not send (a cropped frame) give none.
+Under the stated pose bounds a point is in j's free space only if every column across
+its lateral pose window passed free (in_free_space), and beyond j's range plus the bound
+j has no view at all (beyond_range).
 """
 
 from __future__ import annotations
@@ -191,12 +194,10 @@ def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
     if lateral_m is None:
         lateral_m = np.maximum(np.asarray(margin_m, dtype=np.float64) - fs.sensor.noise_bound_m - d * step, 0.0)
     lat = np.broadcast_to(np.asarray(lateral_m, dtype=np.float64), d.shape)
-    wide = lat > 1e-12
-    if not wide.any():
-        free = np.minimum(fs.free_m[c0], fs.free_m[c1])
-        return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
     free = np.minimum(fs.free_m[c0], fs.free_m[c1])
-    k = np.nonzero(wide)[0]
+    k = np.nonzero(lat > 1e-12)[0]
+    if k.size == 0:
+        return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(d[k] > 1e-9, lat[k] / d[k], np.inf)
     reach = ratio < 1.0
