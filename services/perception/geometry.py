@@ -106,17 +106,12 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
         return EMPTY
     if pts.shape[0] > 64:
         pts = _hull_candidates(pts)
-    if pts.shape[0] <= 64:
-        return _monotone_chain(pts)
-    try:
-        vertices = _qhull_vertices(pts)
-    except QhullError:  # collinear or coincident points
-        return _monotone_chain(pts)
-    return pts[vertices]  # qhull returns 2-D hulls counter-clockwise
+    return _hull_of_candidates(pts)
 
 
 def _hull_of_candidates(pts: np.ndarray) -> np.ndarray:
-    """convex_hull's last step on its (filtered) candidates ``pts`` (>= 1 point)."""
+    """convex_hull's last step on its (filtered) candidates ``pts`` (>= 1 point): the
+    monotone chain for a few, else qhull (which returns 2-D hulls counter-clockwise)."""
     if pts.shape[0] <= 64:
         return _monotone_chain(pts)
     try:

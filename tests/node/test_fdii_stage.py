@@ -8,26 +8,12 @@ import numpy as np
 
 import services.fdii.pipeline as pipeline
 from proto.scan import Pose
-from services.bench.e2e import street_scenario
 from services.fdii import NeighbourView, run_fdii
 from services.node.fdii_adapter import FdiiStage
-from sim_harness.engine import Simulation
 
 
 def _view(m) -> NeighbourView:  # noqa: ANN001
     return NeighbourView(m.vehicle_id, m.ranges_m, m.sensor, m.pose, m.body_pose, m.body, m.extra_points_m)
-
-
-def _frames(n: int):
-    sc = street_scenario(2, 1.0)
-    sim = Simulation(sc, np.random.default_rng(sc.seed))
-    out = []
-    while len(out) < n and not sim.done:
-        ob = sim.observe()
-        if ob.lidar:
-            out.append(ob.lidar)
-        sim.step({})
-    return sim.sim_map, out
 
 
 def _summary(rep):  # noqa: ANN001
@@ -35,8 +21,8 @@ def _summary(rep):  # noqa: ANN001
             [(u.source, np.asarray(u.vertices_m).tobytes()) for u in rep.unsafe_region])
 
 
-def test_areas_reused_only_for_the_same_bodies(monkeypatch) -> None:
-    smap, frames = _frames(2)
+def test_areas_reused_only_for_the_same_bodies(monkeypatch, street) -> None:
+    smap, frames = street
     calls = []
     orig = pipeline.victim_areas
     monkeypatch.setattr(pipeline, "victim_areas", lambda *a, **k: calls.append(1) or orig(*a, **k))

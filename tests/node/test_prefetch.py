@@ -12,28 +12,14 @@ from hypothesis import strategies as st
 from proto.envelope import decode, encode
 from proto.keys import parse_scan_query
 from proto.scan import ScanFrame
-from services.bench.e2e import street_scenario
 from services.node.brain import VehicleBrain, VehicleConfig
 from services.node.fdii_adapter import neighbour_view
 from services.node.frames import column_window, mm_box, window_view
-from sim_harness.engine import Simulation
-
-
-def _world(n_frames: int = 2):
-    sc = street_scenario(2, 1.0)
-    sim = Simulation(sc, np.random.default_rng(sc.seed))
-    frames = []
-    while len(frames) < n_frames and not sim.done:
-        ob = sim.observe()
-        if ob.lidar:
-            frames.append(ob.lidar)
-        sim.step({})
-    return sim.sim_map, frames
 
 
 @pytest.fixture(scope="module")
-def world():
-    return _world()
+def world(street):
+    return street
 
 
 def _brains(smap, **kw):
