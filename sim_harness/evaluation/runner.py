@@ -107,7 +107,10 @@ def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
     ``control-pra``: a spoof cylinder (PRA, r 0.8 m) between A and the pedestrian, hiding it;
     ``control-pra-follow``: the same spoofer keeps the cylinder on A's line of sight to the
     pedestrian as A drives (``attack.track``), so the pedestrian stays hidden from A until
-    it is too close to fit the cylinder in between.
+    it is too close to fit the cylinder in between;
+    ``control-pra-cross-0.8`` / ``-1.0``: a pedestrian crossing A's path from the kerb at
+    0.8 / 1.0 m/s, kept hidden from A the same way (the controller sees each frame's unsafe
+    region as static: nothing predicts where a pedestrian walks).
     Derived from scenarios/paper/control.yaml; ``expect`` dropped (labels come from the harness).
     """
     base = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
@@ -123,6 +126,13 @@ def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
     follow = copy.deepcopy({**base, "name": "closed-control-pra-follow"})
     follow["attack"] = {**pra["attack"], "track": "ped1", "standoff_m": 3.5}
     out.append(parse_scenario(follow, "closed-loop:control-pra-follow"))
+    for speed in (0.8, 1.0):  # a pedestrian crossing A's path, kept hidden from A by the spoofer
+        cross = copy.deepcopy({**base, "name": f"closed-control-pra-cross-{speed:.1f}"})
+        cross["obstacles"] = [{"id": "ped1", "kind": "pedestrian", "position": [-8.0, 133.0], "radius": 0.3,
+                               "height": 1.8, "velocity": [0.0, speed]}]
+        cross["attack"] = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.6, "height": 1.8,
+                           "track": "ped1", "standoff_m": 3.5}
+        out.append(parse_scenario(cross, f"closed-loop:control-pra-cross-{speed:.1f}"))
     return out
 
 
