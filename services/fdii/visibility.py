@@ -346,6 +346,14 @@ def beams_pass(beam_range_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.nda
     k = np.nonzero(ok)[0]
     if k.size == 0:
         return out
+    # pre-test: the beam at p's own direction (floor of its channel and column position) lies
+    # in every window; where it returned nearer than d + tol the point fails anyway (most
+    # real surfaces), so only the rest need the whole window (the same result)
+    need_k = d3[k] + tol[k]
+    r0 = beam_range_m[order[np.floor(ci[k]).astype(np.int64)], np.floor(ca[k]).astype(np.int64) % n_col]
+    k = k[r0 > need_k]
+    if k.size == 0:
+        return out
     # the widest window actually needed by these points (not BEAM_WINDOW): a few beams each
     cho = np.arange(int((ch_hi[k] - ch_lo[k]).max()) + 1)
     colo = np.arange(int((col_hi[k] - col_lo[k]).max()) + 1)

@@ -1,0 +1,90 @@
+"""The speed3 fast paths (neighbours / scan-match stages) give the reference results bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from proto.scan import SensorModel
+from services.fdii.visibility import BEAM_WINDOW, beams_pass
+
+seeds = st.integers(0, 2**32 - 1)
+
+
+def _sensor(rng: np.random.Generator) -> SensorModel:
+    channels = int(rng.integers(2, 40))
+    columns = int(rng.integers(16, 600))
+    el = np.sort(rng.uniform(math.radians(-30), math.radians(15), channels))[::-1]
+    return SensorModel(el, float(rng.uniform(-math.pi, math.pi)), 2 * math.pi / columns, columns, 80.0, 0.03)
+
+
+def _ref_beams_pass(beam_range_m, sensor, sensor_xyz, yaw_rad, points_m, tol_m):  # noqa: ANN001
+    """beams_pass before the single-beam pre-test: every beam of the window gathered (reference)."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    n = p.shape[0]
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or beam_range_m.size == 0:
+        return out
+    el = sensor.elevation_rad
+    order = np.argsort(el)
+    el_asc = el[order]
+    n_ch, n_col = el.size, sensor.columns
+    if n_ch < 2:
+        return out
+    d = p - np.asarray(sensor_xyz, dtype=np.float64)[None, :]
+    dh = np.hypot(d[:, 0], d[:, 1])
+    d3 = np.hypot(dh, d[:, 2])
+    tol = np.broadcast_to(np.asarray(tol_m, dtype=np.float64), (n,))
+    el_p = np.arctan2(d[:, 2], dh)
+    inside_fov = (el_p >= el_asc[0]) & (el_p <= el_asc[-1]) & (d3 > 1e-6)
+    ci = np.interp(el_p, el_asc, np.arange(n_ch, dtype=np.float64))
+    el_gap = (el_asc[-1] - el_asc[0]) / (n_ch - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w_el = np.where(d3 > 1e-6, tol / d3, np.inf) / el_gap
+        w_az = np.where(dh > 1e-6, tol / dh, np.inf) / sensor.azimuth_step_rad
+    ca = (np.arctan2(d[:, 1], d[:, 0]) - yaw_rad - sensor.azimuth_start_rad) / sensor.azimuth_step_rad
+    ch_lo = np.floor(ci - w_el)
+    ch_hi = np.ceil(ci + w_el)
+    col_lo = np.floor(ca - w_az)
+    col_hi = np.ceil(ca + w_az)
+    ok = inside_fov & (ch_lo >= 0) & (ch_hi <= n_ch - 1) & (ch_hi - ch_lo < BEAM_WINDOW[0]) \
+        & (col_hi - col_lo < BEAM_WINDOW[1]) & np.isfinite(col_lo)
+    k = np.nonzero(ok)[0]
+    if k.size == 0:
+        return out
+    cho = np.arange(int((ch_hi[k] - ch_lo[k]).max()) + 1)
+    colo = np.arange(int((col_hi[k] - col_lo[k]).max()) + 1)
+    ch = ch_lo[k, None].astype(np.int64) + cho[None, :]
+    ch_ok = ch <= ch_hi[k, None]
+    col = col_lo[k, None].astype(np.int64) + colo[None, :]
+    col_ok = col <= col_hi[k, None]
+    rows = order[np.clip(ch, 0, n_ch - 1)]
+    r = beam_range_m[rows[:, :, None], (col % n_col)[:, None, :]]
+    need = (d3[k] + tol[k])[:, None, None]
+    valid = ch_ok[:, :, None] & col_ok[:, None, :]
+    out[k] = np.where(valid, r > need, True).all(axis=(1, 2))
+    return out
+
+
+@settings(max_examples=300, deadline=None)
+@given(seeds, st.integers(0, 300), st.sampled_from([0.0, 0.02, 0.3, 2.0]))
+def test_beams_pass_matches_reference(seed: int, n: int, tol_scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    s = _sensor(rng)
+    base = rng.uniform(1.0, 60.0, (s.elevation_rad.size, s.columns)).astype(np.float32)
+    drop = rng.random(base.shape) < rng.uniform(0, 0.4)
+    base[drop] = -np.inf
+    if rng.random() < 0.2:
+        base[rng.random(base.shape) < 0.1] = np.nan
+    xyz = np.array([*rng.uniform(-5, 5, 2), rng.uniform(0.5, 2.5)])
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    pts = np.column_stack([rng.uniform(-40, 40, (n, 2)) + xyz[:2], rng.uniform(-1, 3, n)])
+    if n and rng.random() < 0.3:
+        pts[: n // 3] = xyz + rng.normal(size=(n // 3, 3)) * 1e-7   # at the sensor
+    tol = tol_scale * rng.random(n) if rng.random() < 0.7 else tol_scale
+    got = beams_pass(base, s, xyz, yaw, pts, tol)
+    ref = _ref_beams_pass(base, s, xyz, yaw, pts, tol)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)
