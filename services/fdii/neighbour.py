@@ -197,18 +197,61 @@ def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perceptio
     q = xy[lab]
     c_lo = np.minimum.reduceat(q, starts, axis=0)
     c_hi = np.maximum.reduceat(q, starts, axis=0)
-    for bi, box in enumerate(victim.boxes):
+    boxes = victim.boxes
+    tols = []
+    for box in boxes:
         d = float(np.hypot(*(box.center_m[:2] - sensor_xyz[:2])))
-        tol = (config.cluster_cell_m + sensor.noise_bound_m + victim.sensor.noise_bound_m
-               + zeta_pose(d, sensor, config.k_sigma) + zeta_pose(d, victim.sensor, config.k_sigma))
-        lo, hi = box.footprint_m.min(axis=0) - tol, box.footprint_m.max(axis=0) + tol
-        near = np.nonzero((c_hi[:, 0] >= lo[0]) & (c_lo[:, 0] <= hi[0])
-                          & (c_hi[:, 1] >= lo[1]) & (c_lo[:, 1] <= hi[1]))[0]
-        if near.size == 0:
-            continue
+        tols.append(config.cluster_cell_m + sensor.noise_bound_m + victim.sensor.noise_bound_m
+                    + zeta_pose(d, sensor, config.k_sigma) + zeta_pose(d, victim.sensor, config.k_sigma))
+    # every B_k's bounding box in one pass (segment-wise min / max: the same values as per box)
+    fps = [box.footprint_m for box in boxes]
+    f_starts = np.concatenate(([0], np.cumsum([f.shape[0] for f in fps])[:-1]))
+    f_all = np.concatenate(fps)
+    tol_b = np.array(tols, dtype=f_all.dtype)[:, None]
+    lo = np.minimum.reduceat(f_all, f_starts, axis=0) - tol_b
+    hi = np.maximum.reduceat(f_all, f_starts, axis=0) + tol_b
+    near_all = ((c_hi[None, :, 0] >= lo[:, None, 0]) & (c_lo[None, :, 0] <= hi[:, None, 0])
+                & (c_hi[None, :, 1] >= lo[:, None, 1]) & (c_lo[None, :, 1] <= hi[:, None, 1]))
+    for bi in np.flatnonzero(near_all.any(axis=1)).tolist():
         # points_in_convex's half-planes, once per box
-        a, b = halfplanes(box.footprint_m) if box_planes is None else box_planes[bi]
-        for ci in near.tolist():
-            if (hbar(xy[clusters[ci]], a, b) <= tol).any():
-                owner.setdefault(bi, []).append(int(ci))
+        a, b = halfplanes(boxes[bi].footprint_m) if box_planes is None else box_planes[bi]
+        for ci in _touching(xy, clusters, np.flatnonzero(near_all[bi]), a, b, tols[bi]):
+            owner.setdefault(bi, []).append(ci)
     return owner
+
+
+def _touching(xy: np.ndarray, clusters: list[np.ndarray], near: np.ndarray, a: np.ndarray, b: np.ndarray,
+              tol: float) -> list[int]:
+    """[ci for ci in near if (hbar(xy[clusters[ci]], a, b) <= tol).any()], with hbar of all
+    the near clusters' points in one call: its values may differ from the per-cluster call
+    only by rounding (a few ulp of |x| + |y| + |b|), so a cluster whose batched minimum is
+    more than ``eps`` (a million times that) below / above ``tol`` is decided as the
+    per-cluster test decides it; only the others (and NaN) are tested cluster by cluster."""
+    near_l = near.tolist()
+    if a.shape[0] == 0:
+        return [int(ci) for ci in near_l if (hbar(xy[clusters[ci]], a, b) <= tol).any()]
+    eps = 1e-9 * (2.0 * float(np.abs(xy).max()) + float(np.abs(b).max()) + 1.0)
+    # every _SAMPLE-th point first: a cluster with a sampled point surely inside touches B_k
+    sure = set()
+    big = [ci for ci in near_l if clusters[ci].size > 4 * _SAMPLE]
+    if big:
+        parts = [clusters[ci][::_SAMPLE] for ci in big]
+        seg = np.concatenate(([0], np.cumsum([p.size for p in parts])[:-1]))
+        h_min = np.minimum.reduceat(hbar(xy[np.concatenate(parts)], a, b), seg).tolist()
+        sure = {ci for ci, h in zip(big, h_min) if h <= tol - eps}
+    rest = [ci for ci in near_l if ci not in sure]
+    h_rest = {}
+    if len(rest) > 1:
+        seg = np.concatenate(([0], np.cumsum([clusters[ci].size for ci in rest])[:-1]))
+        h_min = np.minimum.reduceat(hbar(xy[np.concatenate([clusters[ci] for ci in rest])], a, b), seg).tolist()
+        h_rest = dict(zip(rest, h_min))
+    out = []
+    for ci in near_l:
+        h = h_rest.get(ci, np.nan)
+        if ci in sure or h <= tol - eps or (not h > tol + eps and (hbar(xy[clusters[ci]], a, b) <= tol).any()):
+            out.append(int(ci))
+    return out
+
+
+#: _touching samples every this many points of a large cluster before testing all of them.
+_SAMPLE = 8

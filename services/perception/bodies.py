@@ -38,6 +38,12 @@ class KnownBody:
         return fp
 
     @cached_property
+    def footprint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(min, max) corner of P(body)'s axis-aligned bounding box (footprint_m.min / max over axis 0)."""
+        fp = self.footprint_m
+        return fp.min(axis=0), fp.max(axis=0)
+
+    @cached_property
     def footprint_halfplanes(self) -> tuple[np.ndarray, np.ndarray]:
         """(a_l, b_l) of P(body) (geometry.halfplanes), as points_in_convex builds them on every call."""
         return halfplanes(self.footprint_m)
@@ -71,14 +77,21 @@ def body_point_mask(points_m: np.ndarray, body: KnownBody, tol_m: float, among: 
     body_point_mask(points_m[among]) placed back, without copying the points."""
     if points_m.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    fp = body.footprint_m
-    lo, hi = fp.min(axis=0) - tol_m - 1e-6, fp.max(axis=0) + tol_m + 1e-6  # cheap pre-test, a superset
-    m = ((points_m[:, 2] <= body.size.height_m + tol_m) & (points_m[:, 0] >= lo[0]) & (points_m[:, 0] <= hi[0])
-         & (points_m[:, 1] >= lo[1]) & (points_m[:, 1] <= hi[1]))
-    if among is not None:
-        m &= among
-    if m.any():
-        idx = np.nonzero(m)[0]
+    f_lo, f_hi = body.footprint_bounds
+    lo, hi = f_lo - tol_m - 1e-6, f_hi + tol_m + 1e-6  # cheap pre-test, a superset
+    # the pre-test along x on every point, the rest (y, height, ``among``) on those only
+    x = points_m[:, 0]
+    m = x >= lo[0]
+    m &= x <= hi[0]
+    idx = np.flatnonzero(m)
+    if idx.size:
+        q = points_m[idx]
+        keep = (q[:, 2] <= body.size.height_m + tol_m) & (q[:, 1] >= lo[1]) & (q[:, 1] <= hi[1])
+        if among is not None:
+            keep &= among[idx]
+        m[idx] = keep
+        idx = idx[keep]
+    if idx.size:
         a, b = body.footprint_halfplanes  # points_in_convex(., fp, tol_m) with fp's half-planes built once
         m[idx] = hbar(points_m[idx, :2], a, b) <= tol_m
     return m

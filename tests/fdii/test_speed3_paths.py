@@ -9,7 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from proto.scan import SensorModel
+from proto.scan import BodySize, Pose
 from services.fdii.visibility import BEAM_WINDOW, beams_pass
+from services.perception.bodies import KnownBody, body_point_mask
+from services.fdii.neighbour import _touching
+from services.perception.geometry import halfplanes, hbar, oriented_rectangle
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -88,3 +92,58 @@ def test_beams_pass_matches_reference(seed: int, n: int, tol_scale: float) -> No
     got = beams_pass(base, s, xyz, yaw, pts, tol)
     ref = _ref_beams_pass(base, s, xyz, yaw, pts, tol)
     assert got.dtype == ref.dtype and np.array_equal(got, ref)
+
+
+def _ref_body_point_mask(points_m, body, tol_m, among=None):  # noqa: ANN001
+    """body_point_mask with the whole pre-test on every point (reference)."""
+    if points_m.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    fp = body.footprint_m
+    lo, hi = fp.min(axis=0) - tol_m - 1e-6, fp.max(axis=0) + tol_m + 1e-6
+    m = ((points_m[:, 2] <= body.size.height_m + tol_m) & (points_m[:, 0] >= lo[0]) & (points_m[:, 0] <= hi[0])
+         & (points_m[:, 1] >= lo[1]) & (points_m[:, 1] <= hi[1]))
+    if among is not None:
+        m &= among
+    if m.any():
+        idx = np.nonzero(m)[0]
+        a, b = halfplanes(fp)
+        m[idx] = hbar(points_m[idx, :2], a, b) <= tol_m
+    return m
+
+
+@settings(max_examples=300, deadline=None)
+@given(seeds, st.integers(0, 400), st.booleans())
+def test_body_point_mask_matches_reference(seed: int, n: int, with_among: bool) -> None:
+    rng = np.random.default_rng(seed)
+    kb = KnownBody("B", Pose(float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5)), 0.0,
+                             float(rng.uniform(-math.pi, math.pi))),
+                   BodySize(float(rng.uniform(1, 6)), float(rng.uniform(1, 3)), float(rng.uniform(1, 3))))
+    pts = np.column_stack([rng.uniform(-10, 10, (n, 2)), rng.uniform(-1, 4, n)])
+    if n and rng.random() < 0.2:
+        pts[rng.random(n) < 0.1] = np.nan
+    among = rng.random(n) < 0.7 if with_among else None
+    tol = float(rng.choice([0.0, 0.05, 0.5, 3.0]))
+    got = body_point_mask(pts, kb, tol, among)
+    ref = _ref_body_point_mask(pts, kb, tol, among)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seeds, st.integers(1, 12), st.sampled_from([0.0, 0.1, 0.5, 2.0]))
+def test_touching_matches_per_cluster(seed: int, n_c: int, tol: float) -> None:
+    """match_clusters' batched / sampled hbar test = the per-cluster test, cluster by cluster."""
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(1, 300, n_c)
+    sizes[rng.random(n_c) < 0.3] = rng.integers(33, 3000)
+    xy = np.concatenate([rng.normal(size=(k, 2)) * rng.uniform(0.1, 3.0) + rng.uniform(-8, 8, 2) for k in sizes])
+    xy += rng.uniform(-200, 200, 2)
+    if rng.random() < 0.1:
+        xy[rng.random(xy.shape[0]) < 0.05] = np.nan
+    perm = rng.permutation(xy.shape[0])
+    clusters = np.split(perm, np.cumsum(sizes)[:-1])
+    box = oriented_rectangle(xy[clusters[0][0]] + rng.normal(size=2) * 3, float(rng.uniform(1, 6)),
+                             float(rng.uniform(1, 3)), float(rng.uniform(-math.pi, math.pi)))
+    a, b = halfplanes(box)
+    near = np.sort(rng.choice(n_c, int(rng.integers(1, n_c + 1)), replace=False))
+    ref = [int(ci) for ci in near.tolist() if (hbar(xy[clusters[ci]], a, b) <= tol).any()]
+    assert _touching(xy, clusters, near, a, b, tol) == ref
