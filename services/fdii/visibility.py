@@ -109,9 +109,13 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     el = sensor.elevation_rad[:, None]
     with np.errstate(invalid="ignore"):
         hd = r * np.cos(el).astype(np.float32)
-        z = h + r * np.sin(el).astype(np.float32)
-        obst = np.isfinite(r) & (z > zeta_z_m)
-    first = np.where(obst, hd, np.inf).min(axis=0)
+        z = r * np.sin(el).astype(np.float32)
+        z += h  # h + r sin(el), in place (the same float32 sums)
+        obst = np.greater(z, zeta_z_m, out=np.empty(r.shape, dtype=bool))
+        obst &= np.isfinite(r)
+    # nearest obstacle return per column: the minimum of hd over obst (min is exact in any order)
+    np.copyto(hd, np.float32(np.inf), where=~obst)
+    first = hd.min(axis=0)
     free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view)), view)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)

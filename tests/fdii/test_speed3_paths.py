@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from proto.scan import SensorModel
 from proto.scan import BodySize, Pose
-from services.fdii.visibility import BEAM_WINDOW, beams_pass
+from services.fdii.visibility import BEAM_WINDOW, beams_pass, free_space
 from services.perception.bodies import KnownBody, body_point_mask
 from services.fdii.neighbour import _touching
 from services.perception.geometry import halfplanes, hbar, oriented_rectangle
@@ -147,3 +147,25 @@ def test_touching_matches_per_cluster(seed: int, n_c: int, tol: float) -> None:
     near = np.sort(rng.choice(n_c, int(rng.integers(1, n_c + 1)), replace=False))
     ref = [int(ci) for ci in near.tolist() if (hbar(xy[clusters[ci]], a, b) <= tol).any()]
     assert _touching(xy, clusters, near, a, b, tol) == ref
+
+
+@settings(max_examples=200, deadline=None)
+@given(seeds)
+def test_free_space_first_return_matches_reference(seed: int) -> None:
+    """free_space's in-place first-return pass = the where / min reference (with NaN and +-inf)."""
+    rng = np.random.default_rng(seed)
+    s = _sensor(rng)
+    r = rng.uniform(0.5, 90.0, (s.elevation_rad.size, int(rng.integers(1, s.columns + 1)))).astype(np.float32)
+    for v in (np.nan, np.inf, -np.inf):
+        r[rng.random(r.shape) < 0.1] = v
+    h, zeta = float(rng.uniform(0.5, 2.5)), float(rng.uniform(0.0, 0.5))
+    start = int(rng.integers(0, s.columns))
+    fs = free_space(r, s, np.array([0.0, 0.0, h]), 0.0, zeta, 0.3, start)
+    el = s.elevation_rad[:, None]
+    with np.errstate(invalid="ignore"):
+        hd = r * np.cos(el).astype(np.float32)
+        z = h + r * np.sin(el).astype(np.float32)
+        obst = np.isfinite(r) & (z > zeta)
+    ref = np.full(s.columns, np.inf)
+    ref[(start + np.arange(r.shape[1])) % s.columns] = np.where(obst, hd, np.inf).min(axis=0)
+    assert np.array_equal(fs.first_return_m, ref)
