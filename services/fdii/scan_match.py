@@ -124,7 +124,13 @@ def witness_returns(xy: np.ndarray, tol_m: float, nb: NeighbourData, k_sigma: fl
     d = float(np.hypot(*(xy.mean(axis=0) - nb.sensor_xyz[:2])))
     tol = float(tol_m) + float(margin_for(nb.sensor, np.array(d), k_sigma)) + cell_m
     lo, hi = xy.min(axis=0) - tol, xy.max(axis=0) + tol
-    near = q[(q[:, 0] >= lo[0]) & (q[:, 0] <= hi[0]) & (q[:, 1] >= lo[1]) & (q[:, 1] <= hi[1])]
+    # x on every return, y on those only (the same returns, in their order)
+    x = q[:, 0]
+    m = x >= lo[0]
+    m &= x <= hi[0]
+    idx = np.flatnonzero(m)
+    y = q[idx, 1]
+    near = q[idx[(y >= lo[1]) & (y <= hi[1])]]
     if near.shape[0] == 0:
         return 0
     hull = _subject_hull(xy)

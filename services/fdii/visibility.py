@@ -44,6 +44,19 @@ class FreeSpace:
         minimum of 2^k consecutive columns (window_min's range-minimum queries)."""
         return _min_table(self.free_m)
 
+    @cached_property
+    def free_min_grid(self) -> np.ndarray:
+        """``free_min_table`` as one (levels, 2 columns) array, each level padded with inf at
+        its end (window_min_grid reads every level within its own length only)."""
+        return _min_grid(self.free_min_table)
+
+
+def _min_grid(table: list[np.ndarray]) -> np.ndarray:
+    grid = np.full((len(table), table[0].size), np.inf)
+    for level, t in enumerate(table):
+        grid[level, :t.size] = t
+    return grid
+
 
 def _min_table(values: np.ndarray) -> list[np.ndarray]:
     v = np.concatenate([values, values]).astype(np.float64)
@@ -75,6 +88,17 @@ def window_min(table: list[np.ndarray], n_columns: int, c_lo: np.ndarray, c_hi: 
         b = a + length[m] - span
         out[m] = np.minimum(t[a], t[b])
     return out
+
+
+def window_min_grid(grid: np.ndarray, n_columns: int, c_lo: np.ndarray, c_hi: np.ndarray) -> np.ndarray:
+    """window_min on the table as one array (FreeSpace.free_min_grid): the same two blocks per
+    window, read for all levels in one gather (the same values)."""
+    lo = np.mod(c_lo, n_columns).astype(np.int64)
+    length = np.minimum(np.asarray(c_hi - c_lo, dtype=np.int64) + 1, n_columns)
+    k = np.floor(np.log2(np.maximum(length, 1))).astype(np.int64)
+    k = np.minimum(k, grid.shape[0] - 1)
+    b = lo + length - np.left_shift(1, k)
+    return np.minimum(grid[k, lo], grid[k, b])
 
 
 def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: float) -> tuple[float, float]:
@@ -209,7 +233,7 @@ def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
     az = np.arctan2(xy[k, 1] - fs.sensor_xyz[1], xy[k, 0] - fs.sensor_xyz[0]) - fs.yaw_rad - fs.sensor.azimuth_start_rad
     c_lo = np.floor((az - half) / step).astype(np.int64)
     c_hi = np.floor((az + half) / step).astype(np.int64) + 1
-    w = window_min(fs.free_min_table, fs.sensor.columns, c_lo, c_hi)
+    w = window_min_grid(fs.free_min_grid, fs.sensor.columns, c_lo, c_hi)
     free[k] = np.where(reach, w, 0.0)
     return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
 

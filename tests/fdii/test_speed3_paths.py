@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 
 from proto.scan import SensorModel
 from proto.scan import BodySize, Pose
-from services.fdii.visibility import BEAM_WINDOW, beams_pass, free_space
+from services.fdii.visibility import (BEAM_WINDOW, _min_grid, _min_table, beams_pass, free_space, window_min,
+                                     window_min_grid)
 from services.perception.bodies import KnownBody, body_point_mask
 from services.fdii.neighbour import _touching
 from services.perception.geometry import halfplanes, hbar, oriented_rectangle
@@ -169,3 +170,17 @@ def test_free_space_first_return_matches_reference(seed: int) -> None:
     ref = np.full(s.columns, np.inf)
     ref[(start + np.arange(r.shape[1])) % s.columns] = np.where(obst, hd, np.inf).min(axis=0)
     assert np.array_equal(fs.first_return_m, ref)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seeds, st.integers(1, 300), st.integers(0, 500))
+def test_window_min_grid_matches_window_min(seed: int, n: int, m: int) -> None:
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0, 50, n)
+    v[rng.random(n) < 0.2] = 0.0
+    table = _min_table(v)
+    c_lo = rng.integers(-3 * n, 3 * n, m)
+    c_hi = c_lo + rng.integers(0, 2 * n + 2, m)
+    got = window_min_grid(_min_grid(table), n, c_lo, c_hi)
+    ref = window_min(table, n, c_lo, c_hi)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)
