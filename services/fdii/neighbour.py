@@ -212,25 +212,29 @@ def match_clusters(xy: np.ndarray, clusters: list[np.ndarray], victim: Perceptio
     hi = np.maximum.reduceat(f_all, f_starts, axis=0) + tol_b
     near_all = ((c_hi[None, :, 0] >= lo[:, None, 0]) & (c_lo[None, :, 0] <= hi[:, None, 0])
                 & (c_hi[None, :, 1] >= lo[:, None, 1]) & (c_lo[None, :, 1] <= hi[:, None, 1]))
+    xy_abs = max(float(np.abs(c_lo).max()), float(np.abs(c_hi).max()))  # max |x|, |y| of all points (NaN: NaN)
     for bi in np.flatnonzero(near_all.any(axis=1)).tolist():
         # points_in_convex's half-planes, once per box
         a, b = halfplanes(boxes[bi].footprint_m) if box_planes is None else box_planes[bi]
-        for ci in _touching(xy, clusters, np.flatnonzero(near_all[bi]), a, b, tols[bi]):
+        for ci in _touching(xy, clusters, np.flatnonzero(near_all[bi]), a, b, tols[bi], xy_abs):
             owner.setdefault(bi, []).append(ci)
     return owner
 
 
 def _touching(xy: np.ndarray, clusters: list[np.ndarray], near: np.ndarray, a: np.ndarray, b: np.ndarray,
-              tol: float) -> list[int]:
+              tol: float, xy_abs: float | None = None) -> list[int]:
     """[ci for ci in near if (hbar(xy[clusters[ci]], a, b) <= tol).any()], with hbar of all
     the near clusters' points in one call: its values may differ from the per-cluster call
     only by rounding (a few ulp of |x| + |y| + |b|), so a cluster whose batched minimum is
     more than ``eps`` (a million times that) below / above ``tol`` is decided as the
-    per-cluster test decides it; only the others (and NaN) are tested cluster by cluster."""
+    per-cluster test decides it; only the others (and NaN) are tested cluster by cluster.
+    ``xy_abs``: max |x|, |y| over ``xy`` if known (NaN if any is NaN)."""
     near_l = near.tolist()
     if a.shape[0] == 0:
         return [int(ci) for ci in near_l if (hbar(xy[clusters[ci]], a, b) <= tol).any()]
-    eps = 1e-9 * (2.0 * float(np.abs(xy).max()) + float(np.abs(b).max()) + 1.0)
+    if xy_abs is None:
+        xy_abs = float(np.abs(xy).max())
+    eps = 1e-9 * (2.0 * xy_abs + float(np.abs(b).max()) + 1.0)
     # every _SAMPLE-th point first: a cluster with a sampled point surely inside touches B_k
     sure = set()
     big = [ci for ci in near_l if clusters[ci].size > 4 * _SAMPLE]
