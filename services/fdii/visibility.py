@@ -44,6 +44,19 @@ class FreeSpace:
         minimum of 2^k consecutive columns (window_min's range-minimum queries)."""
         return _min_table(self.free_m)
 
+    @cached_property
+    def free_min_grid(self) -> np.ndarray:
+        """``free_min_table`` as one (levels, 2 columns) array, each level padded with inf at
+        its end (window_min_grid reads every level within its own length only)."""
+        return _min_grid(self.free_min_table)
+
+
+def _min_grid(table: list[np.ndarray]) -> np.ndarray:
+    grid = np.full((len(table), table[0].size), np.inf)
+    for level, t in enumerate(table):
+        grid[level, :t.size] = t
+    return grid
+
 
 def _min_table(values: np.ndarray) -> list[np.ndarray]:
     v = np.concatenate([values, values]).astype(np.float64)
@@ -75,6 +88,17 @@ def window_min(table: list[np.ndarray], n_columns: int, c_lo: np.ndarray, c_hi: 
         b = a + length[m] - span
         out[m] = np.minimum(t[a], t[b])
     return out
+
+
+def window_min_grid(grid: np.ndarray, n_columns: int, c_lo: np.ndarray, c_hi: np.ndarray) -> np.ndarray:
+    """window_min on the table as one array (FreeSpace.free_min_grid): the same two blocks per
+    window, read for all levels in one gather (the same values)."""
+    lo = np.mod(c_lo, n_columns).astype(np.int64)
+    length = np.minimum(np.asarray(c_hi - c_lo, dtype=np.int64) + 1, n_columns)
+    k = np.floor(np.log2(np.maximum(length, 1))).astype(np.int64)
+    k = np.minimum(k, grid.shape[0] - 1)
+    b = lo + length - np.left_shift(1, k)
+    return np.minimum(grid[k, lo], grid[k, b])
 
 
 def view_radii(sensor: SensorModel, height_m: float, min_obstacle_height_m: float) -> tuple[float, float]:
@@ -109,9 +133,13 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     el = sensor.elevation_rad[:, None]
     with np.errstate(invalid="ignore"):
         hd = r * np.cos(el).astype(np.float32)
-        z = h + r * np.sin(el).astype(np.float32)
-        obst = np.isfinite(r) & (z > zeta_z_m)
-    first = np.where(obst, hd, np.inf).min(axis=0)
+        z = r * np.sin(el).astype(np.float32)
+        z += h  # h + r sin(el), in place (the same float32 sums)
+        obst = np.greater(z, zeta_z_m, out=np.empty(r.shape, dtype=bool))
+        obst &= np.isfinite(r)
+    # nearest obstacle return per column: the minimum of hd over obst (min is exact in any order)
+    np.copyto(hd, np.float32(np.inf), where=~obst)
+    first = hd.min(axis=0)
     free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view)), view)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)
@@ -205,7 +233,7 @@ def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
     az = np.arctan2(xy[k, 1] - fs.sensor_xyz[1], xy[k, 0] - fs.sensor_xyz[0]) - fs.yaw_rad - fs.sensor.azimuth_start_rad
     c_lo = np.floor((az - half) / step).astype(np.int64)
     c_hi = np.floor((az + half) / step).astype(np.int64) + 1
-    w = window_min(fs.free_min_table, fs.sensor.columns, c_lo, c_hi)
+    w = window_min_grid(fs.free_min_grid, fs.sensor.columns, c_lo, c_hi)
     free[k] = np.where(reach, w, 0.0)
     return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
 
@@ -344,6 +372,14 @@ def beams_pass(beam_range_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.nda
     ok = inside_fov & (ch_lo >= 0) & (ch_hi <= n_ch - 1) & (ch_hi - ch_lo < BEAM_WINDOW[0]) \
         & (col_hi - col_lo < BEAM_WINDOW[1]) & np.isfinite(col_lo)
     k = np.nonzero(ok)[0]
+    if k.size == 0:
+        return out
+    # pre-test: the beam at p's own direction (floor of its channel and column position) lies
+    # in every window; where it returned nearer than d + tol the point fails anyway (most
+    # real surfaces), so only the rest need the whole window (the same result)
+    need_k = d3[k] + tol[k]
+    r0 = beam_range_m[order[np.floor(ci[k]).astype(np.int64)], np.floor(ca[k]).astype(np.int64) % n_col]
+    k = k[r0 > need_k]
     if k.size == 0:
         return out
     # the widest window actually needed by these points (not BEAM_WINDOW): a few beams each
