@@ -220,7 +220,7 @@ class Simulation:
 
     def _attack_now(self, reqs):  # noqa: ANN001, ANN202
         """The scenario's attack as it is this frame: a tracking PRA's cylinder moved onto
-        the victim's line of sight to its target (not active when it cannot be placed)."""
+        the victim's line of sight to its target (None when it cannot be placed: no attack)."""
         a = self.scenario.attack
         if a is None or a.track is None:
             return a
@@ -230,9 +230,7 @@ class Simulation:
         body = self.scenario.vehicle(a.victim).size
         c = attacker.tracking_center((req.x_m, req.y_m), self.world.obstacle_xy[a.track], radius, a,
                                      0.5 * math.hypot(body.length_m, body.width_m))
-        if c is None:
-            return dataclasses.replace(a, start_s=0.0, end_s=0.0)   # never active
-        return dataclasses.replace(a, center=c)
+        return None if c is None else dataclasses.replace(a, center=c)
 
     def _pra_visibility(self, scene, reqs, victim: str, poses, a) -> tuple[float, str | None]:  # noqa: ANN001
         nbs = T.neighbours_in_range({k: p[:2] for k, p in poses.items()}, victim, self.scenario.comm_range)

@@ -277,9 +277,8 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
                                       static_map, pc, victim.body_pose, victim.body, others,
                                       column_start=victim.column_start)
-    if areas is None or victim.perception is None:
-        areas = victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m, static_map)
-    va = areas
+    va = areas if areas is not None and victim.perception is not None else \
+        victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m, static_map)
     t1, c1 = time.perf_counter(), time.thread_time()
     roi = [a.polygon_m for a in [*va.boxes, *va.residual, *va.shadows, *va.clutter]]
     nbs: list[NeighbourData] = []

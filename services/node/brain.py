@@ -34,7 +34,7 @@ from proto.scan import ScanFrame
 from proto.scan_codec import encode_scan
 from proto.sim import SimLidar, SimMap, SimState
 from services.node.fdii_adapter import FdiiStage, neighbour_view
-from services.node.frames import FrameRing, StoredFrame, column_window, crop, mm_box, window_view
+from services.node.frames import FrameRing, StoredFrame, column_window, crop, direct_window, mm_box, window_view
 from services.node.plausibility import Plausibility
 
 
@@ -150,7 +150,6 @@ class VehicleBrain:
         self._latest_stamp_ns = -1
         self._body = None
         self._guard = None
-        self._stored: dict[int, StoredFrame] = {}
         self._last_roi: tuple[float, float, float, float] | None = None
 
     def set_codec(self, encode_kw: dict[str, Any], verifier=None) -> None:
@@ -230,13 +229,13 @@ class VehicleBrain:
         self._latest_lidar_seq = lidar.seq
         self._latest_stamp_ns = lidar.stamp_ns
         self._body = lidar.body
-        self._stored[lidar.seq] = stored
         return lidar
 
     def perceive_frame(self, lidar: SimLidar) -> OwnFrame:
         """Perception of our stored scan: occupied areas and the region we ask about."""
-        stored = self._stored.pop(lidar.seq)
-        self._stored.clear()
+        stored = self.ring.nearest(lidar.stamp_ns)
+        if stored is None or stored.lidar is not lidar:
+            raise ValueError("perceive_frame: give it the frame receive_lidar returned")
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
         roi = self._roi(occupied)
         self._last_roi = roi
@@ -299,14 +298,10 @@ class VehicleBrain:
             return False
         if frame.roi_m is None:
             return True
-        n = sf.sensor.columns
-        if sf.column_count >= n:
+        if sf.column_count >= sf.sensor.columns:
             return True
-        start, count = column_window(sf, frame.roi_m)
-        if count >= n:
-            return False
-        lo = (start - sf.column_start) % n
-        return lo + count <= sf.column_count
+        w = direct_window(sf, frame.roi_m)
+        return w is not None and w[2] + w[1] <= sf.column_count
 
     def _plans(self, lidar: SimLidar, roi_m: tuple[float, float, float, float],
                alive: list[str]) -> list[tuple[str, str]]:

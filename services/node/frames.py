@@ -56,10 +56,15 @@ def crop(lidar: SimLidar, start: int, count: int) -> tuple[np.ndarray, np.ndarra
     extra = lidar.extra_points_m
     if count >= s.columns or extra.shape[0] == 0:
         return ranges, extra
+    return ranges, _extra_in_window(extra, s, start, count)
+
+
+def _extra_in_window(extra: np.ndarray, s, start: int, count: int) -> np.ndarray:  # noqa: ANN001
+    """The off-grid returns (sensor frame) whose azimuth falls in columns ``start ..
+    start+count-1`` (half a column of slack at the far end: none is dropped inside it)."""
     az = np.arctan2(extra[:, 1], extra[:, 0])
     rel = (az - (s.azimuth_start_rad + start * s.azimuth_step_rad)) % (2 * math.pi)
-    keep = rel <= (count + 0.5) * s.azimuth_step_rad
-    return ranges, extra[keep]
+    return extra[rel <= (count + 0.5) * s.azimuth_step_rad]
 
 
 def mm_box(roi_m: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
@@ -78,22 +83,25 @@ def window_view(view, sf: ScanFrame, roi_m):  # noqa: ANN001, ANN201
     answer that is already that window, or does not hold it, is returned as it is."""
     from dataclasses import replace
 
-    if roi_m is None:
+    w = None if roi_m is None else direct_window(sf, roi_m)
+    if w is None or (w[0], w[1]) == (sf.column_start, sf.column_count) or w[2] + w[1] > sf.column_count:
         return view
-    n = sf.sensor.columns
-    start, count = column_window(sf, roi_m)
-    if count >= n or (start, count) == (sf.column_start, sf.column_count):
-        return view
-    lo = (start - sf.column_start) % n
-    if lo + count > sf.column_count:
-        return view
+    start, count, lo = w
     extra = np.asarray(view.extra_points_m)
     if extra.shape[0]:
-        s = sf.sensor
-        az = np.arctan2(extra[:, 1], extra[:, 0])
-        rel = (az - (s.azimuth_start_rad + start * s.azimuth_step_rad)) % (2 * math.pi)
-        extra = extra[rel <= (count + 0.5) * s.azimuth_step_rad]
+        extra = _extra_in_window(extra, sf.sensor, start, count)
     return replace(view, ranges_m=view.ranges_m[:, lo:lo + count], extra_points_m=extra, column_start=start)
+
+
+def direct_window(sf: ScanFrame, roi_m) -> tuple[int, int, int] | None:  # noqa: ANN001
+    """(start, count, lo): the columns ``sf``'s sender sends for ``roi_m`` (column_window
+    from the pose it reports) and where they begin among ``sf``'s own columns; None when it
+    would send the full scan. They are all in ``sf`` iff ``lo + count <= sf.column_count``."""
+    n = sf.sensor.columns
+    start, count = column_window(sf, roi_m)
+    if count >= n:
+        return None
+    return start, count, (start - sf.column_start) % n
 
 
 class StoredFrame:
