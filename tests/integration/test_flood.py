@@ -33,4 +33,12 @@ def test_flood_is_rate_limited_and_harmless(deployment):  # noqa: F811
     c = status["counters"]
     assert c.get("rate_limited_occupied", 0) > 100, c
     assert c.get("rate_limited_query", 0) > 100, c
-    assert status["last_class"] == "PRA2", status
+    # the verdict: PRA2. A frame whose neighbour answered late (a loaded CI machine) reads
+    # UNVERIFIED, which is fail-safe, so look at the next few frames; never NONE (fooled)
+    seen = [status["last_class"]]
+    deadline = time.monotonic() + 3.0
+    while seen[-1] != "PRA2" and time.monotonic() < deadline:
+        time.sleep(0.1)
+        st = json.loads(_get(session, keys.vehicle_key("A", "status"))[0].ok.payload.to_bytes())
+        seen.append(st["last_class"])
+    assert "NONE" not in seen and seen[-1] == "PRA2", (seen, status)
