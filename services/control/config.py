@@ -56,6 +56,14 @@ class MpcConfig:
     path around the polygons (:mod:`services.control.reference`), placed a further
     ``waypoint_clearance_m`` outside the inflated faces; it moves to the next waypoint
     within ``waypoint_switch_m``. Liveness only: the DCBF constraints keep safety.
+
+    ``obstacle_speed_mps``: the largest speed of whatever a polygon marked ``moving`` holds
+    (:meth:`SafeController.step`); the DCBF then holds against any motion within that bound
+    over ``obstacle_lookahead_s`` (see :mod:`services.control.mpc`). The default 1.5 m/s bounds
+    a walking pedestrian (a brisk walk is about 1.4 m/s); 0 is the paper's static model.
+    It does not bound a running person or a driving vehicle: anything faster needs a larger
+    bound. ``obstacle_lookahead_s``: at least the time the car needs to stop; the default
+    0.3 s is the double integrator's (3 m/s shed at 0.3 m/s per 0.03 s step).
     """
 
     model: str = "double_integrator"
@@ -80,6 +88,8 @@ class MpcConfig:
     reference_planner: bool = True
     waypoint_clearance_m: float = 0.15
     waypoint_switch_m: float = 0.5
+    obstacle_speed_mps: float = 1.5
+    obstacle_lookahead_s: float = 0.3
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -98,7 +108,8 @@ class MpcConfig:
             value = float(getattr(self, name))
             if not (value > 0.0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be positive and finite, got {value!r}")
-        for name in ("waypoint_clearance_m", "waypoint_switch_m"):
+        for name in ("waypoint_clearance_m", "waypoint_switch_m", "obstacle_speed_mps",
+                     "obstacle_lookahead_s"):
             value = float(getattr(self, name))
             if not (value >= 0.0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
@@ -121,6 +132,12 @@ class MpcConfig:
                 raise ValueError(f"{name} must be >= 0")
         if self.r_diag is not None and min(_floats("r_diag", self.r_diag, NU)) <= 0:
             raise ValueError("r_diag must be > 0 (R positive definite keeps the QP strictly convex)")
+
+    @property
+    def growth_steps(self) -> int:
+        """N: the steps of the horizon over which a moving polygon grows (the lookahead
+        ``obstacle_lookahead_s`` in steps of ``dt``, at most the horizon)."""
+        return min(self.horizon, math.ceil(float(self.obstacle_lookahead_s) / float(self.dt) - 1e-9))
 
     @property
     def nx(self) -> int:

@@ -21,27 +21,34 @@ from . import polygons as poly
 
 
 class FaceCache:
-    """Inflated half-planes (A (n, F, 2), B (n, F), counts (n,)) of this frame's polygons.
+    """Inflated half-planes (A (n, F, 2), B (n, F), counts (n,)) of this frame's polygons,
+    and each row's worst-case speed c (n,) in m/s (0: static; see ``MpcConfig.obstacle_speed_mps``).
 
     FDII publishes a new polygon list every LiDAR frame (10 Hz) while the controller steps
     every 30 ms: the contents (bytes and shapes) are compared with the previous call and the
     arrays are rebuilt only when they differ. ``version`` increases on every rebuild, so
     downstream caches (the visibility graph) can key on it. More than ``max_polygons``
     polygons: the nearest P-1 are kept and the rest merged into their convex hull (a
-    superset); that choice depends on the ego position and is not cached.
+    superset, moving at the largest speed of the polygons merged); that choice depends on the
+    ego position and is not cached.
     """
 
     def __init__(self, max_polygons: int, max_faces: int, ego_radius_m: float) -> None:
         self.P, self.F, self.r = max_polygons, max_faces, float(ego_radius_m)
         self._key: bytes | None = None
         self._planes: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-        self._out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.version = 0
 
-    def __call__(self, polygons, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, polygons, s0: np.ndarray, speeds=None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         polys = [np.asarray(v, dtype=float) for v in polygons]
+        c_in = np.zeros(len(polys)) if speeds is None else np.asarray(speeds, dtype=float).reshape(-1)
+        if c_in.shape != (len(polys),) or not (np.isfinite(c_in).all() and (c_in >= 0.0).all()):
+            raise ValueError(f"speeds must hold one finite value >= 0 per polygon ({len(polys)}), "
+                             f"got shape {c_in.shape}")
         parts = [str([v.shape for v in polys]).encode()] + [v.tobytes() for v in polys]
-        key = b"".join(parts)
+        key = b"".join(parts) + c_in.tobytes()
         if key == self._key and len(polys) <= self.P:
             return self._out
         planes = []
@@ -55,11 +62,13 @@ class FaceCache:
             cache[k] = ab
             planes.append(ab)
         self._planes = cache
+        c = c_in
         if len(planes) > self.P:
             order = np.argsort([poly.hbar(a, b, s0) for a, b in planes])
             rest = np.vstack([polys[i] for i in order[self.P - 1:]])
             a, b = poly.half_planes(poly.convex_hull(rest), self.F)
             planes = [planes[i] for i in order[:self.P - 1]] + [(a, poly.inflate(b, self.r))]
+            c = np.append(c_in[order[:self.P - 1]], c_in[order[self.P - 1:]].max())
         A, B = np.empty((len(planes), self.F, 2)), np.empty((len(planes), self.F))
         counts = np.array([len(b) for _, b in planes], dtype=int)
         for k, (a, b) in enumerate(planes):
@@ -70,9 +79,10 @@ class FaceCache:
             # finite but huge vertices (e.g. 1e308) overflow into NaN normals: a polygon the
             # controller cannot bound is bad input (the caller brakes), never a silent skip
             raise ValueError("unsafe polygon half-planes are not finite (vertex overflow)")
-        for arr in (A, B, counts):
+        c = np.array(c, dtype=float)
+        for arr in (A, B, counts, c):
             arr.setflags(write=False)
-        self._key, self._out = key, (A, B, counts)
+        self._key, self._out = key, (A, B, counts, c)
         self.version += 1
         return self._out
 
@@ -94,29 +104,38 @@ def select_faces(A, B, h0, s_bar) -> tuple[np.ndarray, np.ndarray]:
     return A[rows, l_sel], B[rows, l_sel]
 
 
-def step_shortfall(A, B, h0, hbar0, s1, g1: float) -> float:
+def step_shortfall(A, B, h0, hbar0, s1, g1: float, grow=None) -> float:
     """How far (m) the applied step x[0] -> x[1] misses eq. 5 with segment safety, <= 0 if met.
 
     Per polygon the step needs a face l with h_l(x[0]) >= min(hbar(x[0]), 0) and
-    h_l(x[1]) >= (1 - gamma) hbar(x[0]). That implies the paper's DCBF hbar(x[1]) >=
+    h_l(x[1]) - g >= (1 - gamma) hbar(x[0]). That implies the paper's DCBF hbar(x[1]) >=
     (1 - gamma) hbar(x[0]) and, the segment being straight, keeps it in the half-plane
-    h_l >= min(h_l(x[0]), h_l(x[1])) (outside the polygon when hbar(x[0]) >= 0)."""
+    h_l >= min(h_l(x[0]), h_l(x[1])) (outside the polygon when hbar(x[0]) >= 0).
+
+    ``grow`` (n,): how far each polygon's faces move out during the step (g = c dt for a
+    polygon whose content moves at up to c m/s; default 0, static). Its barrier at x[1] is
+    h_l(x[1]) - g, and the segment stays in h_l - g tau / dt >= min(h_l(x[0]), h_l(x[1]) - g)
+    at every time tau of the step (both sides are affine in tau)."""
     ok = h0 >= np.minimum(hbar0, 0.0)[:, None]
     best = np.where(ok, A @ s1 + B, -np.inf).max(axis=1)
+    if grow is not None:
+        best = best - np.asarray(grow, dtype=float)
     return float((g1 * hbar0 - best).max())
 
 
-def largest_safe_scale(A, B, h0, hbar0, ds: np.ndarray, g1: float) -> float:
+def largest_safe_scale(A, B, h0, hbar0, ds: np.ndarray, g1: float, grow=None) -> float:
     """Largest s in [0, 1] such that the straight step s0 -> s0 + s ds meets
     :func:`step_shortfall` <= 0 (exact, closed form: h_l is affine along the step); -1 if no
     s qualifies. The kinematic bicycle's Euler step (eq. 3) moves the point by dt v along
-    the direction phi + psi, so scaling v by s scales its displacement ds by s."""
+    the direction phi + psi, so scaling v by s scales its displacement ds by s. ``grow``
+    as in :func:`step_shortfall`."""
     ok = h0 >= np.minimum(hbar0, 0.0)[:, None]
     w = A @ ds                                                 # dh_l / ds  (n, F)
-    need = (g1 * hbar0)[:, None] - h0                          # h0 + s w >= g1 hbar0
+    g = np.zeros(len(h0)) if grow is None else np.asarray(grow, dtype=float)
+    need = (g1 * hbar0 + g)[:, None] - h0                      # h0 + s w - g >= g1 hbar0
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         cand = np.where(ok & (w != 0.0), need / w, np.nan).ravel()
     cand = np.concatenate([[0.0, 1.0], cand[(cand >= 0.0) & (cand <= 1.0)]])
-    margin = h0[None] + cand[:, None, None] * w[None] - (g1 * hbar0)[None, :, None]
+    margin = h0[None] + cand[:, None, None] * w[None] - (g1 * hbar0 + g)[None, :, None]
     feas = np.where(ok[None], margin >= -1e-12, False).any(axis=2).all(axis=1)
     return float(cand[feas].max()) if feas.any() else -1.0

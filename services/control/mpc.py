@@ -26,10 +26,26 @@ point inside the raw polygon, bad input or a failed solve brake.
 
 With a goal position as reference, :mod:`services.control.reference` may replace it by a
 waypoint of the shortest path around the inflated polygons (``MpcConfig.reference_planner``).
+
+Moving obstacles. The paper's eq. 5 treats each frame's unsafe region as static. A polygon
+the caller marks as ``moving`` (FDII's unsafe region: it may hold a walking pedestrian; not
+the map's walls) holds its content at the LiDAR stamp; ``age_s`` later that content lies
+within the polygon grown by c age_s (every face moved out by it: b_l - c age_s; c =
+``MpcConfig.obstacle_speed_mps``), whichever way it walks at speed <= c, and t steps later
+within the polygon grown by c (age_s + t dt). The controller uses that barrier over the
+lookahead tau = ``MpcConfig.obstacle_lookahead_s`` (N = tau / dt steps, default the double
+integrator's braking time): h_l(s, t) = a_l . s + b_l - c age_s - c dt min(t, N)
+(:mod:`services.control.qp`), so the applied step meets eq. 5, and its segment check,
+against any motion within the bound. Where that growing barrier cannot be kept (a car at
+rest closer than c dt / gamma to a polygon cannot back off fast enough), the polygon grown
+by the whole lookahead is held as a static margin instead, and the result says so. c = 0
+is the paper's static model. Safety against a pedestrian walking into a car at rest is not
+claimed: no control of the ego gives it.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -106,6 +122,7 @@ class SafeController:
         self._g1 = 1.0 - float(config.gamma)
         self._faces = FaceCache(config.max_polygons, config.max_faces, config.ego_radius_m)
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
+        self._plan_faces: tuple = (None, None)      # (FaceCache's B, B grown by c tau)
         self.reset()
 
     def _compile(self, n: int) -> _Compiled:
@@ -118,9 +135,13 @@ class SafeController:
         self._X: np.ndarray | None = None
 
     # --- the controller -------------------------------------------------------------------
-    def step(self, x, polygons, reference) -> ControlResult:
+    def step(self, x, polygons, reference, moving=None, age_s: float = 0.0) -> ControlResult:
         """One MPC-DCBF step (eq. 5). Never raises: bad input or a failed solve gives a
-        braking command with ``degraded=True`` and the reason."""
+        braking command with ``degraded=True`` and the reason.
+
+        ``moving`` (one bool per polygon, default all False): whose content may move at up to
+        ``obstacle_speed_mps``; ``age_s``: time since the polygons were observed (the LiDAR
+        stamp of the FDII report; negative clock skew counts as 0). See the module doc."""
         t0 = time.perf_counter()
         nx, nu = self.model.nx, self.model.nu
         x = np.asarray(x, dtype=float).reshape(-1)
@@ -129,13 +150,16 @@ class SafeController:
             return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
         s0 = x[self._s]
         try:
-            A, B, counts = self._faces(polygons, s0)
+            A, B, counts, grow, B_plan = self._motion(polygons, s0, moving, age_s)
             h0 = A @ s0 + B                                       # h_l(s0)  (n, F)
             hbar0 = h0.max(axis=1)
             r = np.asarray(reference, dtype=float).reshape(-1)
             if not np.isfinite(r).all():
                 raise ValueError("reference must be finite")
-            r, detour = self._plan(r, s0, A, B, counts, h0, hbar0)
+            if B_plan is B:
+                r, detour = self._plan(r, s0, A, B, counts, h0, hbar0)
+            else:
+                r, detour = self._plan(r, s0, A, B_plan, counts, A @ s0 + B_plan, None)
             xr, wq, wf = self._reference(r, detour)
         except (ValueError, TypeError) as exc:
             return self._brake(x, t0, f"bad input: {exc}", np.nan)
@@ -149,8 +173,34 @@ class SafeController:
                 return self._brake(x, t0, f"inside unsafe polygon {k} (raw polygon entered, "
                                    f"hbar={min_hbar:.3f} m)", min_hbar)
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
-        U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B, h0, hbar0, hbar_list)
-        if fail and hbar_list and -r_ego <= min_hbar < 0.0:
+        U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
+        if fail and grow.any():
+            # the growing barrier cannot be kept from here (a polygon that may close in at
+            # c faster than the car can back off, e.g. the car at rest within c dt / gamma of
+            # it): hold the lookahead's growth as a static margin instead (eq. 5 on the
+            # polygon grown by c (age + tau), no growth within the horizon)
+            Bs = B - (grow * self.config.growth_steps)[:, None]
+            h0s = A @ s0 + Bs
+            hbar0s = h0s.max(axis=1)
+            if hbar0s.min() >= -r_ego:
+                U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, Bs, h0s, hbar0s,
+                                                         np.zeros_like(grow))
+                note = " (moving-obstacle DCBF infeasible: lookahead held as a static margin)" + note
+        if fail:
+            return self._brake(x, t0, fail, min_hbar)
+        self._U, self._X = U_new, X_new
+        return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=(reason + note).strip(),
+                             solve_ms=(time.perf_counter() - t0) * 1e3,
+                             predicted_states=X_new, min_hbar=min_hbar,
+                             reference_point=xr[self._s].copy())
+
+    def _attempt(self, x, xr, wq, wf, A, B, h0, hbar0, grow):
+        """:meth:`_solve`, and if that fails inside a margin, once more with the margin
+        re-based: (U, X, failure reason or "", note for the result's reason)."""
+        hbar_list = hbar0.tolist()
+        min_hbar = min(hbar_list) if hbar_list else np.inf
+        U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B, h0, hbar0, hbar_list, grow)
+        if fail and hbar_list and -self.config.ego_radius_m <= min_hbar < 0.0:
             # exact recovery infeasible from here (e.g. the double integrator at rest cannot
             # gain gamma |hbar| in one step): re-base the margin at the current depth, i.e.
             # the DCBF of eq. 5 on the polygon inflated by r + hbar(x0) (still >= the raw
@@ -158,23 +208,41 @@ class SafeController:
             shift = np.minimum(hbar0, 0.0)
             hbar_s = hbar0 - shift
             U_new, X_new, fail = self._solve(x, xr, wq, wf, A, B - shift[:, None],
-                                             h0 - shift[:, None], hbar_s, hbar_s.tolist())
-            reason += " (exact recovery infeasible, margin re-based: depth held)"
-        if fail:
-            return self._brake(x, t0, fail, min_hbar)
-        self._U, self._X = U_new, X_new
-        return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=reason,
-                             solve_ms=(time.perf_counter() - t0) * 1e3,
-                             predicted_states=X_new, min_hbar=min_hbar,
-                             reference_point=xr[self._s].copy())
+                                             h0 - shift[:, None], hbar_s, hbar_s.tolist(), grow)
+            return U_new, X_new, fail, " (exact recovery infeasible, margin re-based: depth held)"
+        return U_new, X_new, fail, ""
 
-    def _solve(self, x, xr, wq, wf, A_all, B_all, h0_all, hbar0_all, hbar_list):
+    def _motion(self, polygons, s0, moving, age_s):
+        """(A, B, counts, g, B_plan): the inflated faces of the polygons, a moving one grown by
+        c age_s (B - c age_s, module doc); g = c dt, its growth per step of the lookahead; and
+        the faces the reference planner routes around: grown by c tau, once per FaceCache
+        rebuild, so the planner's graph stays cached between LiDAR frames (liveness only)."""
+        age = float(age_s)
+        if not math.isfinite(age):
+            raise ValueError(f"age_s must be finite, got {age_s!r}")
+        speeds = None
+        if moving is not None:
+            m = np.asarray(moving, dtype=bool).reshape(-1)
+            if m.shape != (len(polygons),):
+                raise ValueError(f"moving must hold one flag per polygon ({len(polygons)}), got {m.shape}")
+            speeds = np.where(m, float(self.config.obstacle_speed_mps), 0.0)
+        A, B0, counts, c = self._faces(polygons, s0, speeds)
+        if not c.any():
+            return A, B0, counts, c, B0
+        if self._plan_faces[0] is not B0:
+            B_plan = B0 - (c * float(self.config.obstacle_lookahead_s))[:, None]
+            B_plan.setflags(write=False)
+            self._plan_faces = (B0, B_plan)
+        grow = c * float(self.config.dt) if self.config.growth_steps else np.zeros_like(c)
+        return A, (B0 - (c * age)[:, None] if age > 0.0 else B0), counts, grow, self._plan_faces[1]
+
+    def _solve(self, x, xr, wq, wf, A_all, B_all, h0_all, hbar0_all, hbar_list, grow_all):
         """Solve the QP on the reachable polygons; (U, X, "") or (None, None, failure reason).
         One call of the built function does the warm start, the face choice, the QP and the
         check of the applied step against the DCBF of eq. 5 (:mod:`services.control.qp`);
         the polygons :meth:`_reachable` drops cannot miss it (see there)."""
         nx = self.model.nx
-        A, B = self._reachable(x, A_all, B_all, hbar_list)
+        A, B, grow = self._reachable(x, A_all, B_all, hbar_list, grow_all)
         n = len(B)
         c = self._compiled.get(n) or self._compiled.setdefault(n, self._compile(n))
         p, lay = c.p, c.lay
@@ -187,6 +255,7 @@ class SafeController:
                   or A.flags.writeable or B.flags.writeable):
             p[lay["A"]], p[lay["B"]] = A.reshape(-1), B.reshape(-1)
             c.faces = (A, B)
+        p[lay["grow"]] = grow
         try:
             c.eval()
         except RuntimeError as exc:                               # a plugin that throws
@@ -201,16 +270,16 @@ class SafeController:
         if n and not short <= self.config.feasibility_tol:         # NaN fails too
             if self.model.linear:
                 return None, None, f"applied step misses the DCBF by {short:.2e} m"
-            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short)
+            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short, grow_all)
         return U_new, X_new, ""
 
-    def _shorten(self, x, U, X, A, B, h0, hbar0, short):
+    def _shorten(self, x, U, X, A, B, h0, hbar0, short, grow):
         """Nonlinear model (eq. 3): scale the first speed v by the largest s in [0, 1] whose
         exact step meets eq. 5 (closed form, then re-simulated and re-checked; halving if
         rounding disagrees, v = 0 last). (U, X, "") with the re-simulated prediction, or a
         failure reason (inside the margin v = 0 does not recover, so no s may qualify)."""
         nu, pos, tol = self.model.nu, self._s, self.config.feasibility_tol
-        s = largest_safe_scale(A, B, h0, hbar0, X[1, pos] - x[pos], self._g1)
+        s = largest_safe_scale(A, B, h0, hbar0, X[1, pos] - x[pos], self._g1, grow)
         for k in range(12):
             if s < 0.0:
                 break
@@ -218,7 +287,7 @@ class SafeController:
             u0 = U[:nu].copy()
             u0[0] *= trial
             x1 = self.model.f(x, u0)
-            if step_shortfall(A, B, h0, hbar0, x1[pos], self._g1) <= tol:
+            if step_shortfall(A, B, h0, hbar0, x1[pos], self._g1, grow) <= tol:
                 U = U.copy()
                 U[:nu] = u0
                 return U, rollout(self.model, x, U.reshape(-1, nu)), ""
@@ -232,22 +301,23 @@ class SafeController:
             return r, False
         return self._planner.reference(s0, r, A, B, counts, h0, hbar0)
 
-    def _reachable(self, x, A, B, hbar_list):
+    def _reachable(self, x, A, B, hbar_list, grow):
         """Drop the polygons the car cannot affect within the horizon (exact, not a heuristic):
-        if hbar(x[0]) >= (T + 1/gamma) d with d the largest step |s[t+1] - s[t]|, then for the
-        face attaining hbar(x[0]), h_l(x[t]) >= hbar(x[0]) - t d >= d / gamma, so h_l(x[t+1]) >=
-        h_l(x[t]) - d >= (1 - gamma) h_l(x[t]) and h_l >= 0 on every step: eq. 5 holds
-        whatever the inputs, and the constraints would be inactive. In particular the applied
-        step meets the check of :func:`services.control.faces.step_shortfall` on them (that
-        face has h_l(x[0]) = hbar(x[0]) >= 0 and h_l(x[1]) >= (1 - gamma) hbar(x[0]), with a
-        slack of (T + 1) gamma d far above the solver's tolerance on the bounds)."""
+        if hbar(x[0]) >= (T + 1/gamma) (d + g) with d the largest step |s[t+1] - s[t]| and g
+        the polygon's growth per step, then for the face attaining hbar(x[0]), h_l(x[t], t) >=
+        hbar(x[0]) - t (d + g) >= (d + g) / gamma, so h_l(x[t+1], t+1) >= h_l(x[t], t) - (d + g)
+        >= (1 - gamma) h_l(x[t], t) and h_l >= 0 on every step: eq. 5 holds whatever the
+        inputs, and the constraints would be inactive. In particular the applied step meets the
+        check of :func:`services.control.faces.step_shortfall` on them (that face has h_l(x[0])
+        = hbar(x[0]) >= 0 and h_l(x[1]) - g >= (1 - gamma) hbar(x[0]), with a slack of
+        (T + 1) gamma (d + g) far above the solver's tolerance on the bounds)."""
         if not hbar_list:
-            return A, B
-        reach = self._reach * self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
-        keep = [h < reach for h in hbar_list]
+            return A, B, grow
+        d = self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
+        keep = [h < self._reach * (d + g) for h, g in zip(hbar_list, grow.tolist())]
         if all(keep):
-            return A, B
-        return A[keep], B[keep]
+            return A, B, grow
+        return A[keep], B[keep], grow[keep]
 
     def _reference(self, r: np.ndarray, detour: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_r, Q diag, F diag) for a finite reference r: a state (nx,) or a position (2,).

@@ -9,9 +9,14 @@ exact and ubar = 0, for the bicycle it is a Gauss-Newton (SQP) step, iterated
 The non-smooth hbar = max_l h_l is handled exactly by choosing, per polygon and step,
 one face l_t (outside this module, from the shifted previous solution) and imposing
 
-  t = 0:      h_{l_0}(x[1]) >= (1 - gamma) hbar(x[0])          (R1, x[0] known)
-  t >= 1:     h_{l_t}(x[t+1]) >= (1 - gamma) h_{l_t}(x[t])      (R1)
-              h_{l_t}(x[t]) >= (1 - gamma)^t min(hbar(x[0]), 0)  (R2)
+  t = 0:      h_{l_0}(x[1], 1) >= (1 - gamma) hbar(x[0])          (R1, x[0] known)
+  t >= 1:     h_{l_t}(x[t+1], t+1) >= (1 - gamma) h_{l_t}(x[t], t)  (R1)
+              h_{l_t}(x[t], t) >= (1 - gamma)^t min(hbar(x[0]), 0)  (R2)
+
+with h_l(s, t) = a_l . s + b_l - g min(t, N): a polygon whose content may move at up to
+c m/s (``MpcConfig.obstacle_speed_mps``; g = c dt per step, 0 for a static one) grows by g
+per step for the N = ``MpcConfig.growth_steps`` steps of the lookahead, so the barrier at
+step t is the one of the polygon grown by g min(t, N) (faces moved out).
 
 Since hbar(x[1]) >= h_{l_0}(x[1]), every feasible applied step satisfies the paper's DCBF
 hbar(x[1]) - hbar(x[0]) >= -gamma hbar(x[0]) exactly, not a smoothed surrogate; and with
@@ -33,9 +38,9 @@ a property test compares both on random geometry.
 
 Parameter vector (``offsets``): x0, x_r, Q diag, F diag, U_prev (nu T), X_prev
 (nx (T+1)), warm (1: shift U_prev, X_prev; 0: the initial guess), A (P*F*2), B (P*F)
-(all faces of the P polygons of this frame, padded to F by repeating a face). The QP data
-function takes the inner vector (``data_offsets``): x0, x_r, Q diag, F diag, ubar,
-a (P*T*2), b (P*T), hbar0 (P). Outputs: U, X (stacked x[0..T]) and ``check`` = (constraint
+(all faces of the P polygons of this frame, padded to F by repeating a face), grow (P: g
+per polygon). The QP data function takes the inner vector (``data_offsets``): x0, x_r,
+Q diag, F diag, ubar, a (P*T*2), b (P*T), hbar0 (P), grow (P). Outputs: U, X (stacked x[0..T]) and ``check`` = (constraint
 violation, number of finite entries of U and X, shortfall of the applied step).
 """
 
@@ -82,13 +87,14 @@ def _slices(sizes) -> dict[str, slice]:
 def _layout(nx: int, nU: int, P: int, T: int) -> dict[str, slice]:
     """Inner parameter vector of the QP data (faces already chosen)."""
     return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("ubar", nU),
-                    ("a", P * T * 2), ("b", P * T), ("hbar0", P)])
+                    ("a", P * T * 2), ("b", P * T), ("hbar0", P), ("grow", P)])
 
 
 def _outer_layout(nx: int, nU: int, P: int, F: int, T: int) -> dict[str, slice]:
     """Parameter vector of the whole solve (see the module doc)."""
     return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("uprev", nU),
-                    ("xprev", nx * (T + 1)), ("warm", 1), ("A", P * F * 2), ("B", P * F)])
+                    ("xprev", nx * (T + 1)), ("warm", 1), ("A", P * F * 2), ("B", P * F),
+                    ("grow", P)])
 
 
 def initial_guess(cfg: MpcConfig, model) -> np.ndarray:
@@ -145,11 +151,11 @@ def select_sym(A, B, S_bar, P: int, F: int, T: int):
     return a_sel, ca.reshape(bb.T, P * T, 1), hbar0
 
 
-def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int):
+def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int, grow=None):
     """Symbolic :func:`services.control.faces.step_shortfall`: max over polygons of
     (1 - gamma) hbar(x[0]) - max over faces with h_l(x[0]) >= min(hbar(x[0]), 0) of
-    h_l(x[1]); <= 0 iff the applied step meets the DCBF of eq. 5 with segment safety.
-    -inf without polygons."""
+    h_l(x[1]) - g; <= 0 iff the applied step meets the DCBF of eq. 5 with segment safety.
+    ``grow`` (P): g per polygon for this step (None: 0). -inf without polygons."""
     if P == 0:
         return ca.SX(-ca.inf)
     H = face_values(A, B, ca.horzcat(s0, s1), P, F)                # (P*F, 2)
@@ -161,6 +167,8 @@ def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int):
         Hl = _faces_of(H, l, F)
         cand = ca.if_else(Hl[:, 0] >= floor, Hl[:, 1], -ca.inf)
         best = cand if best is None else ca.fmax(best, cand)
+    if grow is not None:
+        best = best - grow
     return ca.mmax(g1 * hbar0 - best)
 
 
@@ -223,21 +231,22 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     ix, iy = model.pos
     lay = _layout(nx, nU, P, T)
     out_lay = _outer_layout(nx, nU, P, F, T)
-    n_param = out_lay["B"].stop
+    n_param = out_lay["grow"].stop
+    n_grow = cfg.growth_steps
     data = _qp_data(cfg, model, P, lay)
     # the face choice and the applied-step check as SX functions of their own (the property
     # tests call them; the solve calls them symbolically, i.e. inlined)
     S_s, A_s, B_s = ca.SX.sym("s_bar", 2, T + 1), ca.SX.sym("A", P * F * 2), ca.SX.sym("B", P * F)
-    s0_s, s1_s = ca.SX.sym("s0", 2), ca.SX.sym("s1", 2)
+    s0_s, s1_s, g_s = ca.SX.sym("s0", 2), ca.SX.sym("s1", 2), ca.SX.sym("grow", P)
     sel = ca.Function("select", [S_s, A_s, B_s], list(select_sym(A_s, B_s, S_s, P, F, T)))
-    sf = ca.Function("shortfall", [s0_s, s1_s, A_s, B_s],
-                     [shortfall_sym(A_s, B_s, s0_s, s1_s, g1, P, F)])
+    sf = ca.Function("shortfall", [s0_s, s1_s, A_s, B_s, g_s],
+                     [shortfall_sym(A_s, B_s, s0_s, s1_s, g1, P, F, g_s)])
 
     # --- prep: warm start and face choice (select_faces) ----------------------------------
     po = ca.SX.sym("p", n_param)
     x0 = po[out_lay["x0"]]
     uprev, xprev, warm = po[out_lay["uprev"]], po[out_lay["xprev"]], po[out_lay["warm"]]
-    A_f, B_f = po[out_lay["A"]], po[out_lay["B"]]
+    A_f, B_f, grow = po[out_lay["A"]], po[out_lay["B"]], po[out_lay["grow"]]
     U_sh = ca.vertcat(uprev[nu:], uprev[nU - nu:])                 # shifted previous input
     if not model.linear:                       # linearisation point keeps |v| >= 1 (eq. 3)
         v = [ca.if_else(ca.fabs(U_sh[k]) < 1.0, ca.if_else(U_sh[k] < 0.0, -1.0, 1.0), U_sh[k])
@@ -251,7 +260,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
                                                  xprev[min(t + 1, T) * nx + iy]), s_x0)
                      for t in range(1, T + 1)]
     a_sel, b_sel, hbar0 = sel(ca.horzcat(*cols), A_f, B_f)
-    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0)
+    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0, grow)
     prep = ca.Function("prep", [po], [inner])
 
     # --- post: exact rollout, violation, applied-step shortfall (step_shortfall) -----------
@@ -266,7 +275,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
         xsym.append(model.f_sym(xsym[-1], Us[t * nu:(t + 1) * nu]))
     X = ca.vertcat(*xsym)                               # x[0], x[1], ... stacked
     n_finite = ca.sum1(ca.fabs(ca.vertcat(Us, X)) < ca.inf)   # NaN and +-inf count 0
-    short = sf(s_x0, ca.vertcat(xsym[1][ix], xsym[1][iy]), A_f, B_f)
+    short = sf(s_x0, ca.vertcat(xsym[1][ix], xsym[1][iy]), A_f, B_f, min(1, n_grow) * grow)
     post = ca.Function("post", [po, Us, Ak_s, lk_s, uk_s],
                        [X, ca.vertcat(viol, n_finite, short)])
 
@@ -294,11 +303,12 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
     """Inner parameter vector (faces chosen) -> (H, g, A, lba, uba) of the condensed QP."""
     nx, nu, T = model.nx, model.nu, cfg.horizon
     nU, g1 = nu * T, 1.0 - float(cfg.gamma)
-    p = ca.SX.sym("p", lay["hbar0"].stop)
+    p = ca.SX.sym("p", lay["grow"].stop)
     x0, xr, wq, wf = (p[lay[k]] for k in ("x0", "xr", "wq", "wf"))
     ubar = ca.SX.zeros(nU) if model.linear else p[lay["ubar"]]
     a = ca.reshape(p[lay["a"]], 2, P * T)          # column (pp * T + t)
-    b, hbar0 = p[lay["b"]], p[lay["hbar0"]]
+    b, hbar0, grow = p[lay["b"]], p[lay["hbar0"]], p[lay["grow"]]
+    n_grow = cfg.growth_steps
     _, r_diag, _ = cfg.weights()
     x_lo, x_hi = (np.asarray(v) for v in cfg.state_bounds)
 
@@ -341,13 +351,13 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
             k = pp * T + t
             ak, bk = a[:, k], b[k]
             hn_row = ak[0] * gam[t + 1][ix, :] + ak[1] * gam[t + 1][iy, :]
-            hn_c = ak[0] * cvec[t + 1][ix] + ak[1] * cvec[t + 1][iy] + bk
+            hn_c = ak[0] * cvec[t + 1][ix] + ak[1] * cvec[t + 1][iy] + bk - min(t + 1, n_grow) * grow[pp]
             if t == 0:
                 rows.append(hn_row)
                 lba.append(g1 * hbar0[pp] - hn_c)
             else:
                 h_row = ak[0] * gam[t][ix, :] + ak[1] * gam[t][iy, :]
-                h_c = ak[0] * cvec[t][ix] + ak[1] * cvec[t][iy] + bk
+                h_c = ak[0] * cvec[t][ix] + ak[1] * cvec[t][iy] + bk - min(t, n_grow) * grow[pp]
                 rows.append(hn_row - g1 * h_row)
                 lba.append(g1 * h_c - hn_c)
                 rows.append(h_row)

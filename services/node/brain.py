@@ -399,8 +399,10 @@ class VehicleBrain:
             u, degraded, reason, solve_ms = np.zeros(0), False, "", 0.0
         else:
             ctrl = self._get_controller(model)
-            polygons = self.fdii.unsafe_polygons(self.last_report, st, self.static_map)
-            res = ctrl.step(st.x, polygons, st.goal_m)
+            report = self.last_report
+            polygons, moving = self.fdii.unsafe_polygons(report, st, self.static_map)
+            age_s = 0.0 if report is None else (st.stamp_ns - report.stamp_ns) * 1e-9
+            res = ctrl.step(st.x, polygons, st.goal_m, moving, age_s)
             u, degraded, reason, solve_ms = res.u, res.degraded, res.reason, res.solve_ms
         cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, u, degraded, reason, solve_ms,
                              self.last_report.seq if self.last_report is not None else -1,

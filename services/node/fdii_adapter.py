@@ -104,15 +104,18 @@ class FdiiStage:
                         areas=areas)
 
     def unsafe_polygons(self, report: FdiiReport | None, state: SimState,
-                        static_map: SimMap | None = None) -> list[np.ndarray]:
+                        static_map: SimMap | None = None) -> tuple[list[np.ndarray], list[bool]]:
         """What the controller must stay out of, nearest the ego first (at most
         ``max_polygons``): the unsafe region of the latest FDII report and the default
-        map's walls (the admissible state set X of eq. 5)."""
+        map's walls (the admissible state set X of eq. 5), and per polygon whether its
+        content may move (the unsafe region: a pedestrian may walk; walls: no), for
+        :meth:`services.control.SafeController.step`."""
         ego = state.x[:2] if state.model == "double_integrator" else state.x[1:3]
         polys = []
         if report is not None:
-            polys += [u.vertices_m for u in report.unsafe_region if u.vertices_m.shape[0] >= 3]
+            polys += [(u.vertices_m, True) for u in report.unsafe_region if u.vertices_m.shape[0] >= 3]
         if static_map is not None:
-            polys += [wall_footprint(w) for w in static_map.walls]
-        polys.sort(key=lambda v: boundary_distance(ego, v))  # an ego inside is nearest its own edge
-        return polys[: self.max_polygons]
+            polys += [(wall_footprint(w), False) for w in static_map.walls]
+        polys.sort(key=lambda vm: boundary_distance(ego, vm[0]))  # an ego inside is nearest its own edge
+        polys = polys[: self.max_polygons]
+        return [v for v, _ in polys], [m for _, m in polys]

@@ -55,12 +55,12 @@ def test_face_cache_compares_contents():
     cache = FaceCache(max_polygons=3, max_faces=16, ego_radius_m=1.0)
     p = poly.regular_polygon((0.0, 0.0), 1.0, 6)
     s0 = np.array([5.0, 0.0])
-    A1, B1, _ = cache([p], s0)
+    A1, B1, _, _ = cache([p], s0)
     v = cache.version
-    A2, B2, _ = cache([p.copy()], s0)                    # a new array, same contents (FDII)
+    A2, B2, _, _ = cache([p.copy()], s0)                    # a new array, same contents (FDII)
     assert cache.version == v and A2 is A1 and B2 is B1
-    _, B3, _ = cache([p + 0.01], s0)                     # moved: rebuilt
+    _, B3, _, _ = cache([p + 0.01], s0)                     # moved: rebuilt
     assert cache.version == v + 1 and not np.array_equal(B3, B1)
     many = [poly.regular_polygon((3.0 * k, 0.0), 0.5, 5) for k in range(5)]
-    A4, B4, counts = cache(many, s0)                     # > max_polygons: merged superset
+    A4, B4, counts, _ = cache(many, s0)                     # > max_polygons: merged superset
     assert len(B4) == 3 and len(counts) == 3

@@ -100,8 +100,8 @@ def test_paper_control_scene_closed_loop_reaches_goal():
     seen = []
     orig = mpc_mod.SafeController.step
 
-    def spy(self, x, polygons, reference):
-        res = orig(self, x, polygons, reference)
+    def spy(self, x, polygons, reference, moving=None, age_s=0.0):
+        res = orig(self, x, polygons, reference, moving, age_s)
         seen.append((np.array(x, dtype=float), [np.array(v) for v in polygons],
                      self.config.ego_radius_m, res.degraded))
         return res

@@ -28,7 +28,7 @@ def _geometry(rng, P: int, radius: float):
         if len(hull) < 3:
             hull = poly.regular_polygon(c, 0.7, int(rng.integers(3, MAX_FACES + 1)))
         polys.append(hull)
-    return FaceCache(P, MAX_FACES, radius)(polys, np.zeros(2))
+    return FaceCache(P, MAX_FACES, radius)(polys, np.zeros(2))[:3]
 
 
 def _cfg(T: int, gamma: float = 0.2) -> MpcConfig:
@@ -57,31 +57,36 @@ def test_symbolic_face_choice_matches_select_faces(seed, P, T, radius, spread):
 
 @settings(max_examples=150, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 3), st.floats(0.05, 1.0), st.floats(0.0, 1.0),
-       st.floats(0.001, 1.0))
-def test_symbolic_shortfall_matches_step_shortfall(seed, P, gamma, radius, step):
+       st.floats(0.001, 1.0), st.booleans())
+def test_symbolic_shortfall_matches_step_shortfall(seed, P, gamma, radius, step, moving):
+    """Also with moving polygons (faces growing by g during the step)."""
     rng = np.random.default_rng(seed)
     A, B, _ = _geometry(rng, P, radius)
     s0 = rng.uniform(-4.0, 4.0, 2)
     s1 = s0 + rng.normal(scale=step, size=2)
     h0 = A @ s0 + B
-    ref = step_shortfall(A, B, h0, h0.max(axis=1), s1, 1.0 - gamma)
+    grow = rng.uniform(0.0, 0.1, P) if moving else np.zeros(P)
+    ref = step_shortfall(A, B, h0, h0.max(axis=1), s1, 1.0 - gamma, grow)
     qp = build(_cfg(3, gamma), P)
-    got = float(qp.shortfall(s0, s1, A.reshape(-1), B.reshape(-1)))
+    got = float(qp.shortfall(s0, s1, A.reshape(-1), B.reshape(-1), grow))
     assert abs(got - ref) <= 1e-12
 
 
 def test_shortfall_sign_decides_the_dcbf():
     """A step along a face's normal: meets eq. 5 exactly up to the DCBF bound, misses beyond."""
-    A, B, _ = FaceCache(1, MAX_FACES, 0.0)([poly.regular_polygon((0.0, 0.0), 1.0, 4, np.pi / 4)],
+    A, B, _, _ = FaceCache(1, MAX_FACES, 0.0)([poly.regular_polygon((0.0, 0.0), 1.0, 4, np.pi / 4)],
                                            np.zeros(2))
     gamma, s0 = 0.2, np.array([3.0, 0.0])               # hbar(s0) = 2, face x = 1
     qp = build(_cfg(3, gamma), 1)
-    sf = lambda s1: float(qp.shortfall(s0, s1, A.reshape(-1), B.reshape(-1)))  # noqa: E731
+    sf = lambda s1, g=0.0: float(qp.shortfall(s0, s1, A.reshape(-1), B.reshape(-1), [g]))  # noqa: E731
     assert sf(np.array([2.7, 0.0])) < 0.0 < sf(np.array([2.5, 0.0]))
     np.testing.assert_allclose(sf(np.array([2.6, 0.0])), 0.0, atol=1e-12)
+    # a polygon growing by g = 0.1 during the step: the bound lies 0.1 m further out
+    np.testing.assert_allclose(sf(np.array([2.7, 0.0]), 0.1), 0.0, atol=1e-12)
+    assert sf(np.array([2.65, 0.0]), 0.1) > 0.0
 
 
-def _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B):
+def _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow):
     """The previous Python path: shifted warm start, select_faces, the QP data function with
     the chosen faces, the conic, the rollout and step_shortfall (double integrator)."""
     from services.control.qp import model_of
@@ -94,23 +99,24 @@ def _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B):
     hbar0 = h0.max(axis=1)
     a_sel, b_sel = select_faces(A, B, h0, Xb[:, :2])
     q, _, f = cfg.weights()
-    p = np.concatenate([x, xr, q, f, U, a_sel.reshape(-1), b_sel.reshape(-1), hbar0])
+    p = np.concatenate([x, xr, q, f, U, a_sel.reshape(-1), b_sel.reshape(-1), hbar0, grow])
     H, g, Ak, lba, uba = qp.data(p)
     lo, hi = (np.tile(v, T) for v in cfg.input_bounds)
     Us = np.asarray(qp.solver(h=H, g=g, a=Ak, lba=lba, uba=uba, lbx=lo, ubx=hi, x0=U)["x"]).ravel()
     X = [x]
     for t in range(T):
         X.append(m.f(X[-1], Us[2 * t:2 * t + 2]))
-    return Us, np.array(X), step_shortfall(A, B, h0, hbar0, X[1][:2], 1.0 - cfg.gamma)
+    return Us, np.array(X), step_shortfall(A, B, h0, hbar0, X[1][:2], 1.0 - cfg.gamma, grow)
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 2))
-@example(12288, 2)                  # |U| ~ 800: an absolute 1e-12 was below float rounding
-def test_built_function_reproduces_the_numpy_pipeline(seed, P):
+@given(st.integers(0, 2**32 - 1), st.integers(1, 2), st.booleans())
+@example(12288, 2, False)           # |U| ~ 800: an absolute 1e-12 was below float rounding
+def test_built_function_reproduces_the_numpy_pipeline(seed, P, moving):
     rng = np.random.default_rng(seed)
     cfg, T = _cfg(6), 6
     A, B, _ = _geometry(rng, P, 0.5)
+    grow = rng.uniform(0.0, 0.06, P) if moving else np.zeros(P)
     qp = build(cfg, P)
     x = np.r_[rng.uniform(-6.0, 6.0, 2), rng.uniform(-1.0, 1.0, 2)]
     U_prev = rng.uniform(-0.3, 0.3, 2 * T)
@@ -121,9 +127,9 @@ def test_built_function_reproduces_the_numpy_pipeline(seed, P):
     p = np.zeros(qp.n_param)
     p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]] = x, xr, q, f
     p[lay["uprev"]], p[lay["xprev"]], p[lay["warm"]] = U_prev, X_prev.reshape(-1), 1.0
-    p[lay["A"]], p[lay["B"]] = A.reshape(-1), B.reshape(-1)
+    p[lay["A"]], p[lay["B"]], p[lay["grow"]] = A.reshape(-1), B.reshape(-1), grow
     U, X, check = (np.asarray(v).ravel() for v in qp.fn(p))
-    U_ref, X_ref, short_ref = _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B)
+    U_ref, X_ref, short_ref = _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow)
     assert check[1] == U.size + X.size                              # all finite
     # the same QP solved on the same data up to float reassociation: relative 1e-10 (U
     # reaches hundreds when the input bounds of _cfg are loose)
