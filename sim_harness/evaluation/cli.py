@@ -6,7 +6,8 @@ come from the run record, the baselines (which need the per-frame evidence) from
 in-process pass of the same seeded scene. ``--inprocess``: everything in-process, ``--jobs N``
 worker processes ('spawn'). ``--noise none,pose0.2_lat100`` runs every scene under each
 setting (``--noise-methods`` limits the methods for the non-default settings);
-``--closed-loop`` adds the MPC scenes (paper control scene, with NEO and PRA) for every method.
+``--closed-loop`` adds the MPC scenes (paper control scene, with NEO and PRA, and pedestrians
+crossing; ``--crossing-grid`` for 13 more crossings) for every method.
 """
 
 from __future__ import annotations
@@ -35,7 +36,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-limit", type=int, default=0, help="per scene label, at most this many scenes get "
                    "the non-'none' noise settings (0: all)")
     p.add_argument("--closed-loop", action="store_true", help="add the MPC closed-loop scenes for every method")
-    p.add_argument("--closed-duration", type=float, default=4.0, help="closed-loop scene duration [s]")
+    p.add_argument("--closed-duration", type=float, default=14.0,
+                   help="closed-loop scene duration [s] (default: the paper control scene's 14 s)")
+    p.add_argument("--crossing-grid", action="store_true",
+                   help="with --closed-loop: also a grid of crossing pedestrians hidden by a following PRA "
+                        "(3 kerb starts x 5 speeds, 0.6-1.4 m/s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -87,9 +92,10 @@ def build_tasks(files: list[Path], args) -> list[dict]:
     if args.closed_loop:
         from sim_harness.evaluation.runner import closed_loop_scenes
 
-        for sc in closed_loop_scenes(args.closed_duration):
+        for sc in closed_loop_scenes(args.closed_duration, args.crossing_grid):
             for m in methods:
                 tasks.append({"closed": sc.name, "closed_duration_s": args.closed_duration,
+                              "crossing_grid": args.crossing_grid,
                               "methods": sorted({"ours", m}), "drive": m, "noise": "none"})
     return tasks
 

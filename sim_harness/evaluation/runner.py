@@ -99,7 +99,12 @@ def with_noise(sc: Scenario, setting: str) -> Scenario:
 
 
 # --- closed-loop scenes (MPC) -----------------------------------------------------------------
-def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
+#: the crossing grid (``closed_loop_scenes(crossing_grid=True)``): the pedestrian's kerb start x [m]
+#: and walking speed [m/s]
+CROSSING_GRID = ((-7.0, -8.0, -9.0), (0.6, 0.8, 1.0, 1.2, 1.4))
+
+
+def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) -> list[Scenario]:
     """The paper's control scene (section 5.B) and two attacked variants of it.
 
     ``control`` as published (pedestrian near the straight line to the goal, B parked ahead);
@@ -109,8 +114,10 @@ def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
     pedestrian as A drives (``attack.track``), so the pedestrian stays hidden from A until
     it is too close to fit the cylinder in between;
     ``control-pra-cross-0.8`` / ``-1.0``: a pedestrian crossing A's path from the kerb at
-    0.8 / 1.0 m/s, kept hidden from A the same way (the controller sees each frame's unsafe
-    region as static: nothing predicts where a pedestrian walks).
+    0.8 / 1.0 m/s, kept hidden from A the same way (FDII's unsafe region shows where the
+    pedestrian was; the controller bounds where it may walk, ``MpcConfig.obstacle_speed_mps``).
+    ``crossing_grid``: also ``cross-x{X}-v{V}`` for every other kerb start X and speed V of
+    :data:`CROSSING_GRID` (13 more).
     Derived from scenarios/paper/control.yaml; ``expect`` dropped (labels come from the harness).
     """
     base = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
@@ -126,13 +133,17 @@ def closed_loop_scenes(duration_s: float = 4.0) -> list[Scenario]:
     follow = copy.deepcopy({**base, "name": "closed-control-pra-follow"})
     follow["attack"] = {**pra["attack"], "track": "ped1", "standoff_m": 3.5}
     out.append(parse_scenario(follow, "closed-loop:control-pra-follow"))
-    for speed in (0.8, 1.0):  # a pedestrian crossing A's path, kept hidden from A by the spoofer
-        cross = copy.deepcopy({**base, "name": f"closed-control-pra-cross-{speed:.1f}"})
-        cross["obstacles"] = [{"id": "ped1", "kind": "pedestrian", "position": [-8.0, 133.0], "radius": 0.3,
+    crossings = [(f"control-pra-cross-{v:.1f}", -8.0, v) for v in (0.8, 1.0)]
+    if crossing_grid:
+        crossings += [(f"cross-x{x:.0f}-v{v:.1f}", x, v) for x in CROSSING_GRID[0] for v in CROSSING_GRID[1]
+                      if not (x == -8.0 and v in (0.8, 1.0))]          # those two are above
+    for name, x0, speed in crossings:  # a pedestrian crossing A's path, kept hidden from A by the spoofer
+        cross = copy.deepcopy({**base, "name": f"closed-{name}"})
+        cross["obstacles"] = [{"id": "ped1", "kind": "pedestrian", "position": [x0, 133.0], "radius": 0.3,
                                "height": 1.8, "velocity": [0.0, speed]}]
         cross["attack"] = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.6, "height": 1.8,
                            "track": "ped1", "standoff_m": 3.5}
-        out.append(parse_scenario(cross, f"closed-loop:control-pra-cross-{speed:.1f}"))
+        out.append(parse_scenario(cross, f"closed-loop:{name}"))
     return out
 
 
@@ -152,7 +163,8 @@ def evaluate_task(task: dict) -> dict:
 
     t0 = time.perf_counter()
     if task.get("closed") is not None:
-        sc = {s.name: s for s in closed_loop_scenes(task.get("closed_duration_s", 4.0))}[task["closed"]]
+        sc = {s.name: s for s in closed_loop_scenes(task.get("closed_duration_s", 14.0),
+                                                    task.get("crossing_grid", False))}[task["closed"]]
     else:
         sc = load_scenario(task["path"])
     sc = with_noise(sc, task.get("noise", "none"))
