@@ -18,6 +18,10 @@ from proto.keys import check_vehicle_id
 from proto.scan import MAX_COORD_M, BodySize, Pose, SensorModel, _vid
 from proto.wire import Reader, pack_array
 
+#: bounds on SimLidar's localisation lag and odometry speed
+MAX_POSE_LAG_NS = 10_000_000_000
+MAX_SPEED_MPS = 200.0
+
 
 @dataclass(frozen=True)
 class Wall:
@@ -82,7 +86,10 @@ class SimLidar:
     ``ranges_m`` is (channels x columns) float32, NaN = no return; ``extra_points_m`` are
     (N, 3) off-grid returns in the sensor frame (what a spoofer injects off the beams).
     ``pose`` is the sensor pose the vehicle believes (shared pose noise applied by the
-    harness); ``body_pose`` the matching body pose.
+    harness); ``body_pose`` the matching body pose. They are the localisation estimate for
+    ``stamp_ns - pose_lag_ns`` (localisation has latency); ``odom_twist`` = (v_x, v_y, yaw
+    rate) [m/s, m/s, rad/s] in the world frame is the vehicle's odometry at ``stamp_ns``,
+    which the vehicle uses to bring the pose to the stamp (services.node.localisation).
     """
 
     KIND = "SimLidar"
@@ -95,9 +102,17 @@ class SimLidar:
     sensor: SensorModel
     ranges_m: np.ndarray
     extra_points_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    pose_lag_ns: int = 0
+    odom_twist: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         check_vehicle_id(self.vehicle_id)
+        if not 0 <= int(self.pose_lag_ns) <= MAX_POSE_LAG_NS:
+            raise ValueError(f"pose_lag_ns must be in [0, {MAX_POSE_LAG_NS}], got {self.pose_lag_ns}")
+        tw = tuple(float(v) for v in self.odom_twist)
+        if len(tw) != 3 or not all(math.isfinite(v) for v in tw):
+            raise ValueError(f"odom_twist must be 3 finite numbers, got {self.odom_twist!r}")
+        object.__setattr__(self, "odom_twist", tw)
         r = np.asarray(self.ranges_m, dtype=np.float32)
         if r.shape != (self.sensor.channels, self.sensor.columns):
             raise ValueError(f"ranges_m shape {r.shape} != ({self.sensor.channels}, {self.sensor.columns})")
@@ -109,7 +124,9 @@ class SimLidar:
         return {"vehicle_id": self.vehicle_id, "seq": self.seq, "stamp_ns": self.stamp_ns,
                 "pose": self.pose.to_body(), "body_pose": self.body_pose.to_body(),
                 "body": self.body.to_body(), "sensor": self.sensor.to_body(),
-                "ranges_m": pack_array(self.ranges_m), "extra_points_m": pack_array(self.extra_points_m)}
+                "ranges_m": pack_array(self.ranges_m), "extra_points_m": pack_array(self.extra_points_m),
+                "pose_lag_ns": int(self.pose_lag_ns), "odom_vx_mps": self.odom_twist[0],
+                "odom_vy_mps": self.odom_twist[1], "odom_wz_radps": self.odom_twist[2]}
 
     @classmethod
     def from_body(cls, r: Reader) -> "SimLidar":
@@ -123,7 +140,11 @@ class SimLidar:
                    Pose.from_body(r.sub("pose")), Pose.from_body(r.sub("body_pose")),
                    BodySize.from_body(r.sub("body")), sensor, ranges,
                    r.array("extra_points_m", np.float32, (None, 3), max_elements=300_000,
-                           lo=-2000.0, hi=2000.0))
+                           lo=-2000.0, hi=2000.0),
+                   r.int("pose_lag_ns", 0, MAX_POSE_LAG_NS, default=0),
+                   (r.float("odom_vx_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
+                    r.float("odom_vy_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
+                    r.float("odom_wz_radps", -100.0, 100.0, default=0.0)))
 
 
 CONTROL_MODELS = ("none", "double_integrator", "bicycle")

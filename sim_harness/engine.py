@@ -133,16 +133,30 @@ class Simulation:
         self._observed = False
 
     # --- one LiDAR frame ----------------------------------------------------------------
-    def _shared_pose(self, vid: str, stamp: int) -> tuple[float, float, float]:
+    def _shared_pose(self, vid: str, stamp: int) -> tuple[tuple[float, float, float], int]:
+        """(the localisation estimate the vehicle has at ``stamp``, its lag [ns]): the true
+        pose ``latency_ms`` earlier (the newest one at or before; the first one at the start)
+        plus the stated noise."""
         lat_ns = int(round(self.scenario.noise.latency_ms * 1e6))
-        pose = self._history[0][1][vid]
+        t_pose, pose = self._history[0][0], self._history[0][1][vid]
         for t, p in self._history:
             if t <= stamp - lat_ns:
-                pose = p[vid]
+                t_pose, pose = t, p[vid]
         nz = self.scenario.noise
         dx, dy = self.rng.normal(0.0, nz.pose_position_stddev, 2) if nz.pose_position_stddev else (0.0, 0.0)
         dyaw = self.rng.normal(0.0, nz.pose_yaw_stddev) if nz.pose_yaw_stddev else 0.0
-        return pose[0] + dx, pose[1] + dy, pose[2] + dyaw
+        return (pose[0] + dx, pose[1] + dy, pose[2] + dyaw), max(stamp - t_pose, 0)
+
+    def _odometry(self, vid: str) -> tuple[float, float, float]:
+        """(v_x, v_y, yaw rate) over the last control step (what wheel odometry and the IMU
+        measure, without latency); 0 before the second tick."""
+        if len(self._history) < 2:
+            return 0.0, 0.0, 0.0
+        (t0, p0), (t1, p1) = self._history[-2], self._history[-1]
+        dt = (t1 - t0) * 1e-9
+        (x0, y0, a0), (x1, y1, a1) = p0[vid], p1[vid]
+        dyaw = math.remainder(a1 - a0, math.tau)
+        return (x1 - x0) / dt, (y1 - y0) / dt, dyaw / dt
 
     def _lidar_frame(self, stamp: int, poses):
         sc = self.scenario
@@ -186,9 +200,9 @@ class Simulation:
                     info = {"pra_visible_fraction": frac, "pra_best_neighbour": best}
                     label = T.pra_label(frac) if tp.spoofed_mask.any() else "NONE"
                 ranges, extra, mask = tp.ranges_m, tp.extra_points_m, tp.spoofed_mask
-            bx, by, byaw = self._shared_pose(v.id, stamp)
+            (bx, by, byaw), lag_ns = self._shared_pose(v.id, stamp)
             msg = SimLidar(v.id, self.seq, stamp, Pose(bx, by, v.lidar.height, byaw), Pose(bx, by, 0.0, byaw),
-                           v.size, self._sensors[v.id], ranges, extra)
+                           v.size, self._sensors[v.id], ranges, extra, lag_ns, self._odometry(v.id))
             lidar[v.id] = msg
             present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
             counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))

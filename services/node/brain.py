@@ -35,6 +35,7 @@ from proto.scan_codec import encode_scan
 from proto.sim import SimLidar, SimMap, SimState
 from services.node.fdii_adapter import FdiiStage, neighbour_view
 from services.node.frames import FrameRing, StoredFrame, column_window, crop, direct_window, mm_box, window_view
+from services.node.localisation import pose_at_stamp
 from services.node.plausibility import Plausibility
 
 
@@ -215,6 +216,7 @@ class VehicleBrain:
         lidar: SimLidar = decode(data, SimLidar)
         if lidar.vehicle_id != self.vehicle_id:
             raise WireError(f"SimLidar for {lidar.vehicle_id} on {self.vehicle_id}'s key", "params")
+        lidar = pose_at_stamp(lidar)           # the lagged localisation estimate, at the stamp
         if self.static_map is None:
             self.counters["lidar_before_map"] += 1
             return None

@@ -31,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--figures", action="store_true", help="scene figures (first scenes) and suite figures")
     p.add_argument("--figure-scenes", type=int, default=4, help="how many scenes get a scene figure")
     p.add_argument("--methods", default="ours,paper,free_space,no_defence")
-    p.add_argument("--noise", default="none", help="comma list of noise settings: none, pose0.2_lat100")
+    p.add_argument("--noise", default="none", help="comma list of noise settings: none, pose0.2_lat100, pose0.2, lat100")
     p.add_argument("--noise-methods", default=None, help="methods for the non-'none' noise settings")
     p.add_argument("--noise-limit", type=int, default=0, help="per scene label, at most this many scenes get "
                    "the non-'none' noise settings (0: all)")

@@ -27,7 +27,9 @@ from services.perception import perceive
 from sim_harness.evaluation import baselines as B
 from sim_harness.scenario import NoiseConfig, Scenario, load_scenario, parse_scenario
 
-NOISE_SETTINGS = {"none": NoiseConfig(), "pose0.2_lat100": NoiseConfig(0.2, math.radians(0.2), 100.0)}
+#: the issue's setting (0.2 m / 0.2 deg shared-pose error, 100 ms pose latency) and its two parts
+NOISE_SETTINGS = {"none": NoiseConfig(), "pose0.2_lat100": NoiseConfig(0.2, math.radians(0.2), 100.0),
+                  "pose0.2": NoiseConfig(0.2, math.radians(0.2), 0.0), "lat100": NoiseConfig(0.0, 0.0, 100.0)}
 REPO = Path(__file__).resolve().parents[2]
 
 

@@ -1,0 +1,35 @@
+"""The vehicle's pose at its scan's stamp: the localisation estimate, which has latency,
+brought forward with the odometry (what a real stack does before it shares a pose).
+
+The harness's ``SimLidar`` carries the estimate for ``stamp_ns - pose_lag_ns`` and the
+odometry twist (v_x, v_y, yaw rate) at ``stamp_ns``. Over the lag L the vehicle moved by
+about (v_x L, v_y L, omega L) (constant twist, first order): the error left is a L^2 / 2 for
+an acceleration a (1.5 cm at 3 m/s^2 over 100 ms), against up to v L (0.96 m at 9.6 m/s)
+if the lagged pose were shared as it is. FDII's tolerances come from the stated pose
+uncertainty (``SensorModel.pose_position_stddev_m``), which covers the localisation noise,
+not a lag: without this step a 100 ms lag made neighbours see the victim's real obstacles
+in their free space (false NEO, and a NEO area is removed from the unsafe region).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from proto.scan import Pose
+from proto.sim import SimLidar
+
+
+def shift_pose(p: Pose, dx_m: float, dy_m: float, dyaw_rad: float) -> Pose:
+    return Pose(p.x_m + dx_m, p.y_m + dy_m, p.z_m, p.yaw_rad + dyaw_rad)
+
+
+def pose_at_stamp(lidar: SimLidar) -> SimLidar:
+    """``lidar`` with ``pose`` and ``body_pose`` brought from ``stamp_ns - pose_lag_ns`` to
+    ``stamp_ns`` with the odometry twist (module doc); the same object when there is no lag."""
+    if lidar.pose_lag_ns == 0:
+        return lidar
+    lag_s = lidar.pose_lag_ns * 1e-9
+    vx, vy, wz = lidar.odom_twist
+    d = (vx * lag_s, vy * lag_s, wz * lag_s)
+    return dataclasses.replace(lidar, pose=shift_pose(lidar.pose, *d), body_pose=shift_pose(lidar.body_pose, *d),
+                               pose_lag_ns=0)

@@ -1,0 +1,78 @@
+"""The lagged localisation estimate is brought to the scan stamp with the odometry
+(services.node.localisation), so a 100 ms pose latency does not turn into a pose error
+beyond the stated uncertainty (it made false NEO on attack-free frames)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from proto.scan import BodySize, Pose, SensorModel
+from proto.sim import SimLidar
+from services.node.localisation import pose_at_stamp
+from sim_harness.engine import Simulation
+from sim_harness.evaluation.runner import with_noise
+from sim_harness.generator import generate
+from sim_harness.scenario import parse_scenario
+
+
+
+
+def _msg(lag_ns, twist, yaw=0.3):
+    sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06)
+    return SimLidar("A", 1, 10**9, Pose(1.0, 2.0, 1.8, yaw), Pose(1.0, 2.0, 0.0, yaw), BodySize(4.5, 1.8, 1.5),
+                    sensor, np.full((4, 8), np.nan, np.float32), pose_lag_ns=lag_ns, odom_twist=twist)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 500_000_000), st.floats(-30, 30), st.floats(-30, 30), st.floats(-2, 2))
+def test_pose_is_moved_by_twist_times_lag(lag_ns, vx, vy, wz):
+    m = _msg(lag_ns, (vx, vy, wz))
+    out = pose_at_stamp(m)
+    if lag_ns == 0:
+        assert out is m
+        return
+    L = lag_ns * 1e-9
+    for p in (out.pose, out.body_pose):
+        assert math.isclose(p.x_m, 1.0 + vx * L, abs_tol=1e-9) and math.isclose(p.y_m, 2.0 + vy * L, abs_tol=1e-9)
+        assert math.isclose(p.yaw_rad, 0.3 + wz * L, abs_tol=1e-12)
+    assert out.pose.z_m == 1.8 and out.body_pose.z_m == 0.0 and out.pose_lag_ns == 0
+
+
+def test_harness_pose_with_100ms_latency_is_at_the_stamp_after_odometry():
+    """Generated street scene, 100 ms localisation latency, no pose noise: the shared pose
+    lags by up to v L; brought forward it is within a few mm of the true pose."""
+    sc = with_noise(parse_scenario(generate("NONE", 1, 7)[0], "gen"), "lat100")
+    sim = Simulation(sc, np.random.default_rng(sc.seed))
+    worst_raw = worst = 0.0
+    frames = 0
+    while not sim.done:
+        obs = sim.observe()
+        for vid, m in obs.lidar.items():
+            true = sim.world.vehicles[vid]
+            tx, ty = true.xy
+            fixed = pose_at_stamp(m)
+            worst_raw = max(worst_raw, math.hypot(m.pose.x_m - tx, m.pose.y_m - ty))
+            worst = max(worst, math.hypot(fixed.pose.x_m - tx, fixed.pose.y_m - ty),
+                        abs(math.remainder(fixed.pose.yaw_rad - true.yaw_rad, math.tau)) * 10.0)
+            frames += 1
+        sim.step({})
+    assert frames >= 4
+    assert worst_raw > 0.2                      # the lag is real (vehicles drive at several m/s)
+    assert worst < 0.01
+
+
+def test_no_false_neo_on_an_attack_free_street_with_100ms_pose_latency():
+    """gen-none-2024-0000 of the suite under 100 ms latency (no pose noise): with the lagged
+    pose shared as it was, 6 of its frames read NEO (a real car 'seen through' by a
+    neighbour); brought to the stamp, none does and every frame reads NONE."""
+    from services.inprocess import run_inprocess
+
+    d = generate("NONE", 1, 2024)[0]
+    assert d["name"] == "gen-none-2024-0000"
+    res = run_inprocess(with_noise(parse_scenario(d, "gen"), "lat100"))
+    classes = [r.attack_class for reps in res.reports.values() for r in reps]
+    assert len(classes) >= 8 and set(classes) == {"NONE"}, classes
