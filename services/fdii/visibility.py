@@ -128,7 +128,14 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
                column_mask: np.ndarray | None = None) -> FreeSpace:
     """Free space of sensor j from its organised scan (the non-obstacle scan-covered area I_j)."""
     h = float(sensor_xyz[2])
-    near, view = view_radii(sensor, h, min_obstacle_height_m)
+    near, _ = view_radii(sensor, h, min_obstacle_height_m)
+    # a return is an obstacle return only above zeta^z (and its z carries the range noise), so
+    # an obstacle is caught only by a beam that meets it above the plane z0 = zeta^z + noise:
+    # the ground-density guarantee is the same criterion with that plane as the ground (heights
+    # h - z0 and H - z0; the beams cross it at (h - z0) / tan(-el)). With the real ground, a
+    # 0.5 m obstacle hit only below zeta^z read as ground and j's free space passed through it
+    hv, hmin = _above_threshold_heights(sensor, h, zeta_z_m, min_obstacle_height_m)
+    _, view = view_radii(sensor, hv, hmin)
     r = np.asarray(ranges_m, dtype=np.float32)
     el = sensor.elevation_rad[:, None]
     with np.errstate(invalid="ignore"):
@@ -140,7 +147,8 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     # nearest obstacle return per column: the minimum of hd over obst (min is exact in any order)
     np.copyto(hd, np.float32(np.inf), where=~obst)
     first = hd.min(axis=0)
-    free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view)), view)
+    reach = dense_ground_reach(r, sensor, hv, hmin, view) if hv > 0 else np.zeros(r.shape[1])
+    free_w = np.minimum(np.minimum(first, reach), view)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)
     first_full = np.full(sensor.columns, np.inf)
@@ -149,6 +157,16 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     free_full[cols] = free_w
     first_full[cols] = first
     return FreeSpace(np.asarray(sensor_xyz, float), float(yaw_rad), sensor, free_full, first_full, near, view)
+
+
+def _above_threshold_heights(sensor: SensorModel, height_m: float, zeta_z_m: float,
+                             min_obstacle_height_m: float) -> tuple[float, float]:
+    """(h - z0, H - z0), both >= 0: the sensor height and the smallest guaranteed obstacle
+    measured from z0 = zeta^z + zeta_n |sin(el)| (steepest downward beam), the plane above
+    which a return counts as an obstacle for every range within the noise bound."""
+    down = sensor.elevation_rad[sensor.elevation_rad < -1e-6]
+    z0 = float(zeta_z_m) + float(sensor.noise_bound_m) * (float(np.sin(-down).max()) if down.size else 0.0)
+    return max(float(height_m) - z0, 0.0), max(float(min_obstacle_height_m) - z0, 0.0)
 
 
 def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_obstacle_height_m: float,
