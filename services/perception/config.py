@@ -27,6 +27,13 @@ class PerceptionConfig:
     """Detector prior: fewest points in a box."""
     min_box_height_m: float = 0.5
     """Detector prior: a box's highest point is at least this tall [m]."""
+    min_box_height_bound_m: float = 0.0
+    """Detector prior on the sampled top (0: off): a cluster whose highest return is below
+    ``min_box_height_m`` is still a box when the highest its surface can reach between the
+    beams (detector.top_bound_m: the next beam above each point, at that point's distance)
+    is at least this [m]. At ``min_box_height_m`` the height prior misses no object of that
+    height for lack of samples; but the AO objects of the suite (0.5-0.65 m) are missed
+    only that way, so there it leaves no AO scene (see README, issue 9)."""
     max_box_height_m: float = 4.5
     max_box_length_m: float = 12.0
     max_box_width_m: float = 4.0

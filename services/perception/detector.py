@@ -107,13 +107,56 @@ class Detector(Protocol):
         ...
 
 
-def fits_priors(box: Box, n_beams: int, config: PerceptionConfig) -> bool:
-    """Object priors of the geometric detector: count, height, footprint, one return per beam."""
+def fits_priors(box: Box, n_beams: int, config: PerceptionConfig, top_bound: float | None = None) -> bool:
+    """Object priors of the geometric detector: count, height, footprint, one return per beam.
+
+    Height: the highest return is at least ``min_box_height_m``, or (``top_bound``, the
+    surface's sampled-top bound top_bound_m, with ``min_box_height_bound_m`` > 0) it can reach
+    ``min_box_height_bound_m`` between the beams."""
     n = box.points_m.shape[0]
     length, width, top = (float(v) for v in box.size_m)
-    return (n >= config.min_box_points and config.min_box_height_m <= top <= config.max_box_height_m
+    tall = config.min_box_height_m <= top or (
+        top_bound is not None and config.min_box_height_bound_m > 0 and top_bound >= config.min_box_height_bound_m)
+    return (n >= config.min_box_points and tall and top <= config.max_box_height_m
             and length <= config.max_box_length_m and width <= config.max_box_width_m
             and n <= config.max_points_per_beam * max(n_beams, 1))
+
+
+def top_bound_m(points_m: np.ndarray, channel: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray) -> float:
+    """The highest a cluster's surface can reach, from the sampling: per point, the height of
+    the next beam above the point's own beam at the point's horizontal distance (within the
+    range noise bound), maximised over the points.
+
+    A surface taller than that at a point would have returned the beam above it too (that
+    return, on the surface, would be the higher point), so the highest return can lie up to
+    one vertical beam gap below the true top: at 25 m a 16-channel LiDAR's gap is 1.2 m, and
+    a 1.1 m box can be hit only up to 0.3 m. inf when a point lies on the top beam (nothing
+    above it bounds the surface). Off-grid points take the beam nearest in elevation. (Where
+    the beam above met an occluder in front of the cluster, the surface is not bounded
+    there and the bound is low: the detector then errs as the highest return alone does.)"""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    if p.shape[0] == 0:
+        return -math.inf
+    el = np.asarray(sensor.elevation_rad, dtype=np.float64)
+    order = np.argsort(el)
+    se = el[order]
+    rank = np.empty(el.size, dtype=np.int64)
+    rank[order] = np.arange(el.size)
+    d = np.hypot(p[:, 0] - sensor_xyz[0], p[:, 1] - sensor_xyz[1])
+    ch = np.asarray(channel, dtype=np.int64)
+    r = rank[np.clip(ch, 0, el.size - 1)]
+    off = ch < 0
+    if off.any():
+        e = np.arctan2(p[off, 2] - sensor_xyz[2], d[off])
+        pos = np.clip(np.searchsorted(se, e), 1, se.size - 1) if se.size > 1 else np.zeros(e.size, np.int64)
+        if se.size > 1:
+            pos = np.where(np.abs(se[pos - 1] - e) < np.abs(se[pos] - e), pos - 1, pos)
+        r[off] = pos
+    if (r >= el.size - 1).any():
+        return math.inf
+    up = se[r + 1]
+    z = sensor_xyz[2] + (d + sensor.noise_bound_m * np.sign(up)) * np.tan(up)   # d within the noise bound
+    return float(z.max())
 
 
 def geometric_detector(points_m: np.ndarray, channel: np.ndarray, column: np.ndarray, sensor: SensorModel,
@@ -136,7 +179,9 @@ def detect_with_fits(points_m: np.ndarray, channel: np.ndarray, column: np.ndarr
         if idx.size >= config.min_box_points:
             b = fit_box(points_m[idx])
             nb = beams_hit(points_m[idx], channel[idx], column[idx], sensor, sensor_xyz, yaw_rad)
-            if fits_priors(b, nb, config):
+            tb = (top_bound_m(points_m[idx], channel[idx], sensor, sensor_xyz)
+                  if config.min_box_height_bound_m > 0 and float(b.size_m[2]) < config.min_box_height_m else None)
+            if fits_priors(b, nb, config, tb):
                 boxes.append(idx)
                 fits.append(b)
                 continue
