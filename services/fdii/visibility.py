@@ -129,12 +129,16 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     """Free space of sensor j from its organised scan (the non-obstacle scan-covered area I_j)."""
     h = float(sensor_xyz[2])
     near, _ = view_radii(sensor, h, min_obstacle_height_m)
-    # a return is an obstacle return only above zeta^z (and its z carries the range noise), so
-    # an obstacle is caught only by a beam that meets it above the plane z0 = zeta^z + noise:
-    # the ground-density guarantee is the same criterion with that plane as the ground (heights
-    # h - z0 and H - z0; the beams cross it at (h - z0) / tan(-el)). With the real ground, a
-    # 0.5 m obstacle hit only below zeta^z read as ground and j's free space passed through it
-    hv, hmin = _above_threshold_heights(sensor, h, zeta_z_m, min_obstacle_height_m)
+    # Ground samples. The ground is z = 0 and the sensor height is stated exactly, so a ground
+    # return's z lies within zn = zeta_n max|sin el| of 0; a return between zn and zeta^z hit
+    # something above the ground that the detector ignores (an obstacle's base below zeta^z):
+    # it is no ground sample (the run takes it as a dropout). An obstacle met at a true height
+    # above 2 zn is then never taken for ground, so the ground-density guarantee is the same
+    # criterion with the plane z = 2 zn as the ground (heights h - 2 zn and H - 2 zn; the beams
+    # cross it at (h - 2 zn) / tan(-el)). Before, a 0.5 m obstacle that j's beams met only
+    # below zeta^z counted as ground, and j's free space passed through it.
+    zn = _ground_noise_m(sensor)
+    hv, hmin = max(h - 2.0 * zn, 0.0), max(float(min_obstacle_height_m) - 2.0 * zn, 0.0)
     _, view = view_radii(sensor, hv, hmin)
     r = np.asarray(ranges_m, dtype=np.float32)
     el = sensor.elevation_rad[:, None]
@@ -144,10 +148,12 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
         z += h  # h + r sin(el), in place (the same float32 sums)
         obst = np.greater(z, zeta_z_m, out=np.empty(r.shape, dtype=bool))
         obst &= np.isfinite(r)
+        low = (z > zn) & ~obst   # above the ground's noise, at or below zeta^z (NaN: False)
     # nearest obstacle return per column: the minimum of hd over obst (min is exact in any order)
     np.copyto(hd, np.float32(np.inf), where=~obst)
     first = hd.min(axis=0)
-    reach = dense_ground_reach(r, sensor, hv, hmin, view) if hv > 0 else np.zeros(r.shape[1])
+    run = np.where(low, np.float32(np.nan), r) if low.any() else r
+    reach = dense_ground_reach(run, sensor, hv, hmin, view) if hv > 0 else np.zeros(r.shape[1])
     free_w = np.minimum(np.minimum(first, reach), view)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)
@@ -159,14 +165,18 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     return FreeSpace(np.asarray(sensor_xyz, float), float(yaw_rad), sensor, free_full, first_full, near, view)
 
 
-def _above_threshold_heights(sensor: SensorModel, height_m: float, zeta_z_m: float,
-                             min_obstacle_height_m: float) -> tuple[float, float]:
-    """(h - z0, H - z0), both >= 0: the sensor height and the smallest guaranteed obstacle
-    measured from z0 = zeta^z + zeta_n |sin(el)| (steepest downward beam), the plane above
-    which a return counts as an obstacle for every range within the noise bound."""
+#: Range error of a neighbour's scan beyond the noise bound: the scan codec's 1 cm
+#: quantisation (proto.scan_codec, half a step), and float32 rounding of z.
+RANGE_QUANT_M = 0.005
+Z_ROUND_M = 1e-4
+
+
+def _ground_noise_m(sensor: SensorModel) -> float:
+    """How far a ground return's z can lie from 0: the range error (zeta_n plus the codec's
+    quantisation) along the steepest downward beam, plus float32 rounding."""
     down = sensor.elevation_rad[sensor.elevation_rad < -1e-6]
-    z0 = float(zeta_z_m) + float(sensor.noise_bound_m) * (float(np.sin(-down).max()) if down.size else 0.0)
-    return max(float(height_m) - z0, 0.0), max(float(min_obstacle_height_m) - z0, 0.0)
+    s = float(np.sin(-down).max()) if down.size else 0.0
+    return (float(sensor.noise_bound_m) + RANGE_QUANT_M) * s + Z_ROUND_M
 
 
 def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_obstacle_height_m: float,

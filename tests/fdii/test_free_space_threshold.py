@@ -2,9 +2,10 @@
 is never seen through, even where j's beams meet it only below zeta^z.
 
 A return counts as an obstacle return only above zeta^z; below it, a hit on the obstacle
-reads as ground. So the ground-density criterion (visibility.view_radii /
+read as a ground sample of the ground-density run (visibility.view_radii /
 dense_ground_reach: adjacent beams close enough to catch any obstacle of
-``min_obstacle_height_m``) must hold for the part of the obstacle above zeta^z. A thin plate
+``min_obstacle_height_m``). Now a return above the ground's noise band is no ground sample,
+and the criterion holds for the part of an obstacle above that band. A thin plate
 of height H >= min_obstacle_height_m in front of neighbour j: a victim's return on its face
 (between zeta^z and H) must not lie in j's free space (before the fix, j's free space
 passed through 0.51-0.53 m adversarial objects that j's beams met only below 0.2 m, and
@@ -58,14 +59,20 @@ def test_an_obstacle_of_the_guaranteed_height_is_never_seen_through(channels: in
     assert not in_free_space(fs, p, margin_for(s, d, K))[0]
 
 
-def test_the_evidence_disc_is_measured_above_the_threshold() -> None:
-    """The free-space disc I_j is no larger than the ground-based one, and it shrinks as
-    zeta^z grows (less of each obstacle is above it); with zeta^z >= H there is none."""
-    s = _sensor(32, 0.03)
-    r = _plate_scan(s, 1.9, 1e9, 0.0, 0.0)   # ground only
-    xyz = np.array([0.0, 0.0, 1.9])
-    views = [free_space(r, s, xyz, 0.0, z, H_MIN).view_m for z in (0.0, 0.1, 0.2, 0.3)]
-    assert all(a >= b for a, b in zip(views, views[1:]))
-    assert views[0] > views[-1]
-    none = free_space(r, s, xyz, 0.0, H_MIN, H_MIN)
-    assert not in_free_space(none, np.array([[x, 0.0] for x in np.arange(1.0, 60.0, 0.5)]), 0.0).any()
+def test_on_clear_ground_the_reach_is_the_ground_criterion() -> None:
+    """Where every return is ground, the free space is what the ground criterion gives (only
+    the ground's noise band, twice the range error along the steepest beam, is taken off the
+    heights): the fix costs no
+    evidence where nothing stands below zeta^z."""
+    from services.fdii.visibility import dense_ground_reach, view_radii
+
+    for noise in (0.0, 0.06):
+        s = _sensor(32, noise)
+        r = _plate_scan(s, 1.9, 1e9, 0.0, 0.0)   # ground only
+        fs = free_space(r, s, np.array([0.0, 0.0, 1.9]), 0.0, ZETA_Z, H_MIN)
+        zn = (noise + 0.005) * math.sin(math.radians(30.0)) + 1e-4
+        _, view = view_radii(s, 1.9 - 2 * zn, H_MIN - 2 * zn)
+        assert fs.view_m == view
+        assert np.array_equal(fs.free_m, np.minimum(dense_ground_reach(r, s, 1.9 - 2 * zn, H_MIN - 2 * zn, view),
+                                                    view))
+        assert fs.view_m >= 0.95 * view_radii(s, 1.9, H_MIN)[1]
