@@ -130,13 +130,13 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     h = float(sensor_xyz[2])
     near, _ = view_radii(sensor, h, min_obstacle_height_m)
     # Ground samples. The ground is z = 0 and the sensor height is stated exactly, so a ground
-    # return's z lies within zn = zeta_n max|sin el| of 0; a return between zn and zeta^z hit
-    # something above the ground that the detector ignores (an obstacle's base below zeta^z):
-    # it is no ground sample (the run takes it as a dropout). An obstacle met at a true height
-    # above 2 zn is then never taken for ground, so the ground-density guarantee is the same
-    # criterion with the plane z = 2 zn as the ground (heights h - 2 zn and H - 2 zn; the beams
-    # cross it at (h - 2 zn) / tan(-el)). Before, a 0.5 m obstacle that j's beams met only
-    # below zeta^z counted as ground, and j's free space passed through it.
+    # return's z lies within zn (_ground_noise_m) of 0; a return between zn and zeta^z hit
+    # something above the ground that the detector ignores (e.g. an obstacle's base below
+    # zeta^z): the column's free space ends there, as at an obstacle return. An obstacle met at
+    # a true height above 2 zn is then never taken for ground, so the ground-density guarantee
+    # is the same criterion with the plane z = 2 zn as the ground (heights h - 2 zn and H - 2 zn;
+    # the beams cross it at (h - 2 zn) / tan(-el)). Before, a 0.5 m obstacle that j's beams met
+    # only below zeta^z counted as ground, and j's free space passed through it.
     zn = _ground_noise_m(sensor)
     hv, hmin = max(h - 2.0 * zn, 0.0), max(float(min_obstacle_height_m) - 2.0 * zn, 0.0)
     _, view = view_radii(sensor, hv, hmin)
@@ -149,12 +149,15 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
         obst = np.greater(z, zeta_z_m, out=np.empty(r.shape, dtype=bool))
         obst &= np.isfinite(r)
         low = (z > zn) & ~obst   # above the ground's noise, at or below zeta^z (NaN: False)
+    # nearest low hit per column (above the ground's noise, at or below zeta^z)
+    first_low = np.where(low, hd, np.float32(np.inf)).min(axis=0) if low.any() else None
     # nearest obstacle return per column: the minimum of hd over obst (min is exact in any order)
     np.copyto(hd, np.float32(np.inf), where=~obst)
     first = hd.min(axis=0)
-    run = np.where(low, np.float32(np.nan), r) if low.any() else r
-    reach = dense_ground_reach(run, sensor, hv, hmin, view) if hv > 0 else np.zeros(r.shape[1])
+    reach = dense_ground_reach(r, sensor, hv, hmin, view) if hv > 0 else np.zeros(r.shape[1])
     free_w = np.minimum(np.minimum(first, reach), view)
+    if first_low is not None:
+        free_w = np.minimum(free_w, first_low)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)
     first_full = np.full(sensor.columns, np.inf)

@@ -4,8 +4,8 @@ is never seen through, even where j's beams meet it only below zeta^z.
 A return counts as an obstacle return only above zeta^z; below it, a hit on the obstacle
 read as a ground sample of the ground-density run (visibility.view_radii /
 dense_ground_reach: adjacent beams close enough to catch any obstacle of
-``min_obstacle_height_m``). Now a return above the ground's noise band is no ground sample,
-and the criterion holds for the part of an obstacle above that band. A thin plate
+``min_obstacle_height_m``). Now a return above the ground's noise band ends the column's
+free space, and the criterion holds for the part of an obstacle above that band. A thin plate
 of height H >= min_obstacle_height_m in front of neighbour j: a victim's return on its face
 (between zeta^z and H) must not lie in j's free space (before the fix, j's free space
 passed through 0.51-0.53 m adversarial objects that j's beams met only below 0.2 m, and
