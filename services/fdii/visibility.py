@@ -128,7 +128,18 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
                column_mask: np.ndarray | None = None) -> FreeSpace:
     """Free space of sensor j from its organised scan (the non-obstacle scan-covered area I_j)."""
     h = float(sensor_xyz[2])
-    near, view = view_radii(sensor, h, min_obstacle_height_m)
+    near, _ = view_radii(sensor, h, min_obstacle_height_m)
+    # Ground samples. The ground is z = 0 and the sensor height is stated exactly, so a ground
+    # return's z lies within zn (_ground_noise_m) of 0; a return between zn and zeta^z hit
+    # something above the ground that the detector ignores (e.g. an obstacle's base below
+    # zeta^z): the column's free space ends there, as at an obstacle return. An obstacle met at
+    # a true height above 2 zn is then never taken for ground, so the ground-density guarantee
+    # is the same criterion with the plane z = 2 zn as the ground (heights h - 2 zn and H - 2 zn;
+    # the beams cross it at (h - 2 zn) / tan(-el)). Before, a 0.5 m obstacle that j's beams met
+    # only below zeta^z counted as ground, and j's free space passed through it.
+    zn = _ground_noise_m(sensor)
+    hv, hmin = max(h - 2.0 * zn, 0.0), max(float(min_obstacle_height_m) - 2.0 * zn, 0.0)
+    _, view = view_radii(sensor, hv, hmin)
     r = np.asarray(ranges_m, dtype=np.float32)
     el = sensor.elevation_rad[:, None]
     with np.errstate(invalid="ignore"):
@@ -137,10 +148,16 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
         z += h  # h + r sin(el), in place (the same float32 sums)
         obst = np.greater(z, zeta_z_m, out=np.empty(r.shape, dtype=bool))
         obst &= np.isfinite(r)
+        low = (z > zn) & ~obst   # above the ground's noise, at or below zeta^z (NaN: False)
+    # nearest low hit per column (above the ground's noise, at or below zeta^z)
+    first_low = np.where(low, hd, np.float32(np.inf)).min(axis=0) if low.any() else None
     # nearest obstacle return per column: the minimum of hd over obst (min is exact in any order)
     np.copyto(hd, np.float32(np.inf), where=~obst)
     first = hd.min(axis=0)
-    free_w = np.minimum(np.minimum(first, dense_ground_reach(r, sensor, h, min_obstacle_height_m, view)), view)
+    reach = dense_ground_reach(r, sensor, hv, hmin, view) if hv > 0 else np.zeros(r.shape[1])
+    free_w = np.minimum(np.minimum(first, reach), view)
+    if first_low is not None:
+        free_w = np.minimum(free_w, first_low)
     cols = (column_start + np.arange(r.shape[1])) % sensor.columns
     free_full = np.zeros(sensor.columns)
     first_full = np.full(sensor.columns, np.inf)
@@ -149,6 +166,20 @@ def free_space(ranges_m: np.ndarray, sensor: SensorModel, sensor_xyz: np.ndarray
     free_full[cols] = free_w
     first_full[cols] = first
     return FreeSpace(np.asarray(sensor_xyz, float), float(yaw_rad), sensor, free_full, first_full, near, view)
+
+
+#: Range error of a neighbour's scan beyond the noise bound: the scan codec's 1 cm
+#: quantisation (proto.scan_codec, half a step), and float32 rounding of z.
+RANGE_QUANT_M = 0.005
+Z_ROUND_M = 1e-4
+
+
+def _ground_noise_m(sensor: SensorModel) -> float:
+    """How far a ground return's z can lie from 0: the range error (zeta_n plus the codec's
+    quantisation) along the steepest downward beam, plus float32 rounding."""
+    down = sensor.elevation_rad[sensor.elevation_rad < -1e-6]
+    s = float(np.sin(-down).max()) if down.size else 0.0
+    return (float(sensor.noise_bound_m) + RANGE_QUANT_M) * s + Z_ROUND_M
 
 
 def dense_ground_reach(r: np.ndarray, sensor: SensorModel, height_m: float, min_obstacle_height_m: float,
