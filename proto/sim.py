@@ -18,9 +18,11 @@ from proto.keys import check_vehicle_id
 from proto.scan import MAX_COORD_M, BodySize, Pose, SensorModel, _vid
 from proto.wire import Reader, pack_array
 
-#: bounds on SimLidar's localisation lag and odometry speed
+#: bounds on SimLidar's localisation lag and odometry speed and yaw rate (a point-mass
+#: vehicle's heading follows its velocity and may turn by pi in one 3 ms step near rest)
 MAX_POSE_LAG_NS = 10_000_000_000
 MAX_SPEED_MPS = 200.0
+MAX_YAW_RATE_RADPS = 1000.0
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,7 @@ class SimLidar:
                    r.int("pose_lag_ns", 0, MAX_POSE_LAG_NS, default=0),
                    (r.float("odom_vx_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
                     r.float("odom_vy_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
-                    r.float("odom_wz_radps", -100.0, 100.0, default=0.0)))
+                    r.float("odom_wz_radps", -MAX_YAW_RATE_RADPS, MAX_YAW_RATE_RADPS, default=0.0)))
 
 
 CONTROL_MODELS = ("none", "double_integrator", "bicycle")

@@ -80,7 +80,7 @@ def sim_lidars(draw):
                                                 st.floats(0, float(np.float32(s.max_range_m * 0.999)), width=32))))
     extra = draw(hnp.arrays(np.float32, st.tuples(st.integers(0, 10), st.just(3)),
                             elements=st.floats(-2000, 2000, width=32)))
-    twist = draw(st.tuples(st.floats(-200, 200), st.floats(-200, 200), st.floats(-100, 100)))
+    twist = draw(st.tuples(st.floats(-200, 200), st.floats(-200, 200), st.floats(-1000, 1000)))
     return SimLidar(draw(ids), draw(u63), draw(u63), draw(poses), draw(poses), draw(bodies), s, ranges, extra,
                     draw(st.integers(0, 10_000_000_000)), twist)
 
