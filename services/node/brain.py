@@ -66,8 +66,13 @@ class VehicleConfig:
     """Range quantisation of the scan codec [m] (error <= step/2)."""
     roi_margin_m: float = 4.0
     """Margin around our boxes and residual clusters in the region we ask about [m]."""
-    max_stamp_skew_s: float = 0.15
-    """A neighbour frame further than this from our stamp is stale: not used [s]."""
+    max_stamp_skew_s: float = 0.05
+    """A neighbour frame further than this from our stamp is stale: not used [s]. Half a
+    10 Hz LiDAR period: the neighbour's frame from the period before (100 ms older, what a
+    late neighbour would otherwise answer with) is never evidence, since a car that moved
+    in those 100 ms would be "seen through" where our scan has it (no motion bound enters
+    the tolerances). Unsynchronised sensors up to 50 ms apart are still paired; that motion
+    is not bounded either."""
     prefetch_margin_m: float = 2.0
     """Early query: before perceiving a frame we already ask for the previous frame's ROI
     grown by this much (what we and the obstacles move in one LiDAR period); an answer

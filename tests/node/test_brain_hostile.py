@@ -76,13 +76,17 @@ def _mutations(good: bytes):
     yield "truncated", good[: len(good) // 2]
     yield "wrong_sender", encode(replace(sf, vehicle_id="C"))
     yield "stale", encode(replace(sf, stamp_ns=sf.stamp_ns + 5 * 10**9))
+    # a neighbour frame one LiDAR period (100 ms) from ours: a car that moved in between
+    # would be "seen through" where our scan has it, so it is no evidence either
+    yield "other_period", encode(replace(sf, stamp_ns=sf.stamp_ns + 100_000_000))
     yield "far_pose", encode(replace(sf, pose=Pose(sf.pose.x_m + 5000.0, sf.pose.y_m, sf.pose.z_m, 0.0),
                                      body_pose=Pose(sf.pose.x_m + 5000.0, sf.pose.y_m, 0.0, 0.0)))
     yield "bad_scan", encode(replace(sf, scan=b"not a scan"))
     yield "shape", encode(replace(sf, column_count=max(1, sf.column_count - 1)))
 
 
-@pytest.mark.parametrize("case", ["garbage", "truncated", "wrong_sender", "stale", "far_pose", "bad_scan", "shape"])
+@pytest.mark.parametrize("case", ["garbage", "truncated", "wrong_sender", "stale", "other_period", "far_pose",
+                                  "bad_scan", "shape"])
 def test_bad_reply_is_refused_counted_and_unverified(frame0, case):
     brains, frames = _brains(frame0)
     bad = dict(_mutations(_good_reply(brains, frames)))[case]
