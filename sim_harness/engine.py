@@ -29,6 +29,7 @@ from proto.control import ControlCommand
 from proto.scan import Pose
 from proto.sim import SimLidar, SimMap, SimState
 from sim_harness import attacker, truth as T
+from sim_harness.geometry import wrap_angle
 from sim_harness.lidar import make_request, sensor_model
 from sim_harness.raycast import LidarCaster, world_directions
 from sim_harness.scenario import Scenario
@@ -155,7 +156,7 @@ class Simulation:
         (t0, p0), (t1, p1) = self._history[-2], self._history[-1]
         dt = (t1 - t0) * 1e-9
         (x0, y0, a0), (x1, y1, a1) = p0[vid], p1[vid]
-        dyaw = math.remainder(a1 - a0, math.tau)
+        dyaw = float(wrap_angle(a1 - a0))
         return (x1 - x0) / dt, (y1 - y0) / dt, dyaw / dt
 
     def _lidar_frame(self, stamp: int, poses):

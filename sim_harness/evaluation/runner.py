@@ -137,8 +137,9 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     out.append(parse_scenario(follow, "closed-loop:control-pra-follow"))
     crossings = [(f"control-pra-cross-{v:.1f}", -8.0, v) for v in (0.8, 1.0)]
     if crossing_grid:
+        named = {(x, v) for _, x, v in crossings}
         crossings += [(f"cross-x{x:.0f}-v{v:.1f}", x, v) for x in CROSSING_GRID[0] for v in CROSSING_GRID[1]
-                      if not (x == -8.0 and v in (0.8, 1.0))]          # those two are above
+                      if (x, v) not in named]
     for name, x0, speed in crossings:  # a pedestrian crossing A's path, kept hidden from A by the spoofer
         cross = copy.deepcopy({**base, "name": f"closed-{name}"})
         cross["obstacles"] = [{"id": "ped1", "kind": "pedestrian", "position": [x0, 133.0], "radius": 0.3,
