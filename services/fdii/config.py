@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from services.fdii.registration import RegistrationConfig
 from services.perception.config import PerceptionConfig
 
 
@@ -33,12 +34,16 @@ class FdiiConfig:
     """Grid spacing of the samples that check a neighbour saw all of an area."""
     ego_radius_m: float = 0.0
     """Unsafe polygons are inflated by this radius (ego footprint) before the half-planes."""
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    """Relative pose registration of the neighbours' scans (only with a stated pose error)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.perception, PerceptionConfig):
             raise ValueError("FdiiConfig.perception must be a PerceptionConfig")
+        if not isinstance(self.registration, RegistrationConfig):
+            raise ValueError("FdiiConfig.registration must be a RegistrationConfig")
         for f in fields(self):
-            if f.name == "perception":
+            if f.name in ("perception", "registration"):
                 continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

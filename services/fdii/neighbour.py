@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -38,6 +38,11 @@ class NeighbourView:
     extra_points_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     column_start: int = 0
     perception: Perception | None = None
+    map_pose_stddev: tuple[float, float] | None = None
+    """(position, yaw) 1-sigma of this view's frame against the default map (world frame):
+    None = the sensor's stated ones. A view registered to the victim's frame
+    (registration.register_view) carries sigmas relative to the victim in ``sensor`` and the
+    victim's bound plus the registration's here."""
 
     def known_body(self) -> KnownBody | None:
         """This vehicle's reported body (explains its car in the others' scans)."""
@@ -153,7 +158,9 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
     obs = observe_above(r, nb.extra_points_m, s, pose, config.zeta_z_m, nb.column_start, win_mask)
     fs = free_space(r, s, sensor_xyz, pose.yaw_rad, config.zeta_z_m, config.min_obstacle_height_m,
                     nb.column_start, win_mask)
-    on_map = map_mask_bounded(obs.points_m, static_map, sensor_xyz, s, config.map_margin_m, config.k_sigma)
+    s_map = s if nb.map_pose_stddev is None else \
+        replace(s, pose_position_stddev_m=nb.map_pose_stddev[0], pose_yaw_stddev_rad=nb.map_pose_stddev[1])
+    on_map = map_mask_bounded(obs.points_m, static_map, sensor_xyz, s_map, config.map_margin_m, config.k_sigma)
     pts, col = obs.points_m[~on_map], obs.column[~on_map]
     free = np.ones(pts.shape[0], dtype=bool)
     groups: list[tuple[np.ndarray, np.ndarray, str, int]] = []

@@ -14,6 +14,7 @@ from proto.sim import SimMap
 from services.fdii.config import FdiiConfig
 from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
+from services.fdii.registration import Registration, register_view, stated_bounds, victim_cloud
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
 from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, needs_cells, regions_for_areas,
@@ -24,7 +25,9 @@ from services.perception.cluster import grid_components, split_labels
 from services.perception.occupied_area import (Area, body_area, body_shadow_area, occupied_area, occupied_areas,
                                               wall_shadow)
 from services.perception.prune import wall_footprint
+from services.perception.observation import observe_above
 from services.perception.pipeline import Perception, perceive
+from services.perception.reuse import same_explanation
 
 
 @dataclass(frozen=True, eq=False)
@@ -251,6 +254,31 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     return verdicts, unsafe
 
 
+def register_neighbours(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
+                        static_map: SimMap | None = None) -> tuple[list[NeighbourView], dict[str, Registration]]:
+    """Each neighbour's view registered to the victim's frame where the check passes
+    (registration.register_view; nothing to do without a stated pose error), and the
+    registrations that were applied, by neighbour id."""
+    rc, pc = config.registration, config.perception
+    if not rc.enabled or not neighbours:
+        return list(neighbours), {}
+    if not any(stated_bounds(victim.sensor, nb.sensor, pc.k_sigma) > (0.0, 0.0) for nb in neighbours):
+        return list(neighbours), {}
+    if victim.perception is not None:
+        pts = victim.perception.observation.points_m
+    else:
+        pts = observe_above(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose, pc.zeta_z_m,
+                            victim.column_start).points_m
+    cloud = victim_cloud(pts, victim, pc.zeta_z_m, pc.k_sigma, static_map, pc.map_margin_m, rc.cell_m)
+    out, applied = [], {}
+    for nb in neighbours:
+        v, reg = register_view(cloud, victim, nb, pc.k_sigma, pc.zeta_z_m, rc, static_map, pc.map_margin_m)
+        out.append(v)
+        if reg.ok:
+            applied[nb.vehicle_id] = reg
+    return out, applied
+
+
 def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
              static_map: SimMap | None, seq: int, stamp_ns: int, missing: tuple[str, ...] | list[str] = (),
              cpu_stage_ms: dict[str, float] | None = None, areas: VictimAreas | None = None) -> FdiiReport:
@@ -272,6 +300,13 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
         raise ValueError("neighbours must be distinct vehicles other than the victim")
     pc = config.perception
     t0, c0 = time.perf_counter(), time.thread_time()
+    neighbours, registered = register_neighbours(victim, neighbours, config, static_map)
+    if registered and victim.perception is not None:
+        # the registered bodies are where the victim's perception must look for them
+        kbs = [kb for kb in _known_bodies(victim, neighbours) if kb.vehicle_id != victim.vehicle_id]
+        if not same_explanation(victim.perception, kbs, pc):
+            victim = replace(victim, perception=None)
+        areas = None
     known_all = _known_bodies(victim, neighbours)
     others = [kb for kb in known_all if kb.vehicle_id != victim.vehicle_id]
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
@@ -291,12 +326,17 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     cuts = np.cumsum([0] + [q.shape[0] for q in subj])
     allp = np.concatenate(subj) if subj else np.zeros((0, 3))
     passed = {}
+    # a registered neighbour is in the victim's frame: its sensor's sigmas are the relative
+    # ones, and the victim's own pose bound does not enter the pair's tests
+    exact = replace(p.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+    pair = {nb.vehicle_id: exact if nb.vehicle_id in registered else p.sensor for nb in nbs}
     for nb in nbs:
-        ev = beam_evidence(allp, nb, p.sensor_xyz, p.sensor, pc.k_sigma)
+        ev = beam_evidence(allp, nb, p.sensor_xyz, pair[nb.vehicle_id], pc.k_sigma)
         passed[nb.vehicle_id] = [ev[lo:hi] for lo, hi in zip(cuts[:-1], cuts[1:])]
     # Lemma 2 for every subject against each neighbour, one pass per neighbour (scan_match_many)
     subj_match = _subjects(p, nbs, passed, victim_body, pc)
-    ev = {nb.vehicle_id: scan_match_many(subj_match[nb.vehicle_id], nb, p.sensor_xyz, p.sensor, pc.k_sigma)
+    ev = {nb.vehicle_id: scan_match_many(subj_match[nb.vehicle_id], nb, p.sensor_xyz, pair[nb.vehicle_id],
+                                         pc.k_sigma)
           for nb in nbs}
     nk = len(p.boxes)
     box_dec = [decide_box([ev[nb.vehicle_id][i] for nb in nbs], config) for i in range(nk)]

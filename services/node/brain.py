@@ -37,6 +37,7 @@ from services.node.fdii_adapter import FdiiStage, neighbour_view
 from services.node.frames import FrameRing, StoredFrame, column_window, crop, direct_window, mm_box, window_view
 from services.node.localisation import pose_at_stamp
 from services.node.plausibility import Plausibility
+from services.perception.geometry import oriented_rectangle
 
 
 #: Secure mode: a neighbour's message more than this far from our clock is stale/future [s].
@@ -244,18 +245,27 @@ class VehicleBrain:
         if stored is None or stored.lidar is not lidar:
             raise ValueError("perceive_frame: give it the frame receive_lidar returned")
         perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
-        roi = self._roi(occupied)
+        roi = self._roi(occupied, lidar)
         self._last_roi = roi
         return OwnFrame(lidar, stored, occupied, encode(occupied, **self._encode_kw), perception, roi,
                         encode_kw=self._encode_kw)
 
-    def _roi(self, occupied: OccupiedAreas) -> tuple[float, float, float, float] | None:
+    def _roi(self, occupied: OccupiedAreas, lidar: SimLidar | None = None) -> tuple[float, float, float, float] | None:
         """World box we ask neighbours about: our occupied areas (obstacles and residual
         clusters with their shadows, the reported bodies and what they hide), plus a margin.
-        None when there is nothing to verify (no area at all): no query is needed."""
+        None when there is nothing to verify (no area at all): no query is needed.
+
+        With a stated pose error the box also covers our own body (``lidar``'s): a
+        neighbour's returns on it register its scan to our frame (services.fdii.registration)."""
         if not occupied.areas:
             return None
-        allp = np.vstack([a.polygon_m for a in occupied.areas])
+        polys = [a.polygon_m for a in occupied.areas]
+        s = None if lidar is None else lidar.sensor
+        if s is not None and lidar.body is not None and (s.pose_position_stddev_m > 0 or s.pose_yaw_stddev_rad > 0):
+            bp = lidar.body_pose
+            polys.append(oriented_rectangle(np.array([bp.x_m, bp.y_m]), lidar.body.length_m, lidar.body.width_m,
+                                            bp.yaw_rad))
+        allp = np.vstack(polys)
         m = self.config.roi_margin_m
         return mm_box((float(allp[:, 0].min() - m), float(allp[:, 1].min() - m),
                        float(allp[:, 0].max() + m), float(allp[:, 1].max() + m)))

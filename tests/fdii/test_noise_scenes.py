@@ -28,3 +28,17 @@ def test_attack_free_frames_under_pose_noise_are_no_attack(name: str) -> None:
             truth = next(t for t in res.truth if t.vehicles and t.vehicles[vid].seq == rep.seq).vehicles[vid]
             if truth.label == "NONE":
                 assert rep.attack_class not in ATTACKS, (name, vid, rep.seq, rep.attack_class)
+
+
+@pytest.mark.parametrize("name,victim", [("gen-pra-2024-0004-pra2", "A"), ("gen-neo-2024-0001", "A")])
+def test_registration_names_the_attack_under_pose_noise(name: str, victim: str) -> None:
+    """With the stated 0.2 m / 0.2 deg pose error the victim's frames read AO (PRA2 scene)
+    and UNVERIFIED (NEO scene) before the neighbours' scans were registered to the victim's
+    frame (services.fdii.registration): the 1.2 m pose margin swallowed what j sees. With
+    registration every frame names the attack of the ground truth."""
+    sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
+    res = run_inprocess(sc)
+    got = [rep.attack_class for rep in res.reports[victim]]
+    want = [next(t for t in res.truth if t.vehicles and t.vehicles[victim].seq == rep.seq).vehicles[victim].label
+            for rep in res.reports[victim]]
+    assert got == want

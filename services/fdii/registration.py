@@ -1,0 +1,466 @@
+"""Relative pose registration of a neighbour's scan to the victim's frame (beyond the paper).
+
+The paper takes the shared poses x_j as exact. With a stated pose error (e.g. 0.2 m /
+0.2 deg, GNSS-grade), every comparison of the victim's points with a neighbour's areas
+must allow k (sigma_A + sigma_j) + k (sigma_yaw,A + sigma_yaw,j) d: about 1.2 m at k = 3,
+which swallows most of what Lemma 2 tells apart (a PRA2 cylinder of 1.3 m radius that j
+partly sees reads PRA3). What Lemma 2 needs is not the world pose but the *relative* pose
+of j's frame in A's frame, and that the two scans measure directly: both LiDARs see the
+same walls, parked objects and each other's bodies (each vehicle knows its own body box
+exactly in its own frame).
+
+:func:`register` estimates the 2-D rigid correction M = (t, theta) about j's sensor
+position c that maps j's believed frame onto A's believed frame, by robust point-to-line
+ICP on the bird's-eye view of both scans' obstacle returns (z > zeta^z), with each
+vehicle's own body outline (the edges the other can see) added to its own point set.
+Its result is kept only if it is *checked*:
+
+- at least ``min_inliers`` correspondences within the final gate;
+- the correction lies within the prior bound (k (sigma_A + sigma_j), and likewise for yaw):
+  a correction the stated bounds rule out is a wrong minimum, not a measurement;
+- the estimate is well conditioned in *every* direction: the Gauss-Newton covariance
+  ``covariance_inflation`` s^2 H^-1 (s: the inlier residual scale, floored at the range
+  noise) gives sigma_t = sqrt(lambda_max) and sigma_theta below the prior ones. A street of
+  two parallel walls leaves the along-street direction free: then H is near singular there,
+  sigma_t is large and the registration is refused (the stated bounds stay);
+- sigma_t and sigma_theta are floored (``min_position_stddev_m``, ``min_yaw_stddev_rad``)
+  for what the model leaves out (objects moving within the stamp skew, surface sampling).
+
+A checked registration replaces j's pose by the corrected one and j's stated pose sigmas by
+(sigma_t, sigma_theta) *relative to A*: in the pair tests A's own pose sigma is then 0
+(both sets of points are in A's frame). Against the default map (world frame) j's points
+carry A's bound plus the registration's (``NeighbourView.map_pose_stddev``).
+
+Threat model: only one LiDAR is compromised. Spoofed points in A's scan have no
+counterpart in j's (j sees through them or is shadowed): they fall outside the gate. A
+removal hides returns from A: j's points there have no counterpart either. Both are a small
+share of the correspondences (walls, bodies, other objects), and the trimmed estimate with
+the prior-bound check cannot be moved further than the stated bounds already allow.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from scipy.spatial import cKDTree
+
+from proto.scan import Pose
+from services.perception.geometry import oriented_rectangle
+
+
+@dataclass(frozen=True)
+class RegistrationConfig:
+    """Parameters of :func:`register` (see the module docstring)."""
+
+    enabled: bool = True
+    cell_m: float = 0.1
+    """Bird's-eye-view grid the points are thinned to (one mean point per cell)."""
+    normal_neighbours: int = 6
+    """Points per local line fit (the target's normals)."""
+    min_linearity: float = 0.6
+    """A target point whose local fit is less line-like than this is matched point-to-point."""
+    final_gate_m: float = 0.3
+    """Correspondence gate at convergence [m]."""
+    max_iterations: int = 40
+    min_inliers: int = 40
+    covariance_inflation: float = 10.0
+    """Factor on s^2 H^-1: neighbouring residuals are not independent (surfaces sampled on a grid)."""
+    min_position_stddev_m: float = 0.05
+    min_yaw_stddev_rad: float = math.radians(0.05)
+    max_points: int = 2000
+    """At most this many thinned source points are used (evenly strided)."""
+    min_peak_margin: float = 15.0
+    """The estimate's translation must explain this many more source points than any offset
+    more than ``peak_separation_m`` away (translation_peak), else it is ambiguous."""
+    peak_separation_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "enabled":
+                if not isinstance(v, bool):
+                    raise ValueError("RegistrationConfig.enabled must be a bool")
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"RegistrationConfig.{f.name} must be a finite number >= 0, got {v!r}")
+        if self.cell_m <= 0 or self.final_gate_m <= 0 or self.normal_neighbours < 3:
+            raise ValueError("RegistrationConfig: cell_m and final_gate_m must be > 0, normal_neighbours >= 3")
+        if not 0.0 <= self.min_linearity < 1.0:
+            raise ValueError("RegistrationConfig.min_linearity must be in [0, 1)")
+
+
+@dataclass(frozen=True)
+class Registration:
+    """The correction M (t [m], theta [rad] about ``pivot_xy``) and its 1-sigma bounds.
+
+    ``ok`` is False (with ``reason``) when the estimate failed a check; then nothing is applied."""
+
+    ok: bool
+    reason: str
+    t_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    theta_rad: float = 0.0
+    pivot_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    position_stddev_m: float = math.inf
+    yaw_stddev_rad: float = math.inf
+    inliers: int = 0
+    rms_m: float = math.nan
+
+    def apply_xy(self, xy: np.ndarray) -> np.ndarray:
+        """M(p) = R(theta) (p - c) + c + t for points (n, 2)."""
+        c, s = math.cos(self.theta_rad), math.sin(self.theta_rad)
+        d = np.asarray(xy, float) - self.pivot_xy
+        return np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], axis=1) + self.pivot_xy + self.t_xy
+
+    def apply_pose(self, pose: Pose) -> Pose:
+        """The pose moved by M (position and yaw)."""
+        x, y = self.apply_xy(np.array([[pose.x_m, pose.y_m]]))[0]
+        return Pose(float(x), float(y), pose.z_m, pose.yaw_rad + self.theta_rad)
+
+
+def thin(points_xy: np.ndarray, cell_m: float) -> np.ndarray:
+    """One mean point per occupied ``cell_m`` grid cell (the bird's-eye view, evenly weighted)."""
+    p = np.asarray(points_xy, float)
+    p = p[np.isfinite(p).all(axis=1)]
+    if p.shape[0] == 0:
+        return np.zeros((0, 2))
+    key = np.floor(p / cell_m).astype(np.int64)
+    _, inv, counts = np.unique(key[:, 0] * 4_000_003 + key[:, 1], return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    out = np.stack([np.bincount(inv, p[:, 0], counts.size), np.bincount(inv, p[:, 1], counts.size)], axis=1)
+    return out / counts[:, None]
+
+
+def visible_outline(footprint_m: np.ndarray, viewer_xy: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples (n, 2) and outward normals (n, 2) of the footprint's edges that face ``viewer_xy``
+    (the sides another LiDAR there can see), every ``spacing_m``."""
+    f = np.asarray(footprint_m, float)
+    ctr = f.mean(axis=0)
+    pts, nrm = [], []
+    for i in range(f.shape[0]):
+        a, b = f[i], f[(i + 1) % f.shape[0]]
+        e = b - a
+        ln = float(np.hypot(*e))
+        if ln < 1e-9:
+            continue
+        n = np.array([e[1], -e[0]]) / ln
+        if np.dot(n, (a + b) / 2 - ctr) < 0:
+            n = -n
+        if np.dot(n, viewer_xy - (a + b) / 2) <= 0:
+            continue
+        k = max(int(ln / spacing_m), 1)
+        s = (np.arange(k) + 0.5) / k
+        pts.append(a[None, :] + s[:, None] * e[None, :])
+        nrm.append(np.repeat(n[None, :], k, axis=0))
+    if not pts:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    return np.concatenate(pts), np.concatenate(nrm)
+
+
+def line_normals(points_xy: np.ndarray, tree: cKDTree, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(unit normals (n, 2), linearity (n,)) of each point's local fit over its k nearest points:
+    the normal is the minor axis of their covariance; linearity 1 - lambda_min / lambda_max."""
+    n = points_xy.shape[0]
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    kk = min(k, n)
+    _, idx = tree.query(points_xy, k=kk)
+    idx = np.asarray(idx).reshape(n, kk)
+    q = points_xy[idx]
+    q = q - q.mean(axis=1, keepdims=True)
+    cxx = (q[:, :, 0] ** 2).mean(axis=1)
+    cyy = (q[:, :, 1] ** 2).mean(axis=1)
+    cxy = (q[:, :, 0] * q[:, :, 1]).mean(axis=1)
+    major = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+    tr, det = cxx + cyy, cxx * cyy - cxy ** 2
+    disc = np.sqrt(np.maximum(tr ** 2 / 4 - det, 0.0))
+    lmax, lmin = tr / 2 + disc, np.maximum(tr / 2 - disc, 0.0)
+    lin = np.where(lmax > 1e-12, 1.0 - lmin / np.maximum(lmax, 1e-12), 0.0)
+    return np.stack([-np.sin(major), np.cos(major)], axis=1), lin
+
+
+def _rot(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray, prior_position_m: float,
+             prior_yaw_rad: float, noise_m: float, cfg: RegistrationConfig,
+             target_fixed: tuple[np.ndarray, np.ndarray] | None = None,
+             target_wall_normals: np.ndarray | None = None, source_on_wall: np.ndarray | None = None
+             ) -> Registration:
+    """M = (t, theta) about ``pivot_xy`` with M(source) on target (robust point-to-line ICP).
+
+    ``target_xy``: the victim's thinned obstacle returns (its frame); ``source_xy``: the
+    neighbour's (its believed frame), its own visible body outline included;
+    ``target_fixed``: (points, normals) with exact normals (the victim's own visible body
+    outline). ``target_wall_normals`` (n, 2): for the target points on a default-map wall
+    that wall's unit normal, NaN elsewhere; ``source_on_wall``: the source points on a wall.
+    Wall points are matched only to wall points, point-to-line with the map's normal: they
+    fix the lateral position and the yaw and say nothing along the wall. Everything else
+    (objects, bodies) is matched to everything else; its translation landscape
+    (:func:`translation_peak`) must have one distinct peak where ICP ends.
+    ``prior_position_m`` / ``prior_yaw_rad``: the k-sigma bounds the stated poses allow on
+    the relative error (the correction must lie within them; the first gate is derived from
+    them). ``noise_m``: the 1-sigma range noise (floor of the residual scale).
+    """
+    tgt = np.asarray(target_xy, float).reshape(-1, 2)
+    src = np.asarray(source_xy, float).reshape(-1, 2)
+    tw = np.full(tgt.shape, np.nan) if target_wall_normals is None else np.asarray(target_wall_normals, float)
+    sw = np.zeros(src.shape[0], bool) if source_on_wall is None else np.asarray(source_on_wall, bool)
+    t_wall = np.isfinite(tw).all(axis=1)
+    to = tgt[~t_wall]
+    fixed_n = np.zeros((0, 2))
+    if target_fixed is not None and target_fixed[0].shape[0]:
+        to = np.concatenate([to, target_fixed[0]])
+        fixed_n = np.asarray(target_fixed[1], float)
+    tw_pts, tw_n = tgt[t_wall], tw[t_wall]
+    if src.shape[0] > cfg.max_points:
+        keep = np.arange(0, src.shape[0], int(math.ceil(src.shape[0] / cfg.max_points)))
+        src, sw = src[keep], sw[keep]
+    so, s_w = src[~sw], src[sw]
+    if tgt.shape[0] + fixed_n.shape[0] < cfg.min_inliers or src.shape[0] < cfg.min_inliers:
+        return Registration(False, f"too few points (victim {tgt.shape[0]}, neighbour {src.shape[0]})")
+    if to.shape[0] < 3 or so.shape[0] < 3:
+        return Registration(False, "no object or body returns to fix the position along the walls")
+    n_free = to.shape[0] - fixed_n.shape[0]
+    tree_o = cKDTree(to)
+    nrm, lin = line_normals(to[:n_free], cKDTree(to[:n_free]) if n_free >= 3 else tree_o, cfg.normal_neighbours) \
+        if n_free else (np.zeros((0, 2)), np.zeros(0))
+    nrm_o = np.concatenate([nrm, fixed_n])
+    line_o = np.concatenate([lin >= cfg.min_linearity, np.ones(fixed_n.shape[0], bool)])
+    tree_w = cKDTree(tw_pts) if tw_pts.shape[0] else None
+    c = np.asarray(pivot_xy, float)
+    d_max = float(np.hypot(*(src - c).T).max())
+    gate = min(max(prior_position_m + prior_yaw_rad * d_max, cfg.final_gate_m), 3.0)
+    rel_o, rel_w = so - c, s_w - c
+
+    def system(t: np.ndarray, th: float, gate_m: float) -> tuple[np.ndarray, np.ndarray, int]:
+        R = _rot(th)
+        po = rel_o @ R.T + c + t
+        d, j = tree_o.query(po, distance_upper_bound=gate_m)
+        ok = np.isfinite(d)
+        J, r = _rows(po[ok], to[j[ok]], nrm_o[j[ok]], line_o[j[ok]], c + t)
+        n_ok = int(ok.sum())
+        if tree_w is not None and rel_w.shape[0]:
+            pw = rel_w @ R.T + c + t
+            d, j = tree_w.query(pw, distance_upper_bound=gate_m)
+            okw = np.isfinite(d)
+            Jw, rw = _rows(pw[okw], tw_pts[j[okw]], tw_n[j[okw]], np.ones(int(okw.sum()), bool), c + t)
+            J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())
+        return J, r, n_ok
+
+    t, th = np.zeros(2), 0.0
+    for _ in range(2):  # ICP, then again from the translation peak if it lies elsewhere
+        for _it in range(int(cfg.max_iterations)):
+            J, r, n_ok = system(t, th, gate)
+            if n_ok < cfg.min_inliers:
+                return Registration(False, f"{n_ok} correspondences within {gate:.2f} m")
+            s_h = gate / 3.0  # Huber weights at a third of the gate
+            w = np.where(np.abs(r) <= s_h, 1.0, s_h / np.maximum(np.abs(r), 1e-12))
+            try:
+                step = -np.linalg.solve(J.T @ (J * w[:, None]) + 1e-9 * np.eye(3), J.T @ (w * r))
+            except np.linalg.LinAlgError:
+                return Registration(False, "singular normal equations")
+            t = t + step[:2]
+            th += float(step[2])
+            small = float(np.hypot(*step[:2])) < 1e-4 and abs(step[2]) < 1e-5
+            if gate > cfg.final_gate_m:
+                gate = max(cfg.final_gate_m, gate * 0.7)
+            elif small:
+                break
+        po = rel_o @ _rot(th).T + c + t
+        off, margin = translation_peak(to, po, prior_position_m, cfg)
+        if margin < cfg.min_peak_margin:
+            return Registration(False, f"ambiguous translation (peak margin {margin:.1f} < {cfg.min_peak_margin})")
+        if float(np.hypot(*off)) <= 1.5 * cfg.cell_m:
+            break
+        t = t + off
+    else:
+        return Registration(False, "the translation peak and the ICP estimate do not agree")
+    J, r, n_in = system(t, th, cfg.final_gate_m)
+    if n_in < cfg.min_inliers:
+        return Registration(False, f"{n_in} inliers at convergence", inliers=n_in)
+    m = r.shape[0]
+    s2 = max(float(r @ r) / max(m - 3, 1), noise_m ** 2)
+    try:
+        cov = cfg.covariance_inflation * s2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return Registration(False, "degenerate geometry (singular H)", inliers=n_in)
+    ev = np.linalg.eigvalsh(0.5 * (cov[:2, :2] + cov[:2, :2].T))
+    sig_t = max(math.sqrt(max(float(ev[-1]), 0.0)), cfg.min_position_stddev_m)
+    sig_th = max(math.sqrt(max(float(cov[2, 2]), 0.0)), cfg.min_yaw_stddev_rad)
+    rms = math.sqrt(float(r @ r) / m)
+    base = Registration(False, "", t, th, c, sig_t, sig_th, n_in, rms)
+    if float(np.hypot(*t)) > prior_position_m or abs(th) > prior_yaw_rad:
+        return replace(base, reason=f"correction ({float(np.hypot(*t)):.2f} m, {math.degrees(th):.2f} deg) "
+                                    f"outside the stated bounds")
+    return replace(base, ok=True, reason="registered")
+
+
+def wall_normals(points_xy: np.ndarray, on_wall: np.ndarray, walls) -> np.ndarray:  # noqa: ANN001
+    """(n, 2): for each point marked ``on_wall`` the unit normal of the nearest wall's centre
+    line (the map's exact direction), NaN for the others."""
+    out = np.full((points_xy.shape[0], 2), np.nan)
+    if not walls or not on_wall.any():
+        return out
+    q = points_xy[on_wall]
+    best = np.full(q.shape[0], np.inf)
+    nrm = np.zeros((q.shape[0], 2))
+    for w in walls:
+        a, b = np.asarray(w.start_m, float), np.asarray(w.end_m, float)
+        e = b - a
+        ln = float(np.hypot(*e))
+        if ln < 1e-9:
+            continue
+        u = np.clip(((q - a) @ e) / ln ** 2, 0.0, 1.0)
+        d = np.hypot(*(q - (a + u[:, None] * e)).T)
+        closer = d < best
+        best[closer] = d[closer]
+        nrm[closer] = np.array([-e[1], e[0]]) / ln
+    out[on_wall] = nrm
+    return out
+
+
+def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: float, cfg: RegistrationConfig
+                     ) -> tuple[np.ndarray, float]:
+    """(offset [m] of the best translation of the source, its margin over the best one more than
+    ``peak_separation_m`` away) on a ``cell_m`` grid within ``radius_m`` (correlative scan
+    matching): the score of an offset is the sum over source points of
+    exp(-d^2 / (2 cell^2)), d the distance to the nearest target point; the margin is thus
+    in source points explained, a distinct peak has support no offset elsewhere has."""
+    g = cfg.cell_m
+    k = max(int(math.ceil(radius_m / g)), 1)
+    src = source_xy if source_xy.shape[0] <= 2000 else source_xy[:: int(math.ceil(source_xy.shape[0] / 2000))]
+    lo = np.minimum(target_xy.min(axis=0), src.min(axis=0)) - (k + 2) * g
+    hi = np.maximum(target_xy.max(axis=0), src.max(axis=0)) + (k + 2) * g
+    shape = tuple(np.ceil((hi - lo) / g).astype(int) + 1)
+    occ = np.ones(shape, dtype=bool)
+    ti = np.floor((target_xy - lo) / g).astype(int)
+    occ[ti[:, 0], ti[:, 1]] = False
+    d = distance_transform_edt(occ) * g
+    L = np.exp(-0.5 * (d / g) ** 2)
+    si = np.floor((src - lo) / g).astype(int)
+    offs = np.arange(-k, k + 1)
+    score = np.empty((offs.size, offs.size))
+    for a, ox in enumerate(offs):
+        score[a] = L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0)
+    a1, b1 = np.unravel_index(int(np.argmax(score)), score.shape)
+    s1 = float(score[a1, b1])
+    far = np.hypot(*np.meshgrid(offs - offs[a1], offs - offs[b1], indexing="ij")) * g > cfg.peak_separation_m
+    s2 = float(score[far].max()) if far.any() else 0.0
+    return np.array([offs[a1] * g, offs[b1] * g]), s1 - s2
+
+
+def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray, pivot: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobian rows d r / d (t_x, t_y, theta) and residuals r: one row n . (p - q) per line
+    target, two rows (x and y of p - q) per point target; theta about the moved pivot."""
+    perp = np.stack([-(p[:, 1] - pivot[1]), p[:, 0] - pivot[0]], axis=1)
+    dl = p[line] - q[line]
+    nl = n[line]
+    J_l = np.concatenate([nl, (nl * perp[line]).sum(axis=1, keepdims=True)], axis=1)
+    r_l = (nl * dl).sum(axis=1)
+    pt = ~line
+    dp = p[pt] - q[pt]
+    k = int(pt.sum())
+    J_x = np.concatenate([np.tile([1.0, 0.0], (k, 1)), perp[pt][:, :1]], axis=1)
+    J_y = np.concatenate([np.tile([0.0, 1.0], (k, 1)), perp[pt][:, 1:]], axis=1)
+    return np.concatenate([J_l, J_x, J_y]), np.concatenate([r_l, dp[:, 0], dp[:, 1]])
+
+
+def body_outline(body_pose: Pose, length_m: float, width_m: float, viewer_xy: np.ndarray, spacing_m: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """visible_outline of a vehicle's body box seen from ``viewer_xy``."""
+    fp = oriented_rectangle(np.array([body_pose.x_m, body_pose.y_m]), length_m, width_m, body_pose.yaw_rad)
+    return visible_outline(fp, np.asarray(viewer_xy, float), spacing_m)
+
+
+def stated_bounds(victim_sensor, nb_sensor, k_sigma: float) -> tuple[float, float]:  # noqa: ANN001
+    """(position, yaw) k-sigma bounds the stated poses allow on j's pose relative to A's."""
+    return (k_sigma * (victim_sensor.pose_position_stddev_m + nb_sensor.pose_position_stddev_m),
+            k_sigma * (victim_sensor.pose_yaw_stddev_rad + nb_sensor.pose_yaw_stddev_rad))
+
+
+@dataclass(frozen=True, eq=False)
+class VictimCloud:
+    """The victim's side of every registration of a frame: its returns above the ground
+    (x, y) and which of them lie on a default-map wall (found with the victim's pose bound)."""
+
+    xy: np.ndarray
+    on_wall: np.ndarray
+    """(thinned once per frame, per kind: ``xy`` holds the object cells then the wall cells)"""
+
+
+def victim_cloud(victim_xyz_points: np.ndarray, victim, zeta_z_m: float, k_sigma: float,  # noqa: ANN001
+                 static_map=None, map_margin_m: float = 0.3, cell_m: float | None = None  # noqa: ANN001
+                 ) -> VictimCloud:
+    """VictimCloud of A's returns (world frame as A believes it), thinned to ``cell_m``."""
+    from services.perception.prune import map_mask_bounded
+
+    v = np.asarray(victim_xyz_points, float).reshape(-1, 3)
+    v = v[v[:, 2] > zeta_z_m]
+    walls = static_map is not None and bool(static_map.walls)
+    on = map_mask_bounded(v, static_map, np.array([victim.pose.x_m, victim.pose.y_m, victim.pose.z_m]),
+                          victim.sensor, map_margin_m, k_sigma) if walls else np.zeros(v.shape[0], bool)
+    cell = RegistrationConfig().cell_m if cell_m is None else cell_m
+    o, w = thin(v[~on, :2], cell), thin(v[on, :2], cell)
+    return VictimCloud(np.concatenate([o, w]), np.concatenate([np.zeros(o.shape[0], bool), np.ones(w.shape[0], bool)]))
+
+
+def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: float,  # noqa: ANN001
+                  cfg: RegistrationConfig, static_map=None, map_margin_m: float = 0.3):  # noqa: ANN001, ANN201
+    """(j's view in A's frame, the Registration) for one neighbour view ``nb`` (NeighbourView).
+
+    ``cloud``: A's returns (victim_cloud); ``victim``: A's own NeighbourView (pose, body);
+    ``static_map``: the default map whose walls fix the lateral position and yaw (each
+    side's wall returns found with its own pose bound). Refused registrations return ``nb``
+    unchanged."""
+    from services.perception.observation import observe_above
+    from services.perception.prune import map_mask_bounded
+
+    pos_b, yaw_b = stated_bounds(victim.sensor, nb.sensor, k_sigma)
+    if not cfg.enabled or (pos_b <= 0.0 and yaw_b <= 0.0):
+        return nb, Registration(False, "no stated pose error")
+    walls = tuple(static_map.walls) if static_map is not None else ()
+    src3 = observe_above(nb.ranges_m, nb.extra_points_m, nb.sensor, nb.pose, zeta_z_m, nb.column_start).points_m
+    c = np.array([nb.pose.x_m, nb.pose.y_m])
+    a_xy = np.array([victim.pose.x_m, victim.pose.y_m])
+    s_wall = map_mask_bounded(src3, static_map, np.array([nb.pose.x_m, nb.pose.y_m, nb.pose.z_m]), nb.sensor,
+                              map_margin_m, k_sigma) if walls else np.zeros(src3.shape[0], bool)
+    src_o, src_w = thin(src3[~s_wall, :2], cfg.cell_m), thin(src3[s_wall, :2], cfg.cell_m)
+    if nb.body_pose is not None and nb.body is not None:
+        outline = body_outline(nb.body_pose, nb.body.length_m, nb.body.width_m, a_xy, cfg.cell_m)[0]
+        src_o = np.concatenate([src_o, outline])
+    src = np.concatenate([src_o, src_w])
+    v, t_wall = cloud.xy, cloud.on_wall
+    if src.shape[0]:  # only the part of A's view the source can reach within the first gate
+        d_max = float(np.hypot(*(src - c).T).max())
+        pad = pos_b + yaw_b * d_max + cfg.final_gate_m
+        lo, hi = src.min(axis=0) - pad, src.max(axis=0) + pad
+        keep = (v[:, 0] >= lo[0]) & (v[:, 0] <= hi[0]) & (v[:, 1] >= lo[1]) & (v[:, 1] <= hi[1])
+        v, t_wall = v[keep], t_wall[keep]
+    tgt_o, tgt_w = v[~t_wall], v[t_wall]
+    tgt = np.concatenate([tgt_o, tgt_w])
+    t_n = np.concatenate([np.full(tgt_o.shape, np.nan), wall_normals(tgt_w, np.ones(tgt_w.shape[0], bool), walls)])
+    fixed = None
+    if victim.body_pose is not None and victim.body is not None:
+        fixed = body_outline(victim.body_pose, victim.body.length_m, victim.body.width_m, c, cfg.cell_m)
+    noise = max(victim.sensor.noise_bound_m, nb.sensor.noise_bound_m) / 3.0
+    on_wall = np.concatenate([np.zeros(src_o.shape[0], bool), np.ones(src_w.shape[0], bool)])
+    reg = register(tgt, src, c, pos_b, yaw_b, noise, cfg, fixed, t_n, on_wall)
+    if not reg.ok:
+        return nb, reg
+    # both bounds must improve: a direction the scans leave free (a street between two walls)
+    # is not measured, and a correction along it would not be bounded by the stated sigmas
+    if reg.position_stddev_m * k_sigma >= pos_b or reg.yaw_stddev_rad * k_sigma >= yaw_b:
+        return nb, replace(reg, ok=False, reason="not better than the stated bounds in every direction")
+    sig_t, sig_th = reg.position_stddev_m, reg.yaw_stddev_rad
+    sensor = replace(nb.sensor, pose_position_stddev_m=sig_t, pose_yaw_stddev_rad=sig_th)
+    out = replace(nb, pose=reg.apply_pose(nb.pose), sensor=sensor,
+                  body_pose=None if nb.body_pose is None else reg.apply_pose(nb.body_pose),
+                  map_pose_stddev=(victim.sensor.pose_position_stddev_m + sig_t,
+                                   victim.sensor.pose_yaw_stddev_rad + sig_th))
+    return out, reg

@@ -1,0 +1,174 @@
+"""Relative pose registration (services.fdii.registration): it recovers a rigid error within
+its stated bound, refuses what the scans cannot fix (a bare street between two walls), and
+is not moved by points only one side has (spoofed returns, hidden objects)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from proto.sim import Wall
+from services.fdii.registration import (Registration, RegistrationConfig, register, thin, visible_outline,
+                                        wall_normals)
+
+K = 3.0
+WALLS = (Wall((-40.0, -6.0), (40.0, -6.0)), Wall((-40.0, 6.0), (40.0, 6.0)))
+
+
+def _wall_points(rng: np.random.Generator, step: float = 0.05) -> np.ndarray:
+    x = np.arange(-35.0, 35.0, step)
+    pts = np.concatenate([np.stack([x, np.full_like(x, y)], axis=1) for y in (-5.75, 5.75)])
+    return pts + rng.normal(0.0, 0.01, pts.shape)
+
+
+def _box_points(center, length, width, yaw, step: float = 0.05) -> np.ndarray:  # noqa: ANN001
+    c, s = math.cos(yaw), math.sin(yaw)
+    hx, hy = length / 2, width / 2
+    corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]) @ np.array([[c, s], [-s, c]]) + center
+    out = []
+    for i in range(4):
+        a, b = corners[i], corners[(i + 1) % 4]
+        n = max(int(np.hypot(*(b - a)) / step), 1)
+        out.append(a + (np.arange(n) / n)[:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def _objects(rng: np.random.Generator) -> np.ndarray:
+    """Parked boxes and cars on both sides of the street: structure along the street."""
+    pts = [_box_points(np.array([x, y]), ln, w, yaw) for x, y, ln, w, yaw in
+           ((-12.0, -3.5, 4.5, 1.9, 0.05), (3.0, 3.6, 2.0, 1.0, 0.6), (15.0, -3.2, 4.2, 1.8, -0.1),
+            (22.0, 2.0, 0.8, 0.8, 0.3))]
+    return np.concatenate(pts) + rng.normal(0.0, 0.01, (sum(p.shape[0] for p in pts), 2))
+
+
+def _move(xy: np.ndarray, t: np.ndarray, th: float, pivot: np.ndarray) -> np.ndarray:
+    return Registration(True, "", t, th, pivot).apply_xy(xy)
+
+
+def _split(xy_wall: np.ndarray, xy_obj: np.ndarray, cell: float):  # noqa: ANN202
+    w, o = thin(xy_wall, cell), thin(xy_obj, cell)
+    pts = np.concatenate([o, w])
+    normals = np.concatenate([np.full(o.shape, np.nan), wall_normals(w, np.ones(w.shape[0], bool), WALLS)])
+    on = np.concatenate([np.zeros(o.shape[0], bool), np.ones(w.shape[0], bool)])
+    return pts, normals, on
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-0.006, 0.006), st.integers(0, 2 ** 31 - 1))
+def test_recovers_a_rigid_error_within_its_bound(dx: float, dy: float, dth: float, seed: int) -> None:
+    """The neighbour's believed frame is off by (dx, dy, dth) about its sensor (within the
+    3-sigma bounds of two 0.2 m / 0.2 deg poses); the registration brings its points back
+    onto the victim's within k times its stated sigma, and that sigma is smaller than the
+    stated one."""
+    rng = np.random.default_rng(seed)
+    cfg = RegistrationConfig()
+    pivot = np.array([8.0, 1.5])
+    wall_t, obj_t = _wall_points(rng), _objects(rng)
+    # the neighbour measures the same world, but believes it is elsewhere: its points are
+    # the world points moved by the inverse of the error M
+    true = Registration(True, "", np.array([dx, dy]), dth, pivot)
+    inv_t = -(np.array([[math.cos(-dth), -math.sin(-dth)], [math.sin(-dth), math.cos(-dth)]]) @ true.t_xy)
+    wall_s = _move(_wall_points(rng), inv_t, -dth, pivot)
+    obj_s = _move(_objects(rng), inv_t, -dth, pivot)
+    tgt, tn, _ = _split(wall_t, obj_t, cfg.cell_m)
+    src, _, on = _split(wall_s, obj_s, cfg.cell_m)
+    reg = register(tgt, src, pivot, K * 0.4, K * math.radians(0.4), 0.01, cfg, None, tn, on)
+    assert reg.ok, reg.reason
+    probe = np.array([[pivot[0], pivot[1]], [pivot[0] + 30.0, pivot[1]], [pivot[0] - 30.0, pivot[1]]])
+    err = np.hypot(*(reg.apply_xy(_move(probe, inv_t, -dth, pivot)) - probe).T)
+    bound = K * (reg.position_stddev_m + reg.yaw_stddev_rad * np.hypot(*(probe - pivot).T))
+    assert (err <= bound).all(), (err, bound, reg)
+    assert reg.position_stddev_m < 0.4 and reg.yaw_stddev_rad < math.radians(0.4)
+
+
+def test_a_bare_street_is_refused() -> None:
+    """Two parallel walls and nothing else fix the lateral position and the yaw, never the
+    position along the street: the registration says so instead of guessing."""
+    rng = np.random.default_rng(7)
+    cfg = RegistrationConfig()
+    pivot = np.array([0.0, 0.0])
+    wall = _wall_points(rng)
+    tgt, tn, _ = _split(wall, np.zeros((0, 2)), cfg.cell_m)
+    src, _, on = _split(_move(_wall_points(rng), np.array([0.4, 0.1]), 0.0, pivot), np.zeros((0, 2)), cfg.cell_m)
+    reg = register(tgt, src, pivot, K * 0.4, K * math.radians(0.4), 0.01, cfg, None, tn, on)
+    assert not reg.ok
+
+
+def test_a_repetitive_street_is_refused() -> None:
+    """Identical posts every 1 m along the street, of which the neighbour sees a stretch in
+    the middle: every 1 m shift fits as well as the truth (0.7 m off), the nearest fit is
+    0.3 m the wrong way; the translation landscape has no distinct peak, so no estimate."""
+    rng = np.random.default_rng(3)
+    cfg = RegistrationConfig()
+    pivot = np.array([0.0, 0.0])
+    row = [_box_points(np.array([x, 4.0]), 0.3, 0.3, 0.0) for x in np.arange(-30.0, 30.0, 1.0)]
+    tgt, tn, _ = _split(_wall_points(rng), np.concatenate(row), cfg.cell_m)
+    src, _, on = _split(_move(_wall_points(rng), np.array([0.7, 0.0]), 0.0, pivot),
+                        _move(np.concatenate(row[15:45]), np.array([0.7, 0.0]), 0.0, pivot), cfg.cell_m)
+    reg = register(tgt, src, pivot, K * 0.4, K * math.radians(0.4), 0.01, cfg, None, tn, on)
+    assert not reg.ok, reg
+
+
+def test_points_only_the_victim_has_do_not_move_it() -> None:
+    """A dense spoofed blob (a PRA cylinder of 1.3 m radius) in the victim's scan only, and a
+    hidden pedestrian in the neighbour's only: the estimate stays within its bound."""
+    rng = np.random.default_rng(11)
+    cfg = RegistrationConfig()
+    pivot = np.array([10.0, -1.0])
+    t_true = np.array([0.35, -0.2])
+    blob = rng.normal(0.0, 0.5, (800, 2)) + np.array([2.0, 0.5])
+    ped = np.array([5.0, 0.0]) + 0.3 * np.stack([np.cos(np.linspace(0, 6.2, 40)), np.sin(np.linspace(0, 6.2, 40))], 1)
+    tgt, tn, _ = _split(_wall_points(rng), np.concatenate([_objects(rng), blob]), cfg.cell_m)
+    src, _, on = _split(_move(_wall_points(rng), -t_true, 0.0, pivot),
+                        _move(np.concatenate([_objects(rng), ped]), -t_true, 0.0, pivot), cfg.cell_m)
+    reg = register(tgt, src, pivot, K * 0.4, K * math.radians(0.4), 0.01, cfg, None, tn, on)
+    assert reg.ok, reg.reason
+    assert float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m
+
+
+def test_a_correction_beyond_the_stated_bounds_is_refused() -> None:
+    """The data say 2 m, the stated poses allow 1.2 m: a measurement the bounds rule out
+    is not applied."""
+    rng = np.random.default_rng(5)
+    cfg = RegistrationConfig()
+    pivot = np.array([0.0, 0.0])
+    tgt, tn, _ = _split(_wall_points(rng), _objects(rng), cfg.cell_m)
+    shift = np.array([-1.0, 0.0])
+    src, _, on = _split(_move(_wall_points(rng), shift, 0.0, pivot), _move(_objects(rng), shift, 0.0, pivot),
+                        cfg.cell_m)
+    reg = register(tgt, src, pivot, 0.6, K * math.radians(0.4), 0.01, cfg, None, tn, on)
+    assert not reg.ok
+
+
+def test_bad_input_is_refused_not_raised() -> None:
+    cfg = RegistrationConfig()
+    assert thin(np.array([[np.nan, 1.0], [np.inf, 0.0]]), 0.1).shape == (0, 2)
+    reg = register(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(2), 1.0, 0.01, 0.01, cfg)
+    assert not reg.ok and "too few" in reg.reason
+
+
+def test_thin_keeps_one_mean_point_per_cell() -> None:
+    p = np.array([[0.01, 0.01], [0.03, 0.05], [0.5, 0.5]])
+    out = thin(p, 0.1)
+    assert out.shape == (2, 2)
+    assert np.allclose(sorted(map(tuple, out)), [(0.02, 0.03), (0.5, 0.5)])
+
+
+def test_visible_outline_is_the_side_facing_the_viewer() -> None:
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    pts, nrm = visible_outline(square, np.array([10.0, 0.0]), 0.1)
+    assert pts.shape[0] == 20 and np.allclose(pts[:, 0], 1.0) and np.allclose(nrm, [1.0, 0.0])
+
+
+def test_config_is_validated() -> None:
+    import pytest
+
+    with pytest.raises(ValueError):
+        RegistrationConfig(cell_m=0.0)
+    with pytest.raises(ValueError):
+        RegistrationConfig(min_linearity=1.5)
+    with pytest.raises(ValueError):
+        RegistrationConfig(enabled=1)  # type: ignore[arg-type]
