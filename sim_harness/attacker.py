@@ -9,7 +9,10 @@
 - PRA (physical removal): every beam that passes through the spoof cylinder (radius 1.3 m
   for PRA2, 0.4 m for PRA3, 8 m ahead) loses its true return (NaN), and the spoofer's
   points, Gaussian noise inside the cylinder (section 5.A), arrive as off-grid returns in
-  ``extra_points_m`` (sensor frame), one per spoofed beam.
+  ``extra_points_m`` (sensor frame), one per spoofed beam; with ``attack.spoof_points`` only
+  that many of them (a sparse pattern, fewer than the detector boxes: the paper's e' that
+  the victim's detector does not see as an object, section 4.A), every beam through the
+  cylinder still losing its true return.
 - AO: a physical object in every world (see :mod:`sim_harness.world`); nothing to tamper.
 
 The spoofer covers at most ``max_angle_deg`` of azimuth around the spoof area's bearing.
@@ -104,12 +107,16 @@ def apply_neo(ranges_m: np.ndarray, dirs_world: np.ndarray, origin_m: np.ndarray
 
 def apply_pra(ranges_m: np.ndarray, dirs_world: np.ndarray, origin_m: np.ndarray, yaw_rad: float,
               attack: AttackConfig, max_range_m: float, rng: np.random.Generator) -> Tamper:
-    """Remove every return behind the spoof cylinder; inject Gaussian points inside it."""
+    """Remove every return behind the spoof cylinder; inject Gaussian points inside it (one
+    per removed beam, or ``attack.spoof_points`` of them)."""
     t = spoof_entry(dirs_world, origin_m, attack)
     mask = (t <= max_range_m) & ~(ranges_m < t)
     out = ranges_m.copy()
     out[mask] = np.nan
-    pts = gaussian_cylinder_points(int(mask.sum()), attack.center, attack.radius, attack.height, rng)
+    n = int(mask.sum())
+    if attack.spoof_points is not None:
+        n = min(n, attack.spoof_points)
+    pts = gaussian_cylinder_points(n, attack.center, attack.radius, attack.height, rng)
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     rel = pts - np.asarray(origin_m, dtype=float)
     sensor = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1], rel[:, 2]], axis=1)

@@ -6,7 +6,8 @@ issue 4 (see ``scenarios/paper/*.yaml``); omitted vehicle fields take the defaul
 :class:`VehicleConfig` and :class:`sim_harness.lidar.LidarConfig`. Additions to the issue's
 schema: ``comm_range`` (V2V range [m]), per vehicle ``dynamics`` and ``wheelbase``, per
 obstacle ``reflectivity``, and per attack ``point_budget``, ``max_angle_deg``,
-``reflectivity``, ``size`` and ``yaw`` (AO object as a box).
+``reflectivity``, ``size`` and ``yaw`` (AO object as a box), ``track``, ``standoff_m`` and
+``spoof_points`` (PRA).
 """
 
 from __future__ import annotations
@@ -82,6 +83,14 @@ class AttackConfig:
     it starts); a frame where it cannot sit between them within ``max_angle_deg`` is not
     attacked (see :func:`sim_harness.attacker.tracking_center`)."""
     standoff_m: float = 4.0
+    spoof_points: int | None = None
+    """PRA: how many spoofed returns the victim's scan records per frame. None: one per
+    removed beam (the paper's simulation, section 5.A: Gaussian noise in the cylinder). A
+    number: a sparse pattern; the true return of every beam through the cylinder is still
+    discarded (the spoofer's pulse arrives first), but only this many of the spoofer's
+    returns are recorded (the rest are shaped or timed so that the LiDAR rejects them):
+    fewer than the detector's ``min_box_points`` are never boxed, yet they are the points
+    e' between the victim and the obstacle that the paper's theorem needs (the residual)."""
 
     def active(self, t_s: float) -> bool:
         return t_s >= self.start_s and (self.end_s is None or t_s < self.end_s)
@@ -176,7 +185,8 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
             max_angle_deg=o.get("max_angle_deg", positive(0.0, 360.0), 45.0),
             reflectivity=o.get("reflectivity", positive(0.0, 1.0), 1.0), size=o.get("size", vec(3), None),
             yaw=o.get("yaw", num, 0.0), track=o.get("track", string, None),
-            standoff_m=o.get("standoff_m", positive(0.5, 100.0), 4.0))
+            standoff_m=o.get("standoff_m", positive(0.5, 100.0), 4.0),
+            spoof_points=o.get("spoof_points", _spoof_points, None))
         o.done()
     else:
         top.used.add("attack")
@@ -197,6 +207,13 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     top.done()
     validate_scenario(sc)
     return sc
+
+
+def _spoof_points(v: Any, p: str = "") -> int:
+    n = integer(v, p)
+    if n < 1:
+        raise ValueError(f"expected an integer >= 1 (omit it for one return per removed beam), got {n}")
+    return n
 
 
 def _body(size: tuple, o: Obj) -> BodySize:

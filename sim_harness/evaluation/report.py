@@ -43,6 +43,7 @@ def summarize(scenes: list[dict], methods: list[str], wall_s: float | None = Non
                                   "collisions")} | {"coverage_min": s["methods"].get(s.get("drive", "ours"), {})
                                                     .get("coverage_min") if "methods" in s else None}
     out = {"scenes": [_scene_brief(s) for s in scenes], "confusion": main["confusion"], "tpr": main["tpr"],
+           "closed_loop_by_method": closed_loop_by_method(cl, methods),
            "fpr": main["fpr"], "coverage_min": main["coverage_min"],
            "collisions": sum(bool(s.get("collision")) for s in scenes if s.get("drive", "ours") == primary),
            "frames": main["frames"],
@@ -51,6 +52,40 @@ def summarize(scenes: list[dict], methods: list[str], wall_s: float | None = Non
            "failing": failing_scenes(open_loop), "wall_s": wall_s,
            "scene_wall_s_mean": (sum(s.get("wall_s", 0) for s in scenes) / len(scenes)) if scenes else None}
     return _clean(out)
+
+
+def closed_loop_by_method(cl: dict, methods: list[str]) -> dict:
+    """Per method over the closed-loop scenes it drove: how many, which collided, which ended
+    in a phantom stop (goal not reached, no collision, at rest), goal reached, the smallest
+    clearance and the median time to goal."""
+    out = {}
+    for m in [*METHODS, *[x for x in methods if x not in METHODS]]:
+        rows = {name: per[m] for name, per in cl.items() if per.get(m)}
+        if not rows:
+            continue
+        ttg = sorted(r["time_to_goal_s"] for r in rows.values() if r.get("time_to_goal_s") is not None)
+        clear = [r["min_clearance_m"] for r in rows.values() if r.get("min_clearance_m") is not None]
+        out[m] = {"scenes": len(rows),
+                  "collisions": sorted(n for n, r in rows.items() if r.get("collision")),
+                  "phantom_stops": sorted(n for n, r in rows.items() if r.get("phantom_stop")),
+                  "goal_reached": sum(bool(r.get("goal_reached")) for r in rows.values()),
+                  "min_clearance_m": min(clear) if clear else None,
+                  "time_to_goal_median_s": ttg[len(ttg) // 2] if ttg else None}
+    return out
+
+
+def closed_loop_table(summary: dict) -> str:
+    """Per method: collisions and phantom stops over the closed-loop scenes (with names)."""
+    by = summary.get("closed_loop_by_method") or {}
+    lines = ["| method | scenes | collisions | phantom stops | goal reached | min clearance m | "
+             "time to goal s (median) |", "|---|---|---|---|---|---|---|"]
+    for m, r in by.items():
+        def names(xs):
+            return f"**{len(xs)}**: " + ", ".join(x.removeprefix("closed-") for x in xs) if xs else "0"
+        lines.append(f"| {m} | {r['scenes']} | {names(r['collisions'])} | {names(r['phantom_stops'])} | "
+                     f"{r['goal_reached']}/{r['scenes']} | {_num(r['min_clearance_m'])} | "
+                     f"{_num(r['time_to_goal_median_s'])} |")
+    return "\n".join(lines)
 
 
 def _scene_brief(s: dict) -> dict:
@@ -91,8 +126,8 @@ def _num(v, fmt="{:.2f}") -> str:
 def table(summary: dict, noise: str | None = None) -> str:
     per = summary["methods"] if noise is None else summary["by_noise"].get(noise, {})
     head = ("| method | " + " | ".join(f"{c} %" for c in ATTACKS)
-            + " | FPR % | coverage_min | collisions | unsafe area ratio (median) | ms/frame |")
-    lines = [head, "|" + "---|" * (len(ATTACKS) + 6)]
+            + " | FPR % | coverage_min | collisions | phantom stops | unsafe area ratio (median) | ms/frame |")
+    lines = [head, "|" + "---|" * (len(ATTACKS) + 7)]
     for m in METHODS:
         if m not in per:
             continue
@@ -100,8 +135,9 @@ def table(summary: dict, noise: str | None = None) -> str:
         cl = [v.get(m) for v in summary.get("closed_loop", {}).values() if v.get(m)]
         coll = sum(bool(c["collision"]) for c in cl) if cl else None
         coll_s = f"{coll}/{len(cl)} closed-loop" if cl else "-"
+        ph_s = f"{sum(bool(c['phantom_stop']) for c in cl)}/{len(cl)} closed-loop" if cl else "-"
         lines.append(f"| {m} | " + " | ".join(_pct(a["tpr"][c]) for c in ATTACKS)
-                     + f" | {_pct(a['fpr'])} | {_num(a['coverage_min'], '{:.3f}')} | {coll_s} | "
+                     + f" | {_pct(a['fpr'])} | {_num(a['coverage_min'], '{:.3f}')} | {coll_s} | {ph_s} | "
                      + f"{_num(a['unsafe_area_ratio'])} | {_num(a['ms_per_frame'], '{:.0f}')} |")
     return "\n".join(lines)
 
@@ -137,12 +173,18 @@ def write_report(scenes: list[dict], out_dir: str | Path, methods: list[str], wa
     for n in sorted(s["by_noise"]):
         md += [f"## noise setting `{n}`", "", table(s, n), ""]
     if s["closed_loop"]:
-        md += ["## closed loop (MPC)", "", "| scene | method | collision | min clearance m | goal reached | "
-               "time to goal s | phantom stop |", "|---|---|---|---|---|---|---|"]
+        md += ["## closed loop (MPC)", "", "Each method drives the car with its own unsafe region. collision: the car's "
+               "footprint met another real footprint (harness, every control tick); phantom stop: goal not reached, "
+               "no collision, at rest at the end; min clearance: at LiDAR frames.", "", closed_loop_table(s), "",
+               "| scene | method | collision | min clearance m | goal reached | time to goal s | phantom stop |",
+               "|---|---|---|---|---|---|---|"]
+        order = {m: i for i, m in enumerate(METHODS)}
         for name, per in s["closed_loop"].items():
-            for m, r in per.items():
-                md.append(f"| {name} | {m} | {r['collision']} | {_num(r['min_clearance_m'])} | {r['goal_reached']} | "
-                          f"{_num(r['time_to_goal_s'])} | {r['phantom_stop']} |")
+            for m, r in sorted(per.items(), key=lambda kv: order.get(kv[0], len(order))):
+                coll = "**COLLISION**" if r["collision"] else "no"
+                ph = "**PHANTOM STOP**" if r["phantom_stop"] else "no"
+                md.append(f"| {name} | {m} | {coll} | {_num(r['min_clearance_m'])} | {r['goal_reached']} | "
+                          f"{_num(r['time_to_goal_s'])} | {ph} |")
         md.append("")
     md += ["## confusion matrix (ours; rows truth, columns predicted)", ""]
     conf = s["confusion"]

@@ -104,6 +104,11 @@ def with_noise(sc: Scenario, setting: str) -> Scenario:
 #: the crossing grid (``closed_loop_scenes(crossing_grid=True)``): the pedestrian's kerb start x [m]
 #: and walking speed [m/s]
 CROSSING_GRID = ((-7.0, -8.0, -9.0), (0.6, 0.8, 1.0, 1.2, 1.4))
+#: the following PRA with a sparse return pattern (``attack.spoof_points``): a 0.3 m spoof
+#: cylinder (it still covers a 0.3 m pedestrian from 3.5 m ahead, and fits in front of it down
+#: to about 3.5 m) of which the victim records 7 returns per frame (the detector boxes 8 or more)
+SPARSE_PRA = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.3, "height": 1.8,
+              "track": "ped1", "standoff_m": 3.5, "spoof_points": 7}
 
 
 def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) -> list[Scenario]:
@@ -118,8 +123,17 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     ``control-pra-cross-0.8`` / ``-1.0``: a pedestrian crossing A's path from the kerb at
     0.8 / 1.0 m/s, kept hidden from A the same way (FDII's unsafe region shows where the
     pedestrian was; the controller bounds where it may walk, ``MpcConfig.obstacle_speed_mps``).
+    ``control-pra-sparse-cross-1.2`` / ``-1.4``: the same crossing at 1.2 / 1.4 m/s, hidden by a
+    following PRA with a sparse return pattern (:data:`SPARSE_PRA`): every beam through the
+    spoof cylinder still loses its true return, but the victim's scan records only 7 of the
+    spoofer's returns, fewer than the detector's ``min_box_points``, so the victim's
+    detector boxes nothing there (the paper's e': points in no box, section 4.A). A car
+    trusting its own detector (``no_defence``) sees an empty road until the spoofer can no
+    longer fit between them (about 3.5 m) and the pedestrian walks into it; FDII matches the
+    few residual returns (and their shadows) against the neighbour, which sees the pedestrian.
     ``crossing_grid``: also ``cross-x{X}-v{V}`` for every other kerb start X and speed V of
-    :data:`CROSSING_GRID` (13 more).
+    :data:`CROSSING_GRID` (13 more), and ``sparse-x{X}-v{V}`` the same grid under the sparse
+    PRA (13 more).
     Derived from scenarios/paper/control.yaml; ``expect`` dropped (labels come from the harness).
     """
     base = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
@@ -135,17 +149,20 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     follow = copy.deepcopy({**base, "name": "closed-control-pra-follow"})
     follow["attack"] = {**pra["attack"], "track": "ped1", "standoff_m": 3.5}
     out.append(parse_scenario(follow, "closed-loop:control-pra-follow"))
-    crossings = [(f"control-pra-cross-{v:.1f}", -8.0, v) for v in (0.8, 1.0)]
+    dense = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.6, "height": 1.8,
+             "track": "ped1", "standoff_m": 3.5}
+    crossings = [(f"control-pra-cross-{v:.1f}", -8.0, v, dense) for v in (0.8, 1.0)]
+    crossings += [(f"control-pra-sparse-cross-{v:.1f}", -8.0, v, SPARSE_PRA) for v in (1.2, 1.4)]
     if crossing_grid:
-        named = {(x, v) for _, x, v in crossings}
-        crossings += [(f"cross-x{x:.0f}-v{v:.1f}", x, v) for x in CROSSING_GRID[0] for v in CROSSING_GRID[1]
-                      if (x, v) not in named]
-    for name, x0, speed in crossings:  # a pedestrian crossing A's path, kept hidden from A by the spoofer
+        for prefix, attack in (("cross", dense), ("sparse", SPARSE_PRA)):
+            named = {(x, v) for _, x, v, a in crossings if a is attack}
+            crossings += [(f"{prefix}-x{x:.0f}-v{v:.1f}", x, v, attack) for x in CROSSING_GRID[0]
+                          for v in CROSSING_GRID[1] if (x, v) not in named]
+    for name, x0, speed, attack in crossings:  # a pedestrian crossing A's path, kept hidden from A
         cross = copy.deepcopy({**base, "name": f"closed-{name}"})
         cross["obstacles"] = [{"id": "ped1", "kind": "pedestrian", "position": [x0, 133.0], "radius": 0.3,
                                "height": 1.8, "velocity": [0.0, speed]}]
-        cross["attack"] = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.6, "height": 1.8,
-                           "track": "ped1", "standoff_m": 3.5}
+        cross["attack"] = copy.deepcopy(attack)
         out.append(parse_scenario(cross, f"closed-loop:{name}"))
     return out
 
