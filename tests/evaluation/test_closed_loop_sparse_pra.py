@@ -19,11 +19,12 @@ def test_the_sparse_pra_scene_is_in_the_default_closed_loop_set_and_records_only
 
 
 def test_a_car_trusting_its_own_detector_hits_the_hidden_pedestrian_and_ours_does_not():
+    # no_defence meets the pedestrian about 1.5 s in; ours reaches the goal at about 8.7 s
     nd = evaluate_task({"closed": SCENE, "methods": ["no_defence", "ours"], "drive": "no_defence",
-                        "closed_duration_s": 14.0})
+                        "closed_duration_s": 4.0})
     assert "error" not in nd, nd.get("traceback")
     assert nd["collision"] is True and ["A", "ped1"] in nd["collisions"]
-    ours = evaluate_task({"closed": SCENE, "methods": ["ours"], "drive": "ours", "closed_duration_s": 14.0})
+    ours = evaluate_task({"closed": SCENE, "methods": ["ours"], "drive": "ours", "closed_duration_s": 10.0})
     assert "error" not in ours, ours.get("traceback")
     assert ours["collision"] is False and ours["min_clearance_m"] > 0.0
     assert ours["goal_reached"]
