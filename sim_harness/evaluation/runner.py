@@ -129,8 +129,8 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     spoofer's returns, fewer than the detector's ``min_box_points``, so the victim's
     detector boxes nothing there (the paper's e': points in no box, section 4.A). A car
     trusting its own detector (``no_defence``) sees an empty road until the spoofer can no
-    longer fit between them (about 3.5 m) and the pedestrian walks into it; FDII matches the
-    few residual returns (and their shadows) against the neighbour, which sees the pedestrian.
+    longer fit between them (about 3.5 m) and the pedestrian walks into it; FDII keeps the few
+    returns' areas (with their oblique shadows) where the neighbour B sees the pedestrian.
     ``crossing_grid``: also ``cross-x{X}-v{V}`` for every other kerb start X and speed V of
     :data:`CROSSING_GRID` (13 more), and ``sparse-x{X}-v{V}`` the same grid under the sparse
     PRA (13 more).
