@@ -72,10 +72,15 @@ class RegistrationConfig:
     min_yaw_stddev_rad: float = math.radians(0.05)
     max_points: int = 2000
     """At most this many thinned source points are used (evenly strided)."""
-    min_peak_margin: float = 15.0
+    min_peak_margin: float = 8.0
     """The estimate's translation must explain this many more source points than any offset
     more than ``peak_separation_m`` away (translation_peak), else it is ambiguous."""
     peak_separation_m: float = 0.3
+    peak_candidates: int = 6
+    min_body_support: int = 10
+    """At convergence at least this many returns must lie on the vehicles' own body
+    outlines (body_support; 0: not required)."""
+    """Landscape peaks scored again with the surfaces' orientation (translation_peak)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -181,6 +186,16 @@ def line_normals(points_xy: np.ndarray, tree: cKDTree, k: int) -> tuple[np.ndarr
     return np.stack([-np.sin(major), np.cos(major)], axis=1), lin
 
 
+def _clamped(step: np.ndarray, gate_m: float, yaw_m: float) -> np.ndarray:
+    """A Gauss-Newton step no longer than the gate in translation and the yaw bound in yaw."""
+    out = np.asarray(step, float).copy()
+    n = float(np.hypot(out[0], out[1]))
+    if n > gate_m:
+        out[:2] *= gate_m / n
+    out[2] = float(np.clip(out[2], -max(yaw_m, 1e-6), max(yaw_m, 1e-6)))
+    return out
+
+
 def _rot(theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s], [s, c]])
@@ -189,8 +204,9 @@ def _rot(theta: float) -> np.ndarray:
 def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray, prior_position_m: float,
              prior_yaw_rad: float, noise_m: float, cfg: RegistrationConfig,
              target_fixed: tuple[np.ndarray, np.ndarray] | None = None,
-             target_wall_normals: np.ndarray | None = None, source_on_wall: np.ndarray | None = None
-             ) -> Registration:
+             target_wall_normals: np.ndarray | None = None, source_on_wall: np.ndarray | None = None,
+             target_sensor_xy: np.ndarray | None = None,
+             source_fixed: tuple[np.ndarray, np.ndarray] | None = None) -> Registration:
     """M = (t, theta) about ``pivot_xy`` with M(source) on target (robust point-to-line ICP).
 
     ``target_xy``: the victim's thinned obstacle returns (its frame); ``source_xy``: the
@@ -202,6 +218,12 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     fix the lateral position and the yaw and say nothing along the wall. Everything else
     (objects, bodies) is matched to everything else; its translation landscape
     (:func:`translation_peak`) must have one distinct peak where ICP ends.
+
+    Every object point carries the normal of its surface facing the LiDAR that measured it
+    (``target_sensor_xy`` for the target, ``pivot_xy`` for the source; the body outlines'
+    normals face the other vehicle, ``source_fixed`` as ``target_fixed``): a point matches
+    only a point whose surface faces the same way (the near and the far side of a car or a
+    pedestrian, seen by two vehicles on opposite sides, are different surfaces).
     ``prior_position_m`` / ``prior_yaw_rad``: the k-sigma bounds the stated poses allow on
     the relative error (the correction must lie within them; the first gate is derived from
     them). ``noise_m``: the 1-sigma range noise (floor of the residual scale).
@@ -221,7 +243,11 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         keep = np.arange(0, src.shape[0], int(math.ceil(src.shape[0] / cfg.max_points)))
         src, sw = src[keep], sw[keep]
     so, s_w = src[~sw], src[sw]
-    if tgt.shape[0] + fixed_n.shape[0] < cfg.min_inliers or src.shape[0] < cfg.min_inliers:
+    sf_n = np.zeros((0, 2))
+    if source_fixed is not None and source_fixed[0].shape[0]:
+        so = np.concatenate([so, source_fixed[0]])
+        sf_n = np.asarray(source_fixed[1], float)
+    if tgt.shape[0] + fixed_n.shape[0] < cfg.min_inliers or src.shape[0] + sf_n.shape[0] < cfg.min_inliers:
         return Registration(False, f"too few points (victim {tgt.shape[0]}, neighbour {src.shape[0]})")
     if to.shape[0] < 3 or so.shape[0] < 3:
         return Registration(False, "no object or body returns to fix the position along the walls")
@@ -229,10 +255,17 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     tree_o = cKDTree(to)
     nrm, lin = line_normals(to[:n_free], cKDTree(to[:n_free]) if n_free >= 3 else tree_o, cfg.normal_neighbours) \
         if n_free else (np.zeros((0, 2)), np.zeros(0))
+    c = np.asarray(pivot_xy, float)
+    if target_sensor_xy is not None and n_free:
+        nrm = _facing(nrm, to[:n_free], np.asarray(target_sensor_xy, float))
     nrm_o = np.concatenate([nrm, fixed_n])
     line_o = np.concatenate([lin >= cfg.min_linearity, np.ones(fixed_n.shape[0], bool)])
+    ns_free = so.shape[0] - sf_n.shape[0]
+    s_nrm = line_normals(so[:ns_free], cKDTree(so[:ns_free]), cfg.normal_neighbours)[0] if ns_free >= 3 \
+        else np.zeros((ns_free, 2))
+    s_nrm = np.concatenate([_facing(s_nrm, so[:ns_free], c), sf_n])
+    orient = target_sensor_xy is not None
     tree_w = cKDTree(tw_pts) if tw_pts.shape[0] else None
-    c = np.asarray(pivot_xy, float)
     d_max = float(np.hypot(*(src - c).T).max())
     gate = min(max(prior_position_m + prior_yaw_rad * d_max, cfg.final_gate_m), 3.0)
     rel_o, rel_w = so - c, s_w - c
@@ -242,6 +275,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         po = rel_o @ R.T + c + t
         d, j = tree_o.query(po, distance_upper_bound=gate_m)
         ok = np.isfinite(d)
+        if orient:
+            ok[ok] = (nrm_o[j[ok]] * (s_nrm[ok] @ R.T)).sum(axis=1) > 0.0
         J, r = _rows(po[ok], to[j[ok]], nrm_o[j[ok]], line_o[j[ok]], c + t)
         n_ok = int(ok.sum())
         if tree_w is not None and rel_w.shape[0]:
@@ -252,6 +287,10 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())
         return J, r, n_ok
 
+    # the stated poses as a weak prior (MAP): a direction the data leave free is not pushed
+    # anywhere by rounding; the covariance below is the data's alone (it shows that direction)
+    sp, sy = max(prior_position_m, 1e-3) / 3.0, max(prior_yaw_rad, 1e-6) / 3.0
+    prior_info = noise_m ** 2 * np.diag([1.0 / sp ** 2, 1.0 / sp ** 2, 1.0 / sy ** 2])
     t, th = np.zeros(2), 0.0
     for _ in range(2):  # ICP, then again from the translation peak if it lies elsewhere
         for _it in range(int(cfg.max_iterations)):
@@ -261,9 +300,10 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             s_h = gate / 3.0  # Huber weights at a third of the gate
             w = np.where(np.abs(r) <= s_h, 1.0, s_h / np.maximum(np.abs(r), 1e-12))
             try:
-                step = -np.linalg.solve(J.T @ (J * w[:, None]) + 1e-9 * np.eye(3), J.T @ (w * r))
+                step = -np.linalg.solve(J.T @ (J * w[:, None]) + prior_info, J.T @ (w * r) + prior_info @ [*t, th])
             except np.linalg.LinAlgError:
                 return Registration(False, "singular normal equations")
+            step = _clamped(step, gate, prior_yaw_rad)
             t = t + step[:2]
             th += float(step[2])
             small = float(np.hypot(*step[:2])) < 1e-4 and abs(step[2]) < 1e-5
@@ -272,7 +312,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             elif small:
                 break
         po = rel_o @ _rot(th).T + c + t
-        off, margin = translation_peak(to, po, prior_position_m, cfg)
+        off, margin = translation_peak(to, po, prior_position_m, cfg,
+                                       (nrm_o, s_nrm @ _rot(th).T) if orient else None)
         if margin < cfg.min_peak_margin:
             return Registration(False, f"ambiguous translation (peak margin {margin:.1f} < {cfg.min_peak_margin})")
         if float(np.hypot(*off)) <= 1.5 * cfg.cell_m:
@@ -280,6 +321,12 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         t = t + off
     else:
         return Registration(False, "the translation peak and the ICP estimate do not agree")
+    if orient and cfg.min_body_support > 0:
+        body = body_support(tree_o, nrm_o, n_free, rel_o @ _rot(th).T + c + t, s_nrm @ _rot(th).T, ns_free,
+                            cfg.final_gate_m)
+        if body < cfg.min_body_support:
+            return Registration(False, f"the vehicles' bodies support it with {body} returns "
+                                       f"(< {cfg.min_body_support})")
     J, r, n_in = system(t, th, cfg.final_gate_m)
     if n_in < cfg.min_inliers:
         return Registration(False, f"{n_in} inliers at convergence", inliers=n_in)
@@ -324,16 +371,22 @@ def wall_normals(points_xy: np.ndarray, on_wall: np.ndarray, walls) -> np.ndarra
     return out
 
 
-def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: float, cfg: RegistrationConfig
-                     ) -> tuple[np.ndarray, float]:
+def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: float, cfg: RegistrationConfig,
+                     normals: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, float]:
     """(offset [m] of the best translation of the source, its margin over the best one more than
     ``peak_separation_m`` away) on a ``cell_m`` grid within ``radius_m`` (correlative scan
     matching): the score of an offset is the sum over source points of
     exp(-d^2 / (2 cell^2)), d the distance to the nearest target point; the margin is thus
-    in source points explained, a distinct peak has support no offset elsewhere has."""
+    in source points explained, a distinct peak has support no offset elsewhere has.
+
+    ``normals`` (target, source; facing their LiDARs): the landscape's peaks (up to
+    ``peak_candidates``, each more than ``peak_separation_m`` from the others) are scored
+    again counting only source points with a target point of a surface facing the same way
+    within ``final_gate_m`` (:func:`oriented_support`); best and margin are then those."""
     g = cfg.cell_m
     k = max(int(math.ceil(radius_m / g)), 1)
-    src = source_xy if source_xy.shape[0] <= 2000 else source_xy[:: int(math.ceil(source_xy.shape[0] / 2000))]
+    stride = int(math.ceil(source_xy.shape[0] / 2000)) if source_xy.shape[0] > 2000 else 1
+    src = source_xy[::stride]
     lo = np.minimum(target_xy.min(axis=0), src.min(axis=0)) - (k + 2) * g
     hi = np.maximum(target_xy.max(axis=0), src.max(axis=0)) + (k + 2) * g
     shape = tuple(np.ceil((hi - lo) / g).astype(int) + 1)
@@ -347,11 +400,83 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     score = np.empty((offs.size, offs.size))
     for a, ox in enumerate(offs):
         score[a] = L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0)
-    a1, b1 = np.unravel_index(int(np.argmax(score)), score.shape)
-    s1 = float(score[a1, b1])
-    far = np.hypot(*np.meshgrid(offs - offs[a1], offs - offs[b1], indexing="ij")) * g > cfg.peak_separation_m
-    s2 = float(score[far].max()) if far.any() else 0.0
-    return np.array([offs[a1] * g, offs[b1] * g]), s1 - s2
+    gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
+    peaks = []
+    work = score.copy()
+    for _ in range(int(cfg.peak_candidates) if normals is not None else 2):
+        a1, b1 = np.unravel_index(int(np.argmax(work)), work.shape)
+        if not np.isfinite(work[a1, b1]):
+            break
+        peaks.append((np.array([gx[a1, b1], gy[a1, b1]]), float(work[a1, b1])))
+        work[np.hypot(gx - gx[a1, b1], gy - gy[a1, b1]) <= cfg.peak_separation_m] = -np.inf
+    if normals is not None:
+        tree = cKDTree(target_xy)
+        peaks = [(o, oriented_support(tree, normals[0], source_xy, normals[1], o, cfg.final_gate_m))
+                 for o, _ in peaks]
+        peaks.sort(key=lambda p: -p[1])
+    if not peaks:
+        return np.zeros(2), 0.0
+    if len(peaks) < 2:
+        return peaks[0][0], peaks[0][1]
+    return peaks[0][0], peaks[0][1] - peaks[1][1]
+
+
+def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: int, source_xy: np.ndarray,
+                 source_normals: np.ndarray, n_source_scanned: int, gate_m: float, k: int = 4) -> int:
+    """The correspondences that involve a vehicle's own body outline (the targets from
+    ``n_target_scanned`` on, the sources from ``n_source_scanned`` on), counted as real
+    returns: each vehicle knows its body box exactly in its own frame, so the other's
+    returns on it are the one structure whose place in both frames is known; a shift that
+    aligns two look-alike surfaces of different objects does not also align the bodies.
+
+    A real return supports at most one outline sample and an outline sample one return
+    (the count is the smaller of the distinct returns and distinct samples used): the
+    outlines are sampled densely, a far car may have a handful of returns on it."""
+    d, j = tree.query(source_xy, k=min(k, tree.n), distance_upper_bound=gate_m)
+    d, j = np.asarray(d).reshape(source_xy.shape[0], -1), np.asarray(j).reshape(source_xy.shape[0], -1)
+    ok = np.isfinite(d)
+    jj = np.where(ok, j, 0)
+    good = ok & ((target_normals[jj] * source_normals[:, None, :]).sum(axis=2) > 0.0)
+    # real source returns on the victim's outline
+    on_tb = good & (jj >= n_target_scanned)
+    src_real = np.arange(source_xy.shape[0]) < n_source_scanned
+    a = _matched(on_tb[src_real], jj[src_real])
+    # the neighbour's outline samples on the victim's real returns
+    on_tr = good & (jj < n_target_scanned)
+    b = _matched(on_tr[~src_real], jj[~src_real])
+    return a + b
+
+
+def _matched(good: np.ndarray, targets: np.ndarray) -> int:
+    """min(distinct sources with a good target, distinct good targets)."""
+    if good.size == 0:
+        return 0
+    n_src = int(good.any(axis=1).sum())
+    n_tgt = int(np.unique(targets[good]).size)
+    return min(n_src, n_tgt)
+
+
+def oriented_support(tree: cKDTree, target_normals: np.ndarray, source_xy: np.ndarray, source_normals: np.ndarray,
+                     offset: np.ndarray, gate_m: float, k: int = 4) -> float:
+    """How many source points, moved by ``offset``, have one of their ``k`` nearest target
+    points within ``gate_m`` on a surface facing the same way (normals' dot product > 0),
+    counted as min(distinct sources, distinct targets used): a dense outline on a few far
+    returns is as much support as those returns."""
+    n = tree.n
+    d, j = tree.query(source_xy + offset, k=min(k, n), distance_upper_bound=gate_m)
+    d, j = np.asarray(d).reshape(source_xy.shape[0], -1), np.asarray(j).reshape(source_xy.shape[0], -1)
+    ok = np.isfinite(d)
+    jj = np.where(ok, j, 0)
+    same = ok & ((target_normals[jj] * source_normals[:, None, :]).sum(axis=2) > 0.0)
+    return float(_matched(same, jj))
+
+
+def _facing(normals: np.ndarray, points_xy: np.ndarray, sensor_xy: np.ndarray) -> np.ndarray:
+    """The normals flipped to face the sensor that measured the points."""
+    flip = ((sensor_xy[None, :] - points_xy) * normals).sum(axis=1) < 0.0
+    out = normals.copy()
+    out[flip] = -out[flip]
+    return out
 
 
 def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray, pivot: np.ndarray
@@ -431,10 +556,10 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
     s_wall = map_mask_bounded(src3, static_map, np.array([nb.pose.x_m, nb.pose.y_m, nb.pose.z_m]), nb.sensor,
                               map_margin_m, k_sigma) if walls else np.zeros(src3.shape[0], bool)
     src_o, src_w = thin(src3[~s_wall, :2], cfg.cell_m), thin(src3[s_wall, :2], cfg.cell_m)
+    s_fixed = None
     if nb.body_pose is not None and nb.body is not None:
-        outline = body_outline(nb.body_pose, nb.body.length_m, nb.body.width_m, a_xy, cfg.cell_m)[0]
-        src_o = np.concatenate([src_o, outline])
-    src = np.concatenate([src_o, src_w])
+        s_fixed = body_outline(nb.body_pose, nb.body.length_m, nb.body.width_m, a_xy, cfg.cell_m)
+    src = np.concatenate([src_o, src_w] + ([s_fixed[0]] if s_fixed is not None else []))
     v, t_wall = cloud.xy, cloud.on_wall
     if src.shape[0]:  # only the part of A's view the source can reach within the first gate
         d_max = float(np.hypot(*(src - c).T).max())
@@ -450,7 +575,8 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
         fixed = body_outline(victim.body_pose, victim.body.length_m, victim.body.width_m, c, cfg.cell_m)
     noise = max(victim.sensor.noise_bound_m, nb.sensor.noise_bound_m) / 3.0
     on_wall = np.concatenate([np.zeros(src_o.shape[0], bool), np.ones(src_w.shape[0], bool)])
-    reg = register(tgt, src, c, pos_b, yaw_b, noise, cfg, fixed, t_n, on_wall)
+    reg = register(tgt, np.concatenate([src_o, src_w]), c, pos_b, yaw_b, noise, cfg, fixed, t_n, on_wall, a_xy,
+                   s_fixed)
     if not reg.ok:
         return nb, reg
     # both bounds must improve: a direction the scans leave free (a street between two walls)

@@ -172,3 +172,47 @@ def test_config_is_validated() -> None:
         RegistrationConfig(min_linearity=1.5)
     with pytest.raises(ValueError):
         RegistrationConfig(enabled=1)  # type: ignore[arg-type]
+
+
+def test_oriented_support_ignores_the_far_side_of_a_surface() -> None:
+    """Two vehicles on opposite sides of a wall-like surface see its two faces: the same
+    line, normals facing opposite ways; that is no support. The same face is."""
+    from scipy.spatial import cKDTree
+
+    from services.fdii.registration import oriented_support
+
+    x = np.arange(0.0, 3.0, 0.1)
+    line = np.stack([x, np.zeros_like(x)], axis=1)
+    up, down = np.tile([0.0, 1.0], (x.size, 1)), np.tile([0.0, -1.0], (x.size, 1))
+    tree = cKDTree(line)
+    assert oriented_support(tree, up, line, down, np.zeros(2), 0.3) == 0
+    assert oriented_support(tree, up, line, up, np.zeros(2), 0.3) == x.size
+
+
+def test_body_support_counts_returns_not_outline_samples() -> None:
+    """A far car with 3 returns on it supports the neighbour's densely sampled outline of
+    that car by 3, not by the 30 samples near them."""
+    from scipy.spatial import cKDTree
+
+    from services.fdii.registration import body_support
+
+    returns = np.array([[0.5, 0.0], [1.5, 0.0], [2.5, 0.0]])
+    x = np.arange(0.0, 3.0, 0.1)
+    outline = np.stack([x, np.zeros_like(x)], axis=1)
+    n_t, n_s = np.tile([0.0, 1.0], (3, 1)), np.tile([0.0, 1.0], (x.size, 1))
+    # the target: the victim's 3 returns (scanned); the source: only the outline samples
+    assert body_support(cKDTree(returns), n_t, 3, outline, n_s, 0, 0.3) == 3
+
+
+def test_registration_check_against_the_harness_truth() -> None:
+    """On a generated scene under 0.2 m / 0.2 deg pose noise, the registered pairs' true
+    errors lie within 3 times their stated sigma (the check the README's figures come from)."""
+    from pathlib import Path
+
+    from sim_harness.evaluation.registration_check import check_scene, summarise
+
+    scene = Path(__file__).resolve().parent / "noise_scenes" / "gen-pra-2024-0007-pra2.yaml"
+    s = summarise(check_scene(scene, "pose0.2", frames=2))
+    assert s["registered"] >= 1
+    assert s["outside_k_sigma"] == 0, s["outside"]
+    assert s["error_median_m"] < s["error_before_median_m"]
