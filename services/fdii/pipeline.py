@@ -17,7 +17,7 @@ from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighb
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
 from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, needs_cells, regions_for_areas,
-                                        to_unsafe_polygons, view_polygons)
+                                        reported_pieces, to_unsafe_polygons, victim_free_space, view_polygons)
 from services.perception.bodies import KnownBody
 from services.perception.geometry import halfplanes, regular_polygon, subtract_convex
 from services.perception.cluster import grid_components, split_labels
@@ -213,7 +213,8 @@ def _subjects(p: Perception, nbs: list[NeighbourData], passed: dict, victim_body
 
 
 def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_dec: list[Decision],
-                  nbs: list[NeighbourData], config: FdiiConfig) -> tuple[list, list]:
+                  nbs: list[NeighbourData], config: FdiiConfig, own_footprint_m: np.ndarray | None = None
+                  ) -> tuple[list, list]:
     """Theorem 1 for the frame: (the verdict per box, residual cluster and body, the unsafe
     polygons). Every area that may shrink is judged cell by cell per neighbour in one pass
     (pointwise tests), and all areas' exact clips run in one batch (the same as area by area)."""
@@ -244,9 +245,15 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     for j, (b, a) in enumerate(zip(p.bodies, va.bodies)):
         pieces.append(Piece(a.polygon_m, "own"))
         verdicts.append(explained_verdict(len(p.boxes) + j, b.vehicle_id, a.polygon_m, b.points_m.shape[0]))
-    # the range disc of the nearest position the victim may really be at (its pose bound)
-    near_m = max(p.sensor.max_range_m - pc.k_sigma * p.sensor.pose_position_stddev_m, 0.0)
-    pieces += beyond_range_pieces(nbs, p.sensor_xyz, near_m)
+    # coverage (docs/coverage-issue9.md): where the victim has no view (beyond its range, as
+    # beyond_range_pieces kept, but also occluded or below its beams), the neighbours' areas
+    # minus every free space and the victim's own areas (unsafe_region.reported_pieces)
+    if nbs:
+        o = p.observation
+        fs_a = victim_free_space(o.ranges_m, p.sensor, p.sensor_xyz, o.yaw_rad, pc.zeta_z_m,
+                                 pc.min_obstacle_height_m, o.column_start)
+        pieces += reported_pieces(nbs, [fs_a, *(nb.free for nb in nbs)], va.all, own_footprint_m,
+                                  config.sample_spacing_m, pc.k_sigma)
     unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
     return verdicts, unsafe
 
@@ -303,7 +310,8 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     res_dec: list[Decision] = [decide_residual([ev[nb.vehicle_id][nk + r] for nb in nbs], config)
                                for r in range(len(p.residual_clusters))]
     t3, c3 = time.perf_counter(), time.thread_time()
-    verdicts, unsafe = unsafe_region(p, va, box_dec, res_dec, nbs, config)
+    own = victim.known_body()  # coverage: no neighbour piece over the victim itself
+    verdicts, unsafe = unsafe_region(p, va, box_dec, res_dec, nbs, config, None if own is None else own.footprint_m)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec
     cls = frame_class(decisions)

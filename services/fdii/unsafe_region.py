@@ -21,9 +21,9 @@ from scipy import ndimage
 from proto.fdii import UnsafePolygon
 from services.fdii._region_fast import clip_many, hbar_gemm, hbar_rows, inside_any_blocks
 from services.fdii.neighbour import NeighbourData
-from services.fdii.visibility import column_of, in_free_space, margin_for
+from services.fdii.visibility import FreeSpace, column_of, free_space, in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
-                                          convex_hull_many, convex_hulls, halfplanes, halfplanes_many, inflate,
+                                          convex_hull_many, convex_hulls, halfplanes, hbar, halfplanes_many, inflate,
                                           inflate_many, points_in_convex, polygon_area, regular_polygon,
                                           sample_polygon, subtract_convex)
 from services.perception.occupied_area import Area
@@ -970,3 +970,115 @@ def to_unsafe_polygons(pieces: list[Piece], ego_radius_m: float) -> list[UnsafeP
     if ego_radius_m > 0:
         polys = inflate_many(polys, [ego_radius_m] * len(polys))
     return [UnsafePolygon(poly, a, b, p.source) for p, poly, (a, b) in zip(pieces, polys, halfplanes_many(polys))]
+
+
+# --- where the victim has no view: the neighbours' areas as reported (Theorem 1 outside I_A) ---
+def victim_free_space(ranges_m: np.ndarray, sensor, sensor_xyz: np.ndarray, yaw_rad: float,  # noqa: ANN001
+                      zeta_z_m: float, min_obstacle_height_m: float, column_start: int = 0) -> FreeSpace:
+    """I_A: the victim's own free space (visibility.free_space of its scan, the same rule as
+    for a neighbour's). The attacker can add returns (NEO, PRA's spoofed points: the ray ends
+    earlier) or remove them (PRA: no return, no evidence), never make a ray pass further
+    than it did, so the victim's free space holds under attack too (section 3.B)."""
+    return free_space(ranges_m, sensor, sensor_xyz, yaw_rad, zeta_z_m, min_obstacle_height_m, column_start)
+
+
+def cleared_by_free_space(centres_m: np.ndarray, half_diag_m: np.ndarray, fs: FreeSpace, k_sigma: float
+                          ) -> np.ndarray:
+    """Cells (centre c, half diagonal r) that lie WHOLLY in ``fs``'s free space.
+
+    A point p of the cell is within r of c, so its distance d' <= d + r and its bearing
+    within asin(r / d) of c's. in_free_space at c with margin margin_for(d + r) + 2 r asks
+    every column across c's widened lateral window (the pose term at d + r, plus 2 r) to
+    have passed free beyond d + r + margin, and d - r beyond the blind disc: every p of the
+    cell then passes in_free_space with its own margin (the 2 r instead of r absorbs the
+    bearing of p at d' < d). Fail-safe: a cell on the border stays."""
+    if centres_m.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    d = np.hypot(centres_m[:, 0] - fs.sensor_xyz[0], centres_m[:, 1] - fs.sensor_xyz[1])
+    out = np.zeros(d.shape, dtype=bool)
+    # outside the evidence disc (view_m) nothing is free: only the cells that may be in it
+    near = np.flatnonzero(d - half_diag_m <= fs.view_m)
+    if near.size:
+        r = half_diag_m[near]
+        m = margin_for(fs.sensor, d[near] + r, k_sigma) + 2.0 * r
+        out[near] = in_free_space(fs, centres_m[near], m)
+    return out
+
+
+def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace], victim_areas: list[Area],
+                    own_footprint_m: np.ndarray | None, spacing_m: float, k_sigma: float) -> list[Piece]:
+    """Theorem 1 where the victim has no view: the parts of the neighbours' areas U_jm that
+    no one's rays pass and that no victim area holds, as ``neighbour`` pieces.
+
+    Theorem 1 covers an obstacle in I_A cap I_j: there the victim has an area U_Ak
+    (its returns, their shadows) and the unsafe region is U_Ak cap U_jm (regions_for_areas).
+    Where the victim has no view (no returns of its own above zeta^z: occluded, below its
+    beams, beyond its range), (cup_k U_Ak) is everything there, as beyond_range_pieces puts
+    it for the range disc: the neighbour's U_jm is all the victim knows, and a neighbour's
+    LiDAR is honest about physics (one LiDAR is compromised at most, section 3.B), so no
+    evidence never removes it. What does remove a part of U_jm is free space: a cell of
+    U_jm wholly inside the free space of the victim (I_A) or of any neighbour (its rays
+    passed, an obstacle of min_obstacle_height_m there would have been hit: Lemma 1 keeps
+    the obstacle's footprint in U_jm, and out of any free space), a cell wholly inside a
+    victim area (Theorem 1 applies there: regions_for_areas keeps U_Ak cap U_jm where no
+    neighbour's rays pass) and the victim's own footprint (no other object can be where
+    the victim is). The rest is kept: each 8-connected group of kept cells becomes the hull
+    of its cells' corners clipped to U_jm (as unseen_pieces builds them), so every point of
+    U_jm outside the cleared cells is in a piece.
+
+    ``neighbours``' areas are their box areas U_jk and residual areas U^u_j (not their
+    reported bodies: those are vehicles, explained by their reports); ``free_spaces``: the
+    victim's (victim_free_space) and the neighbours' (NeighbourData.free).
+    """
+    areas = [u for nb in neighbours for u in (*nb.box_areas.values(), *nb.residual_areas) if not u.empty]
+    if not areas:
+        return []
+    cells = area_cells_many(areas, spacing_m)
+    own = None
+    if own_footprint_m is not None and np.asarray(own_footprint_m).shape[0] >= 3:
+        own = convex_hull(np.asarray(own_footprint_m, dtype=np.float64))
+    holders = [a for a in victim_areas if not a.empty]
+    h_lo = np.array([a.polygon_m.min(axis=0) for a in holders]).reshape(-1, 2)
+    h_hi = np.array([a.polygon_m.max(axis=0) for a in holders]).reshape(-1, 2)
+    items, whole = [], []
+    for u, cl in zip(areas, cells):
+        c = cl.centres_m
+        r = np.full(c.shape[0], 0.7072 * cl.step)
+        cleared = np.zeros(c.shape[0], dtype=bool)
+        for fs in free_spaces:
+            todo = np.flatnonzero(~cleared)
+            if todo.size == 0:
+                break
+            cleared[todo] = cleared_by_free_space(c[todo], r[todo], fs, k_sigma)
+        lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
+        near = np.flatnonzero((h_lo[:, 0] <= hi[0]) & (lo[0] <= h_hi[:, 0]) & (h_lo[:, 1] <= hi[1])
+                              & (lo[1] <= h_hi[:, 1])).tolist() if holders else []
+        for i in near:
+            todo = np.flatnonzero(~cleared)
+            if todo.size == 0:
+                break
+            cleared[todo] = hbar(c[todo], holders[i].a_l, holders[i].b_l) <= -r[todo]
+        if own is not None and bbox_overlap(u.polygon_m, own):
+            todo = np.flatnonzero(~cleared)
+            if todo.size:
+                a, b = halfplanes(own)
+                cleared[todo] = hbar(c[todo], a, b) <= -r[todo]
+        if not cleared.any():
+            whole.append(u)
+        elif not cleared.all():
+            items.append((u, cl, [(np.ones(c.shape[0], dtype=bool), cleared)]))
+    out = [Piece(u.polygon_m, "neighbour") for u in whole]
+    for (pieces, _), in unseen_pieces_frame(items):
+        out += [Piece(q, "neighbour") for q in pieces if q.shape[0] >= 3]
+    if own is None:
+        return out
+    # no piece may hold the victim's own footprint (the cells above are judged by their
+    # centres; a group's hull may still reach over it)
+    planes = halfplanes(own)
+    kept = []
+    for p in out:
+        if bbox_overlap(p.polygon_m, own) and clip_convex(p.polygon_m, own, planes).shape[0] >= 3:
+            kept += [Piece(q, "neighbour") for q in subtract_convex(p.polygon_m, own, planes) if q.shape[0] >= 3]
+        else:
+            kept.append(p)
+    return kept
