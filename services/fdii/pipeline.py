@@ -252,8 +252,10 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
         o = p.observation
         fs_a = victim_free_space(o.ranges_m, p.sensor, p.sensor_xyz, o.yaw_rad, pc.zeta_z_m,
                                  pc.min_obstacle_height_m, o.column_start)
+        # the range disc of the nearest position the victim may really be at (its pose bound)
+        near_m = max(p.sensor.max_range_m - pc.k_sigma * p.sensor.pose_position_stddev_m, 0.0)
         pieces += reported_pieces(nbs, [fs_a, *(nb.free for nb in nbs)], va.all, own_footprint_m,
-                                  config.sample_spacing_m, pc.k_sigma)
+                                  config.sample_spacing_m, pc.k_sigma, (p.sensor_xyz[:2], near_m))
     unsafe = to_unsafe_polygons([pc_ for pc_ in pieces if pc_.polygon_m.shape[0] >= 3], config.ego_radius_m)
     return verdicts, unsafe
 

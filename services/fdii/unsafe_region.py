@@ -1005,15 +1005,46 @@ def cleared_by_free_space(centres_m: np.ndarray, half_diag_m: np.ndarray, fs: Fr
     return out
 
 
+def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo: np.ndarray, h_hi: np.ndarray
+                    ) -> bool:
+    """Whether the obstacle of j's area u lies in the victim's view (I_A): every return of
+    j inside u lies inside some victim area (``holders``, with bounding boxes h_lo / h_hi).
+
+    Then the victim saw it or has it in a shadow of its own, Theorem 1 applies and
+    regions_for_areas keeps U_Ak cap U_jm (and more where no neighbour's rays pass); u adds
+    nothing the victim could not check. One return of j outside every victim area (or no
+    return of j in u at all: nothing to check it by) and u is j's report."""
+    if not holders or obstacle_xy.shape[0] == 0:
+        return False
+    lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
+    q = obstacle_xy[(obstacle_xy[:, 0] >= lo[0]) & (obstacle_xy[:, 0] <= hi[0]) & (obstacle_xy[:, 1] >= lo[1])
+                    & (obstacle_xy[:, 1] <= hi[1])]
+    q = q[hbar(q, u.a_l, u.b_l) <= 0.0] if q.shape[0] else q
+    if q.shape[0] == 0:
+        return False
+    q_lo, q_hi = q.min(axis=0), q.max(axis=0)
+    near = np.flatnonzero((h_lo[:, 0] <= q_hi[0]) & (q_lo[0] <= h_hi[:, 0]) & (h_lo[:, 1] <= q_hi[1])
+                          & (q_lo[1] <= h_hi[:, 1]))
+    held = np.zeros(q.shape[0], dtype=bool)
+    for i in near.tolist():
+        held[~held] = hbar(q[~held], holders[i].a_l, holders[i].b_l) <= 0.0
+        if held.all():
+            return True
+    return False
+
+
 def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace], victim_areas: list[Area],
-                    own_footprint_m: np.ndarray | None, spacing_m: float, k_sigma: float) -> list[Piece]:
+                    own_footprint_m: np.ndarray | None, spacing_m: float, k_sigma: float,
+                    range_disc: tuple[np.ndarray, float] | None = None) -> list[Piece]:
     """Theorem 1 where the victim has no view: the parts of the neighbours' areas U_jm that
     no one's rays pass and that no victim area holds, as ``neighbour`` pieces.
 
     Theorem 1 covers an obstacle in I_A cap I_j: there the victim has an area U_Ak
-    (its returns, their shadows) and the unsafe region is U_Ak cap U_jm (regions_for_areas).
-    Where the victim has no view (no returns of its own above zeta^z: occluded, below its
-    beams, beyond its range), (cup_k U_Ak) is everything there, as beyond_range_pieces puts
+    (its returns, their shadows) and the unsafe region is U_Ak cap U_jm (regions_for_areas);
+    an area of j whose returns all lie in victim areas is such an obstacle (in_victims_view)
+    and is left to it. Where the victim has no view (no returns of its own above zeta^z:
+    occluded, below its beams, beyond its range; or a part of the obstacle its U_Ak misses),
+    (cup_k U_Ak) is everything there, as beyond_range_pieces puts
     it for the range disc: the neighbour's U_jm is all the victim knows, and a neighbour's
     LiDAR is honest about physics (one LiDAR is compromised at most, section 3.B), so no
     evidence never removes it. What does remove a part of U_jm is free space: a cell of
@@ -1028,18 +1059,26 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
 
     ``neighbours``' areas are their box areas U_jk and residual areas U^u_j (not their
     reported bodies: those are vehicles, explained by their reports); ``free_spaces``: the
-    victim's (victim_free_space) and the neighbours' (NeighbourData.free).
+    victim's (victim_free_space) and the neighbours' (NeighbourData.free). ``range_disc``:
+    (victim sensor xy, the range it surely senses within): the victim's areas end there
+    (the shadows are capped at the range), so of an area in the victim's view the part
+    beyond it is kept too (beyond_range_pieces, for U_jk as for U^u_j).
     """
-    areas = [u for nb in neighbours for u in (*nb.box_areas.values(), *nb.residual_areas) if not u.empty]
+    holders = [a for a in victim_areas if not a.empty]
+    h_lo = np.array([a.polygon_m.min(axis=0) for a in holders]).reshape(-1, 2)
+    h_hi = np.array([a.polygon_m.max(axis=0) for a in holders]).reshape(-1, 2)
+    areas, viewed = [], []
+    for nb in neighbours:
+        for u in (*nb.box_areas.values(), *nb.residual_areas):
+            if not u.empty:
+                (viewed if in_victims_view(u, nb.obstacle_xy, holders, h_lo, h_hi) else areas).append(u)
+    beyond = [] if range_disc is None else _beyond_disc(viewed, *range_disc)
     if not areas:
-        return []
+        return beyond
     cells = area_cells_many(areas, spacing_m)
     own = None
     if own_footprint_m is not None and np.asarray(own_footprint_m).shape[0] >= 3:
         own = convex_hull(np.asarray(own_footprint_m, dtype=np.float64))
-    holders = [a for a in victim_areas if not a.empty]
-    h_lo = np.array([a.polygon_m.min(axis=0) for a in holders]).reshape(-1, 2)
-    h_hi = np.array([a.polygon_m.max(axis=0) for a in holders]).reshape(-1, 2)
     items, whole = [], []
     for u, cl in zip(areas, cells):
         c = cl.centres_m
@@ -1067,7 +1106,7 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
             whole.append(u)
         elif not cleared.all():
             items.append((u, cl, [(np.ones(c.shape[0], dtype=bool), cleared)]))
-    out = [Piece(u.polygon_m, "neighbour") for u in whole]
+    out = [Piece(u.polygon_m, "neighbour") for u in whole] + beyond
     for (pieces, _), in unseen_pieces_frame(items):
         out += [Piece(q, "neighbour") for q in pieces if q.shape[0] >= 3]
     if own is None:
@@ -1082,3 +1121,20 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
         else:
             kept.append(p)
     return kept
+
+
+def _beyond_disc(areas: list[Area], centre_xy: np.ndarray, radius_m: float, sides: int = 32) -> list[Piece]:
+    """The parts of ``areas`` outside the disc (exact convex pieces of each minus the n-gon
+    inscribed in it, a superset of each minus the disc), as pipeline.beyond_range_pieces."""
+    if not areas:
+        return []
+    if not radius_m > 0.0:
+        return [Piece(u.polygon_m, "neighbour") for u in areas]
+    disc = regular_polygon(np.asarray(centre_xy, dtype=np.float64)[:2], radius_m, sides)
+    planes = halfplanes(disc)
+    out = []
+    for u in areas:
+        d = np.hypot(u.polygon_m[:, 0] - centre_xy[0], u.polygon_m[:, 1] - centre_xy[1])
+        if float(d.max()) > radius_m * np.cos(np.pi / sides):
+            out += [Piece(q, "neighbour") for q in subtract_convex(u.polygon_m, disc, planes) if q.shape[0] >= 3]
+    return out

@@ -6,13 +6,23 @@ pieces of F \\ P), so ``covered = 1 - area(F \\ union P) / area(F)`` up to float
 
 Which obstacles count (per vehicle frame): non-vehicle real objects (scenario obstacles
 and the AO object) whose footprint meets the region the vehicle asked its neighbours about
-(its ROI: own boxes, residual clusters and the 30 m corridor ahead, +4 m), split by who saw
-them in that frame (ground-truth returns, spoofed beams excluded):
+(its ROI: the bounding box of its occupied areas, i.e. boxes, residual and clutter clusters
+with their shadows, reported bodies and what they hide, +4 m: ``VehicleBrain._roi``; a
+68 m square about the vehicle when it asked nothing), split by who saw them in that frame
+(ground-truth returns, spoofed beams excluded):
 
-- ``coverage_min`` (the Theorem 1 target): obstacles a neighbour within communication range
-  had returns on;
+- ``coverage_min`` (the issue-9 target): obstacles a neighbour within communication range
+  had returns on. Theorem 1 itself covers those in I_A cap I_j; where the victim has no view
+  the product keeps the neighbours' areas (``unsafe_region.reported_pieces``), so this
+  counts both (docs/coverage-issue9.md);
 - ``coverage_min_self_seen``: obstacles the vehicle itself had returns on (in or out of ROI);
 - ``coverage_min_any``: the union of both.
+
+"Had returns on" is the truth's ``returns_per_object``: every return on the object,
+including those at or below the ground threshold zeta^z, which no detector can tell from
+the ground (the truth separates them only for the AO object). An obstacle seen only so
+counts as seen though the seeing vehicle has no evidence of it (docs/coverage-issue9.md,
+the residual misses).
 
 ``unsafe_area_ratio``: total unsafe-polygon area over the footprint area of the real
 objects it should contain (counted obstacles + other vehicles whose footprint meets the
