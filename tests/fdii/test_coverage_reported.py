@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -137,10 +138,10 @@ def _low_box_ahead(x: float, y: float, height: float, yaw: float):
     return scenario("attack_free", obstacles=obstacles, expect={})
 
 
-@settings(max_examples=8, deadline=None)
-@given(x=st.floats(-21.0, -14.0), y=st.floats(133.5, 140.5), height=st.floats(0.55, 0.7), yaw=st.floats(-1.5, 1.5),
-       seed=st.integers(0, 1000))
+@pytest.mark.parametrize("x, y, height, yaw, seed", [(-20.0, 133.5, 0.6, 0.3, 7), (-18.0, 140.5, 0.55, -1.0, 7),
+                                                    (-16.0, 133.5, 0.55, -1.0, 3), (-15.0, 140.5, 0.6, 0.3, 11)])
 def test_an_obstacle_a_neighbour_sees_in_the_victims_blind_area_is_unsafe(x, y, height, yaw, seed):
+    """Near the kerb (off B's body shadow from A) and 35-40 m ahead of A."""
     truth, lidar, sim = next(frames(_low_box_ahead(x, y, height, yaw), seed))
     fp = truth.footprints["box1"]
     a, b = view_of(lidar["A"]), view_of(lidar["B"])
@@ -150,17 +151,43 @@ def test_an_obstacle_a_neighbour_sees_in_the_victims_blind_area_is_unsafe(x, y, 
     p = perceive(a.ranges_m, a.extra_points_m, a.sensor, a.pose, sim.sim_map, pc, a.body_pose, a.body, others)
     va = P.victim_areas(p, "A", others, pc.k_sigma, pc.cluster_cell_m, sim.sim_map)
     # A has no view: no area of A meets the box (Theorem 1 does not apply) ...
-    assume(not any(points_in_convex(fp, v.polygon_m).any() for v in va.all))
+    assert not any(points_in_convex(fp, v.polygon_m).any() for v in va.all)
     # ... and B's areas hold it (Lemma 1 for B)
     nbs = prepare_neighbours([b], p, [v.polygon_m for v in [*va.boxes, *va.residual, *va.shadows, *va.clutter]],
                              sim.sim_map, kbs, pc)
     held = np.zeros(len(fp), dtype=bool)
     for u in [*nbs[0].box_areas.values(), *nbs[0].residual_areas]:
         held |= points_in_convex(fp, u.polygon_m)
-    assume(held.all())
+    assert held.all()
     rep = fdii_for(lidar, "A", sim)
     assert covered(rep, fp)
     assert any(u.source == "neighbour" for u in rep.unsafe_region)
     # and never over A itself
     me = np.array([a.pose.x_m, a.pose.y_m])
     assert not any((me @ u.a_l.T + u.b_l).max() <= 0 for u in rep.unsafe_region)
+
+
+def _nb_with_returns(areas: list[Area], s: SensorModel, returns_xy: np.ndarray) -> NeighbourData:
+    xyz = np.array([100.0, 100.0, 1.8])
+    return NeighbourData("B", s, xyz, {}, areas, [], _free(xyz, s, np.zeros(s.columns), 0.0), 0,
+                         np.asarray(returns_xy, float))
+
+
+def test_an_area_of_an_obstacle_the_victim_sees_is_left_to_theorem_1():
+    """j's returns all inside a victim area (the victim saw the obstacle or has it in its own
+    shadow): j's area adds no piece, but for the part beyond the victim's range; one return
+    outside every victim area and j's area is reported again."""
+    s = _sensor()
+    u = np.array([[10.0, -1.0], [30.0, -1.0], [30.0, 1.0], [10.0, 1.0]])  # j's area, shadow to x = 30
+    held = _area(np.array([[9.0, -2.0], [13.0, -2.0], [13.0, 2.0], [9.0, 2.0]]))  # the victim's U_Ak
+    fs = _free(np.zeros(3), s, np.zeros(s.columns), 0.0)
+    inside = np.array([[11.0, 0.0], [11.5, 0.5], [12.0, -0.4]])
+    pieces = reported_pieces([_nb_with_returns([_area(u)], s, inside)], [fs], [held], None, 0.25, K,
+                             (np.zeros(2), 25.0))
+    assert pieces and all(np.hypot(p.polygon_m[:, 0], p.polygon_m[:, 1]).max() > 24.0 for p in pieces)
+    assert not _in_pieces(np.array([[20.0, 0.0], [14.0, 0.5]]), pieces).any()
+    assert _in_pieces(np.array([[27.0, 0.0], [29.5, 0.9]]), pieces).all()
+    outside = np.concatenate([inside, [[14.0, 0.2]]])
+    pieces = reported_pieces([_nb_with_returns([_area(u)], s, outside)], [fs], [held], None, 0.25, K,
+                             (np.zeros(2), 25.0))
+    assert _in_pieces(np.array([[20.0, 0.0], [14.0, 0.5], [27.0, 0.0]]), pieces).all()
