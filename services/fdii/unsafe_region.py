@@ -95,32 +95,23 @@ def view_polygons(nb: NeighbourData, sides: int, k_sigma: float) -> tuple[np.nda
     return regular_polygon(c, max(view, 1e-3), sides), regular_polygon(c, max(near, 1e-3), sides, outer=True)
 
 
-def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float, block_ends: list[int] | None = None,
-          half_diag_m: np.ndarray | None = None) -> np.ndarray:
+def _seen(s: np.ndarray, nb: NeighbourData, k_sigma: float, block_ends: list[int] | None = None) -> np.ndarray:
     """Which samples j's rays give evidence about: in j's free space or in one of U_j.
 
     ``block_ends``: s is stored in blocks with y non-decreasing in each (cells of the
     victim areas, row by row; default: one block sorted by y), so the test against U_j
-    takes inside_any_blocks (the same points as scan_match.inside_any).
-    ``half_diag_m``: the samples are cell centres, and a cell counts as in j's free space
-    only if all of it is (cleared_by_free_space's margin, at d + r plus 2 r): a centre in
-    the free space says nothing of a corner that j's rays did not pass (docs/coverage-issue9.md)."""
+    takes inside_any_blocks (the same points as scan_match.inside_any)."""
     cols = column_of(nb.free, s)
     if np.array_equal(nb.free.sensor_xyz[:2], nb.sensor_xyz[:2]):
         d = cols[2]  # the same hypot of the same differences
     else:
         d = np.hypot(s[:, 0] - nb.sensor_xyz[0], s[:, 1] - nb.sensor_xyz[1])
-    if half_diag_m is None:
-        m = margin_for(nb.sensor, d, k_sigma)
-    else:
-        m = margin_for(nb.sensor, d + half_diag_m, k_sigma) + 2.0 * half_diag_m
-    ok = in_free_space(nb.free, s, m, cols)
+    ok = in_free_space(nb.free, s, margin_for(nb.sensor, d, k_sigma), cols)
     rest = ~ok
     if rest.any():
         if block_ends is None:
             order = np.argsort(s[:, 1], kind="stable")
-            return _seen(s[order], nb, k_sigma, [s.shape[0]],
-                         None if half_diag_m is None else half_diag_m[order])[np.argsort(order, kind="stable")]
+            return _seen(s[order], nb, k_sigma, [s.shape[0]])[np.argsort(order, kind="stable")]
         # between two columns a sample may be up to one column gap off j's sampled rays
         ends = np.concatenate(([0], np.cumsum(rest)))[np.asarray(block_ends, dtype=np.int64)].tolist()
         ok[rest] = inside_any_blocks(s[rest], ends, nb.areas,
@@ -295,22 +286,11 @@ def cell_evidence(cells: list[AreaCells], nb: NeighbourData, i_j: np.ndarray, bl
         return []
     c, bounds, b_lo, b_hi = _cell_blocks(cells)
     judged = _in_disc_blocks(c, bounds, b_lo, b_hi, i_j) & ~_in_disc_blocks(c, bounds, b_lo, b_hi, blind_j)
-    # a cell is only seen if all of it lies in I_j \ blind_j and j's rays passed all of it;
-    # a cell across the border of I_j or blind_j is judged unseen (the exact a \ I_j and
-    # a cap blind_j pieces hold only its part outside the view)
-    r = np.repeat([0.7072 * cl.step for cl in cells], np.diff(bounds))
-    a_i, b_i = _view_halfplanes(i_j)
-    a_b, b_b = _view_halfplanes(blind_j)
-    h_i = hbar_rows(c, a_i, b_i) if c.shape[0] else np.zeros(0)
-    h_b = hbar_rows(c, a_b, b_b) if c.shape[0] and blind_j.shape[0] >= 3 else np.full(c.shape[0], np.inf)
-    border = ~judged & (h_i <= r) & (h_b >= -r)
-    inner = judged & (h_i <= -r) & (h_b >= r)
-    judged = judged | border
     seen = np.zeros(c.shape[0], dtype=bool)
-    if inner.any():
+    if judged.any():
         # each area's cells row by row: y non-decreasing within each block
-        ends = np.concatenate(([0], np.cumsum(inner)))[bounds[1:]]
-        seen[inner] = _seen(c[inner], nb, k_sigma, ends.tolist(), r[inner])
+        ends = np.concatenate(([0], np.cumsum(judged)))[bounds[1:]]
+        seen[judged] = _seen(c[judged], nb, k_sigma, ends.tolist())
     return [(judged[lo:hi], seen[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
 
 
