@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from proto.scan import SensorModel
@@ -31,6 +31,10 @@ K = 3.0
 
 @pytest.mark.xfail(strict=True, reason="cell_evidence judges cell centres (docs/coverage-issue9.md)")
 @settings(max_examples=80, deadline=None, derandomize=True)
+# a known counterexample (one point of the area that j never saw leaves the region), so the
+# strict xfail does not depend on the search finding one
+@example(cx=13.518, cy=-3.573, length=3.301, width=2.119, yaw=-0.513, view=38.679, near=2.106, depth=0.95,
+         sig_pos=0.006, verdict="REAL", seed=5020)
 @given(cx=st.floats(4.0, 30.0), cy=st.floats(-15.0, 15.0), length=st.floats(0.5, 12.0), width=st.floats(0.5, 6.0),
        yaw=st.floats(-3.2, 3.2), view=st.floats(5.0, 40.0), near=st.floats(0.5, 4.0), depth=st.floats(0.0, 1.0),
        sig_pos=st.floats(0.0, 0.2), verdict=st.sampled_from(["REAL", "FAKE"]), seed=st.integers(0, 10_000))
