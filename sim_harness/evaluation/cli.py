@@ -6,8 +6,9 @@ come from the run record, the baselines (which need the per-frame evidence) from
 in-process pass of the same seeded scene. ``--inprocess``: everything in-process, ``--jobs N``
 worker processes ('spawn'). ``--noise none,pose0.2_lat100`` runs every scene under each
 setting (``--noise-methods`` limits the methods for the non-default settings);
-``--closed-loop`` adds the MPC scenes (paper control scene, with NEO and PRA, and pedestrians
-crossing; ``--crossing-grid`` for 13 more crossings) for every method.
+``--closed-loop`` adds the MPC scenes (paper control scene, with NEO and PRA, pedestrians
+crossing behind a dense and behind a sparse PRA: 8 scenes; ``--crossing-grid`` adds 13 more
+crossings under each PRA pattern: 34) for every method.
 """
 
 from __future__ import annotations
@@ -39,8 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--closed-duration", type=float, default=14.0,
                    help="closed-loop scene duration [s] (default: the paper control scene's 14 s)")
     p.add_argument("--crossing-grid", action="store_true",
-                   help="with --closed-loop: also a grid of crossing pedestrians hidden by a following PRA "
-                        "(3 kerb starts x 5 speeds, 0.6-1.4 m/s)")
+                   help="with --closed-loop: also a grid of crossing pedestrians hidden by a following PRA, "
+                        "dense and sparse (3 kerb starts x 5 speeds, 0.6-1.4 m/s, minus the named scenes: "
+                        "26 more)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
