@@ -70,7 +70,7 @@ class RegistrationConfig:
     """Factor on s^2 H^-1: neighbouring residuals are not independent (surfaces sampled on a grid)."""
     min_position_stddev_m: float = 0.05
     min_yaw_stddev_rad: float = math.radians(0.05)
-    max_points: int = 2000
+    max_points: int = 1200
     """At most this many thinned source points are used (evenly strided)."""
     min_peak_margin: float = 8.0
     """The estimate's translation must explain this many more source points than any offset
@@ -306,7 +306,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             step = _clamped(step, gate, prior_yaw_rad)
             t = t + step[:2]
             th += float(step[2])
-            small = float(np.hypot(*step[:2])) < 1e-4 and abs(step[2]) < 1e-5
+            small = float(np.hypot(*step[:2])) < 1e-3 and abs(step[2]) < 2e-5
             if gate > cfg.final_gate_m:
                 gate = max(cfg.final_gate_m, gate * 0.7)
             elif small:
