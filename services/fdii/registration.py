@@ -70,7 +70,7 @@ class RegistrationConfig:
     """Factor on s^2 H^-1: neighbouring residuals are not independent (surfaces sampled on a grid)."""
     min_position_stddev_m: float = 0.05
     min_yaw_stddev_rad: float = math.radians(0.05)
-    max_points: int = 1200
+    max_points: int = 2000
     """At most this many thinned source points are used (evenly strided)."""
     min_peak_margin: float = 8.0
     """The estimate's translation must explain this many more source points than any offset
