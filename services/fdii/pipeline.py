@@ -271,7 +271,7 @@ def register_neighbours(victim: NeighbourView, neighbours: list[NeighbourView], 
     rc, pc = config.registration, config.perception
     if not rc.enabled or not neighbours:
         return list(neighbours), {}
-    if not any(stated_bounds(victim.sensor, nb.sensor, pc.k_sigma) > (0.0, 0.0) for nb in neighbours):
+    if not any(b > 0.0 for nb in neighbours for b in stated_bounds(victim.sensor, nb.sensor, pc.k_sigma)):
         return list(neighbours), {}
     if victim.perception is not None:
         pts = victim.perception.observation.points_m

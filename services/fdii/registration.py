@@ -18,7 +18,9 @@ Its result is kept only if it is *checked*:
 - at least ``min_inliers`` correspondences within the final gate;
 - the correction lies within the prior bound (k (sigma_A + sigma_j), and likewise for yaw):
   a correction the stated bounds rule out is a wrong minimum, not a measurement;
-- the estimate is well conditioned in *every* direction: the Gauss-Newton covariance
+- the vehicles' own body outlines support it, and the neighbour's own returns on the
+  victim's body (which no spoofer of the victim's LiDAR can move) pin it in every direction;
+- the estimate is well conditioned in *every* direction (checked by register_view): the Gauss-Newton covariance
   ``covariance_inflation`` s^2 H^-1 (s: the inlier residual scale, floored at the range
   noise) gives sigma_t = sqrt(lambda_max) and sigma_theta below the prior ones. A street of
   two parallel walls leaves the along-street direction free: then H is near singular there,
@@ -34,8 +36,9 @@ carry A's bound plus the registration's (``NeighbourView.map_pose_stddev``).
 Threat model: only one LiDAR is compromised. Spoofed points in A's scan have no
 counterpart in j's (j sees through them or is shadowed): they fall outside the gate. A
 removal hides returns from A: j's points there have no counterpart either. Both are a small
-share of the correspondences (walls, bodies, other objects), and the trimmed estimate with
-the prior-bound check cannot be moved further than the stated bounds already allow.
+share of the correspondences (walls, bodies, other objects), and the Huber-weighted estimate
+must also fit the neighbour's returns on the victim's own body, which the victim's LiDAR
+cannot touch (a compromised victim could copy its other returns elsewhere).
 """
 
 from __future__ import annotations
@@ -76,11 +79,22 @@ class RegistrationConfig:
     """The estimate's translation must explain this many more source points than any offset
     more than ``peak_separation_m`` away (translation_peak), else it is ambiguous."""
     peak_separation_m: float = 0.3
+    """Peaks of the translation landscape closer than this are one peak."""
     peak_candidates: int = 6
+    """Landscape peaks scored again with the surfaces' orientation (translation_peak)."""
+    min_anchor_returns: int = 10
+    """At convergence at least this many of the neighbour's returns must lie on the victim's
+    own body outline (anchor_support: the one structure a spoofer of the victim's LiDAR
+    cannot move) ..."""
+    min_anchor_pin: float = 2.0
+    """... and their outline normals must pin the translation in every direction with this
+    many returns' worth (lambda_min of sum n n^T: a corner, not one side, of the car)."""
+    min_anchor_share: float = 0.8
+    """... and at least this share of the neighbour's returns near the victim's outline must
+    lie on it (a fit that moves part of the victim's car off its outline is wrong)."""
     min_body_support: int = 10
     """At convergence at least this many returns must lie on the vehicles' own body
     outlines (body_support; 0: not required)."""
-    """Landscape peaks scored again with the surfaces' orientation (translation_peak)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -232,6 +246,13 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     src = np.asarray(source_xy, float).reshape(-1, 2)
     tw = np.full(tgt.shape, np.nan) if target_wall_normals is None else np.asarray(target_wall_normals, float)
     sw = np.zeros(src.shape[0], bool) if source_on_wall is None else np.asarray(source_on_wall, bool)
+    if tw.shape != tgt.shape or sw.shape != (src.shape[0],):
+        return Registration(False, "bad input: wall normals / wall mask do not fit the points")
+    vals = (*np.asarray(pivot_xy, float).ravel(), prior_position_m, prior_yaw_rad, noise_m)
+    if not all(math.isfinite(v) for v in vals) or min(prior_position_m, prior_yaw_rad) < 0:
+        return Registration(False, "bad input: non-finite pivot or bounds")
+    keep_t, keep_s = np.isfinite(tgt).all(axis=1), np.isfinite(src).all(axis=1)
+    tgt, tw, src, sw = tgt[keep_t], tw[keep_t], src[keep_s], sw[keep_s]
     t_wall = np.isfinite(tw).all(axis=1)
     to = tgt[~t_wall]
     fixed_n = np.zeros((0, 2))
@@ -249,7 +270,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         sf_n = np.asarray(source_fixed[1], float)
     if tgt.shape[0] + fixed_n.shape[0] < cfg.min_inliers or src.shape[0] + sf_n.shape[0] < cfg.min_inliers:
         return Registration(False, f"too few points (victim {tgt.shape[0]}, neighbour {src.shape[0]})")
-    if to.shape[0] < 3 or so.shape[0] < 3:
+    if to.shape[0] < 3 or so.shape[0] < 3 or src.shape[0] < 3:
         return Registration(False, "no object or body returns to fix the position along the walls")
     n_free = to.shape[0] - fixed_n.shape[0]
     tree_o = cKDTree(to)
@@ -266,7 +287,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     s_nrm = np.concatenate([_facing(s_nrm, so[:ns_free], c), sf_n])
     orient = target_sensor_xy is not None
     tree_w = cKDTree(tw_pts) if tw_pts.shape[0] else None
-    d_max = float(np.hypot(*(src - c).T).max())
+    d_max = float(np.hypot(*(np.concatenate([so, s_w]) - c).T).max())
     gate = min(max(prior_position_m + prior_yaw_rad * d_max, cfg.final_gate_m), 3.0)
     rel_o, rel_w = so - c, s_w - c
 
@@ -327,6 +348,18 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         if body < cfg.min_body_support:
             return Registration(False, f"the vehicles' bodies support it with {body} returns "
                                        f"(< {cfg.min_body_support})")
+        # the anchor no spoofer can move: j's own returns on the victim's body outline (j's
+        # LiDAR is honest, the outline exact in the victim's frame); they must be there and
+        # pin the translation in every direction (a compromised victim LiDAR can copy its
+        # other returns elsewhere, never j's returns on the victim's car)
+        count, pin, share = anchor_support(to[n_free:], nrm_o[n_free:], rel_o[:ns_free] @ _rot(th).T + c + t,
+                                           s_nrm[:ns_free] @ _rot(th).T, cfg.final_gate_m,
+                                           prior_position_m + cfg.final_gate_m)
+        if count < cfg.min_anchor_returns or pin < cfg.min_anchor_pin or share < cfg.min_anchor_share:
+            return Registration(False, f"the neighbour's returns on our own body: {count}, pinning {pin:.1f} "
+                                       f"in the weakest direction, {share:.0%} of those near it (need "
+                                       f"{cfg.min_anchor_returns}, {cfg.min_anchor_pin}, "
+                                       f"{cfg.min_anchor_share:.0%})")
     J, r, n_in = system(t, th, cfg.final_gate_m)
     if n_in < cfg.min_inliers:
         return Registration(False, f"{n_in} inliers at convergence", inliers=n_in)
@@ -384,9 +417,16 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     again counting only source points with a target point of a surface facing the same way
     within ``final_gate_m`` (:func:`oriented_support`); best and margin are then those."""
     g = cfg.cell_m
-    k = max(int(math.ceil(radius_m / g)), 1)
+    # the window reaches past the peak separation, so a second peak can exist at all
+    k = max(int(math.ceil(max(radius_m, cfg.peak_separation_m + 2 * g) / g)), 1)
     stride = int(math.ceil(source_xy.shape[0] / 2000)) if source_xy.shape[0] > 2000 else 1
     src = source_xy[::stride]
+    # only target points the window can reach (the grid's size follows the source)
+    reach = (k + 3) * g
+    s_lo, s_hi = src.min(axis=0) - reach, src.max(axis=0) + reach
+    target_xy = target_xy[((target_xy >= s_lo) & (target_xy <= s_hi)).all(axis=1)]
+    if target_xy.shape[0] == 0:
+        return np.zeros(2), 0.0
     lo = np.minimum(target_xy.min(axis=0), src.min(axis=0)) - (k + 2) * g
     hi = np.maximum(target_xy.max(axis=0), src.max(axis=0)) + (k + 2) * g
     shape = tuple(np.ceil((hi - lo) / g).astype(int) + 1)
@@ -447,6 +487,28 @@ def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: in
     return a + b
 
 
+def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_xy: np.ndarray,
+                   source_normals: np.ndarray, gate_m: float, near_m: float) -> tuple[int, float, float]:
+    """j's real returns (``source_xy``, in the victim's frame by the estimate) on the victim's
+    own body outline: (how many lie within ``gate_m`` of it on a surface facing the same way,
+    lambda_min of sum n n^T of the outline normals they hit, their share of all j's returns
+    within ``near_m`` of the outline). The one structure no spoofer of the victim's LiDAR can
+    move: at the true correction every return of j on the victim's car lies on its outline."""
+    if source_xy.shape[0] == 0 or outline_xy.shape[0] == 0:
+        return 0, 0.0, 0.0
+    tree = cKDTree(outline_xy)
+    d, j = tree.query(source_xy, k=1, distance_upper_bound=max(near_m, gate_m))
+    near = np.isfinite(d)
+    if not near.any():
+        return 0, 0.0, 0.0
+    jj = np.where(near, j, 0)
+    hit = near & (d <= gate_m) & ((outline_normals[jj] * source_normals).sum(axis=1) > 0.0)
+    if not hit.any():
+        return 0, 0.0, 0.0
+    n = outline_normals[jj[hit]]
+    return int(hit.sum()), float(np.linalg.eigvalsh(n.T @ n)[0]), float(hit.sum() / near.sum())
+
+
 def _matched(good: np.ndarray, targets: np.ndarray) -> int:
     """min(distinct sources with a good target, distinct good targets)."""
     if good.size == 0:
@@ -503,9 +565,13 @@ def body_outline(body_pose: Pose, length_m: float, width_m: float, viewer_xy: np
     return visible_outline(fp, np.asarray(viewer_xy, float), spacing_m)
 
 
-def stated_bounds(victim_sensor, nb_sensor, k_sigma: float) -> tuple[float, float]:  # noqa: ANN001
-    """(position, yaw) k-sigma bounds the stated poses allow on j's pose relative to A's."""
-    return (k_sigma * (victim_sensor.pose_position_stddev_m + nb_sensor.pose_position_stddev_m),
+def stated_bounds(victim_sensor, nb_sensor, k_sigma: float, separation_m: float = 0.0  # noqa: ANN001
+                  ) -> tuple[float, float]:
+    """(position, yaw) k-sigma bounds the stated poses allow on j's pose relative to A's, at
+    j's sensor ``separation_m`` from A's: A's yaw error swings j's place in A's frame by
+    sigma_yaw,A times that lever arm."""
+    return (k_sigma * (victim_sensor.pose_position_stddev_m + nb_sensor.pose_position_stddev_m
+                       + victim_sensor.pose_yaw_stddev_rad * max(separation_m, 0.0)),
             k_sigma * (victim_sensor.pose_yaw_stddev_rad + nb_sensor.pose_yaw_stddev_rad))
 
 
@@ -546,7 +612,8 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
     from services.perception.observation import observe_above
     from services.perception.prune import map_mask_bounded
 
-    pos_b, yaw_b = stated_bounds(victim.sensor, nb.sensor, k_sigma)
+    sep = math.hypot(nb.pose.x_m - victim.pose.x_m, nb.pose.y_m - victim.pose.y_m)
+    pos_b, yaw_b = stated_bounds(victim.sensor, nb.sensor, k_sigma, sep)
     if not cfg.enabled or (pos_b <= 0.0 and yaw_b <= 0.0):
         return nb, Registration(False, "no stated pose error")
     walls = tuple(static_map.walls) if static_map is not None else ()
@@ -587,6 +654,7 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
     sensor = replace(nb.sensor, pose_position_stddev_m=sig_t, pose_yaw_stddev_rad=sig_th)
     out = replace(nb, pose=reg.apply_pose(nb.pose), sensor=sensor,
                   body_pose=None if nb.body_pose is None else reg.apply_pose(nb.body_pose),
-                  map_pose_stddev=(victim.sensor.pose_position_stddev_m + sig_t,
+                  map_pose_stddev=(victim.sensor.pose_position_stddev_m + sig_t
+                                   + victim.sensor.pose_yaw_stddev_rad * sep,
                                    victim.sensor.pose_yaw_stddev_rad + sig_th))
     return out, reg

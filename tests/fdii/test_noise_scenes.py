@@ -30,9 +30,9 @@ def test_attack_free_frames_under_pose_noise_are_no_attack(name: str) -> None:
                 assert rep.attack_class not in ATTACKS, (name, vid, rep.seq, rep.attack_class)
 
 
-@pytest.mark.parametrize("name,victim", [("gen-pra-2024-0007-pra2", "A"), ("gen-neo-2024-0001", "A")])
+@pytest.mark.parametrize("name,victim", [("gen-pra-2024-0025-pra2", "A"), ("gen-neo-2024-0001", "A")])
 def test_registration_names_the_attack_under_pose_noise(name: str, victim: str) -> None:
-    """With the stated 0.2 m / 0.2 deg pose error the victim's frames read PRA3 (PRA2 scene)
+    """With the stated 0.2 m / 0.2 deg pose error the victim's frames missed the class (PRA2 scene)
     and UNVERIFIED (NEO scene) before the neighbours' scans were registered to the victim's
     frame (services.fdii.registration): the 1.2 m pose margin swallowed what j sees. With
     registration every frame names the attack of the ground truth."""

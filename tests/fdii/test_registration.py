@@ -211,8 +211,58 @@ def test_registration_check_against_the_harness_truth() -> None:
 
     from sim_harness.evaluation.registration_check import check_scene, summarise
 
-    scene = Path(__file__).resolve().parent / "noise_scenes" / "gen-pra-2024-0007-pra2.yaml"
+    scene = Path(__file__).resolve().parent / "noise_scenes" / "gen-pra-2024-0025-pra2.yaml"
     s = summarise(check_scene(scene, "pose0.2", frames=2))
     assert s["registered"] >= 1
     assert s["outside_k_sigma"] == 0, s["outside"]
     assert s["error_median_m"] < s["error_before_median_m"]
+
+
+def _attack_scene(shift: float):  # noqa: ANN202
+    """The victim A at the origin (its body 4.5 x 1.9 m), neighbour j 12 m ahead, 3 m aside,
+    parked objects, two walls; j's believed frame is off by (0.2, 0.1) m. A's compromised
+    LiDAR copies its returns on the objects and on j's car ``shift`` m along the street;
+    j's returns on A's own car it cannot touch."""
+    from services.fdii.registration import visible_outline
+
+    rng = np.random.default_rng(21)
+    a_xy, c = np.array([0.0, 0.0]), np.array([12.0, 3.0])
+    t_true = np.array([0.2, 0.1])
+    a_body = _box_points(a_xy, 4.5, 1.9, 0.0)
+    j_body = _box_points(c, 4.5, 1.9, 0.0)
+    objs = _objects(rng)
+    face_a = a_body[np.isclose(a_body[:, 0], 2.25) | np.isclose(a_body[:, 1], 0.95)]  # j sees A's front and side
+    face_j = j_body[np.isclose(j_body[:, 0], 12.0 - 2.25) | np.isclose(j_body[:, 1], 3.0 - 0.95)]  # j's rear, side
+    moved = np.concatenate([objs, face_j]) + np.array([shift, 0.0])
+    tgt, tn, _ = _split(_wall_points(rng), moved, 0.1)
+    src_w = _move(_wall_points(rng), -t_true, 0.0, c)
+    src_o = _move(np.concatenate([objs, face_a]), -t_true, 0.0, c)
+    src, _, on = _split(src_w, src_o, 0.1)
+    a_rect = np.array([[2.25, 0.95], [-2.25, 0.95], [-2.25, -0.95], [2.25, -0.95]])
+    fixed = visible_outline(a_rect, c, 0.1)
+    j_rect = _move(a_rect + c, -t_true, 0.0, c)  # j's body in j's believed frame
+    s_fixed = visible_outline(j_rect, a_xy, 0.1)
+    return tgt, src, c, tn, on, a_xy, fixed, s_fixed, t_true
+
+
+def test_a_spoofer_of_the_victim_cannot_move_the_registration() -> None:
+    """The copies make a consistent wrong fit 0.8 m off (objects and j's car agree on it);
+    j's returns on the victim's own car, which the spoofer cannot move, do not: refused, or
+    right within its bound. Without the anchor rule the wrong fit is applied with a 5 cm
+    sigma (review of the registration change)."""
+    tgt, src, c, tn, on, a_xy, fixed, s_fixed, t_true = _attack_scene(0.8)
+    for cfg, must_hold in ((RegistrationConfig(), True), (RegistrationConfig(min_anchor_returns=0, min_anchor_pin=0.0, min_anchor_share=0.0),
+                                                          False)):
+        reg = register(tgt, src, c, K * 0.4, K * math.radians(0.4), 0.01, cfg, fixed, tn, on, a_xy, s_fixed)
+        right = not reg.ok or float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m
+        assert right == must_hold, (cfg, reg)
+
+
+def test_the_honest_scene_registers_with_the_anchor() -> None:
+    """The same scene without the spoofer registers (the anchor rule is not a refusal of
+    everything): j sees A's front and side, A sees j's rear and side and the objects."""
+    tgt, src, c, tn, on, a_xy, fixed, s_fixed, t_true = _attack_scene(0.0)
+    reg = register(tgt, src, c, K * 0.4, K * math.radians(0.4), 0.01, RegistrationConfig(), fixed, tn, on, a_xy,
+                   s_fixed)
+    assert reg.ok, reg.reason
+    assert float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m
