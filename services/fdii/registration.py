@@ -51,7 +51,8 @@ from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 from proto.scan import Pose
-from services.perception.geometry import oriented_rectangle
+from services.perception.observation import observe_above
+from services.perception.prune import map_mask_bounded
 
 
 @dataclass(frozen=True)
@@ -472,11 +473,7 @@ def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: in
     A real return supports at most one outline sample and an outline sample one return
     (the count is the smaller of the distinct returns and distinct samples used): the
     outlines are sampled densely, a far car may have a handful of returns on it."""
-    d, j = tree.query(source_xy, k=min(k, tree.n), distance_upper_bound=gate_m)
-    d, j = np.asarray(d).reshape(source_xy.shape[0], -1), np.asarray(j).reshape(source_xy.shape[0], -1)
-    ok = np.isfinite(d)
-    jj = np.where(ok, j, 0)
-    good = ok & ((target_normals[jj] * source_normals[:, None, :]).sum(axis=2) > 0.0)
+    good, jj = _oriented_neighbours(tree, target_normals, source_xy, source_normals, gate_m, k)
     # real source returns on the victim's outline
     on_tb = good & (jj >= n_target_scanned)
     src_real = np.arange(source_xy.shape[0]) < n_source_scanned
@@ -524,13 +521,19 @@ def oriented_support(tree: cKDTree, target_normals: np.ndarray, source_xy: np.nd
     points within ``gate_m`` on a surface facing the same way (normals' dot product > 0),
     counted as min(distinct sources, distinct targets used): a dense outline on a few far
     returns is as much support as those returns."""
-    n = tree.n
-    d, j = tree.query(source_xy + offset, k=min(k, n), distance_upper_bound=gate_m)
+    same, jj = _oriented_neighbours(tree, target_normals, source_xy + offset, source_normals, gate_m, k)
+    return float(_matched(same, jj))
+
+
+def _oriented_neighbours(tree: cKDTree, target_normals: np.ndarray, source_xy: np.ndarray,
+                         source_normals: np.ndarray, gate_m: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(good (n, k'), target indices (n, k')): each source point's ``k`` nearest targets within
+    ``gate_m`` whose surface faces the same way (normals' dot product > 0); index 0 where none."""
+    d, j = tree.query(source_xy, k=min(k, tree.n), distance_upper_bound=gate_m)
     d, j = np.asarray(d).reshape(source_xy.shape[0], -1), np.asarray(j).reshape(source_xy.shape[0], -1)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
-    same = ok & ((target_normals[jj] * source_normals[:, None, :]).sum(axis=2) > 0.0)
-    return float(_matched(same, jj))
+    return ok & ((target_normals[jj] * source_normals[:, None, :]).sum(axis=2) > 0.0), jj
 
 
 def _facing(normals: np.ndarray, points_xy: np.ndarray, sensor_xy: np.ndarray) -> np.ndarray:
@@ -558,13 +561,6 @@ def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray, pivot: 
     return np.concatenate([J_l, J_x, J_y]), np.concatenate([r_l, dp[:, 0], dp[:, 1]])
 
 
-def body_outline(body_pose: Pose, length_m: float, width_m: float, viewer_xy: np.ndarray, spacing_m: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """visible_outline of a vehicle's body box seen from ``viewer_xy``."""
-    fp = oriented_rectangle(np.array([body_pose.x_m, body_pose.y_m]), length_m, width_m, body_pose.yaw_rad)
-    return visible_outline(fp, np.asarray(viewer_xy, float), spacing_m)
-
-
 def stated_bounds(victim_sensor, nb_sensor, k_sigma: float, separation_m: float = 0.0  # noqa: ANN001
                   ) -> tuple[float, float]:
     """(position, yaw) k-sigma bounds the stated poses allow on j's pose relative to A's, at
@@ -589,8 +585,6 @@ def victim_cloud(victim_xyz_points: np.ndarray, victim, zeta_z_m: float, k_sigma
                  static_map=None, map_margin_m: float = 0.3, cell_m: float | None = None  # noqa: ANN001
                  ) -> VictimCloud:
     """VictimCloud of A's returns (world frame as A believes it), thinned to ``cell_m``."""
-    from services.perception.prune import map_mask_bounded
-
     v = np.asarray(victim_xyz_points, float).reshape(-1, 3)
     v = v[v[:, 2] > zeta_z_m]
     walls = static_map is not None and bool(static_map.walls)
@@ -609,9 +603,6 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
     ``static_map``: the default map whose walls fix the lateral position and yaw (each
     side's wall returns found with its own pose bound). Refused registrations return ``nb``
     unchanged."""
-    from services.perception.observation import observe_above
-    from services.perception.prune import map_mask_bounded
-
     sep = math.hypot(nb.pose.x_m - victim.pose.x_m, nb.pose.y_m - victim.pose.y_m)
     pos_b, yaw_b = stated_bounds(victim.sensor, nb.sensor, k_sigma, sep)
     if not cfg.enabled or (pos_b <= 0.0 and yaw_b <= 0.0):
@@ -623,9 +614,8 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
     s_wall = map_mask_bounded(src3, static_map, np.array([nb.pose.x_m, nb.pose.y_m, nb.pose.z_m]), nb.sensor,
                               map_margin_m, k_sigma) if walls else np.zeros(src3.shape[0], bool)
     src_o, src_w = thin(src3[~s_wall, :2], cfg.cell_m), thin(src3[s_wall, :2], cfg.cell_m)
-    s_fixed = None
-    if nb.body_pose is not None and nb.body is not None:
-        s_fixed = body_outline(nb.body_pose, nb.body.length_m, nb.body.width_m, a_xy, cfg.cell_m)
+    kb_j, kb_a = nb.known_body(), victim.known_body()
+    s_fixed = None if kb_j is None else visible_outline(kb_j.footprint_m, a_xy, cfg.cell_m)
     src = np.concatenate([src_o, src_w] + ([s_fixed[0]] if s_fixed is not None else []))
     v, t_wall = cloud.xy, cloud.on_wall
     if src.shape[0]:  # only the part of A's view the source can reach within the first gate
@@ -634,12 +624,8 @@ def register_view(cloud: VictimCloud, victim, nb, k_sigma: float, zeta_z_m: floa
         lo, hi = src.min(axis=0) - pad, src.max(axis=0) + pad
         keep = (v[:, 0] >= lo[0]) & (v[:, 0] <= hi[0]) & (v[:, 1] >= lo[1]) & (v[:, 1] <= hi[1])
         v, t_wall = v[keep], t_wall[keep]
-    tgt_o, tgt_w = v[~t_wall], v[t_wall]
-    tgt = np.concatenate([tgt_o, tgt_w])
-    t_n = np.concatenate([np.full(tgt_o.shape, np.nan), wall_normals(tgt_w, np.ones(tgt_w.shape[0], bool), walls)])
-    fixed = None
-    if victim.body_pose is not None and victim.body is not None:
-        fixed = body_outline(victim.body_pose, victim.body.length_m, victim.body.width_m, c, cfg.cell_m)
+    tgt, t_n = v, wall_normals(v, t_wall, walls)
+    fixed = None if kb_a is None else visible_outline(kb_a.footprint_m, c, cfg.cell_m)
     noise = max(victim.sensor.noise_bound_m, nb.sensor.noise_bound_m) / 3.0
     on_wall = np.concatenate([np.zeros(src_o.shape[0], bool), np.ones(src_w.shape[0], bool)])
     reg = register(tgt, np.concatenate([src_o, src_w]), c, pos_b, yaw_b, noise, cfg, fixed, t_n, on_wall, a_xy,
