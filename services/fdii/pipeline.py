@@ -17,10 +17,11 @@ from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighb
 from services.fdii.registration import Registration, register_view, stated_bounds, victim_cloud
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
+from services.fdii.visibility import free_space
 from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, needs_cells, regions_for_areas,
-                                        reported_pieces, to_unsafe_polygons, victim_free_space, view_polygons)
+                                        reported_pieces, to_unsafe_polygons, view_polygons, beyond_disc_pieces)
 from services.perception.bodies import KnownBody
-from services.perception.geometry import halfplanes, regular_polygon, subtract_convex
+from services.perception.geometry import halfplanes, subtract_convex
 from services.perception.cluster import grid_components, split_labels
 from services.perception.occupied_area import (Area, body_area, body_shadow_area, occupied_area, occupied_areas,
                                               wall_shadow)
@@ -162,20 +163,10 @@ def beyond_range_pieces(nbs: list[NeighbourData], sensor_xyz: np.ndarray, max_ra
     For every area U^u_j of a neighbour (a cluster of its own returns not matched to a victim
     box, not a reported body), the part of U_jm outside the victim's range disc is kept
     (``neighbour``: seen only by a neighbour), as the exact convex pieces of U_jm minus the
-    n-gon inscribed in the disc (a superset of U_jm minus the disc)."""
-    if not max_range_m > 0.0:  # no range at all (or a pose bound beyond it): every U^u_j whole
-        return [Piece(a.polygon_m, "neighbour") for nb in nbs for a in nb.residual_areas if not a.empty]
-    disc = regular_polygon(sensor_xyz[:2], max_range_m, sides)
-    planes = halfplanes(disc)
-    out = []
-    for nb in nbs:
-        for a in nb.residual_areas:
-            if a.empty:
-                continue
-            d = np.hypot(a.polygon_m[:, 0] - sensor_xyz[0], a.polygon_m[:, 1] - sensor_xyz[1])
-            if float(d.max()) > max_range_m * math.cos(math.pi / sides):
-                out += [Piece(q, "neighbour") for q in subtract_convex(a.polygon_m, disc, planes) if q.shape[0] >= 3]
-    return out
+    n-gon inscribed in the disc (unsafe_region.beyond_disc_pieces). The pipeline now keeps
+    more (unsafe_region.reported_pieces); this is the range-disc part alone."""
+    return beyond_disc_pieces([a for nb in nbs for a in nb.residual_areas if not a.empty], sensor_xyz[:2],
+                              max_range_m, sides)
 
 
 def _known_bodies(victim: NeighbourView, neighbours: list[NeighbourView]) -> list[KnownBody]:
@@ -253,8 +244,10 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     # minus every free space and the victim's own areas (unsafe_region.reported_pieces)
     if nbs:
         o = p.observation
-        fs_a = victim_free_space(o.ranges_m, p.sensor, p.sensor_xyz, o.yaw_rad, pc.zeta_z_m,
-                                 pc.min_obstacle_height_m, o.column_start)
+        # I_A, the same rule as a neighbour's: an attacker can end a ray earlier (spoofed
+        # returns) or remove its return (no evidence), never make it pass further
+        fs_a = free_space(o.ranges_m, p.sensor, p.sensor_xyz, o.yaw_rad, pc.zeta_z_m, pc.min_obstacle_height_m,
+                          o.column_start)
         # the range disc of the nearest position the victim may really be at (its pose bound)
         near_m = max(p.sensor.max_range_m - pc.k_sigma * p.sensor.pose_position_stddev_m, 0.0)
         pieces += reported_pieces(nbs, [fs_a, *(nb.free for nb in nbs)], va.all, own_footprint_m,
@@ -352,7 +345,8 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     res_dec: list[Decision] = [decide_residual([ev[nb.vehicle_id][nk + r] for nb in nbs], config)
                                for r in range(len(p.residual_clusters))]
     t3, c3 = time.perf_counter(), time.thread_time()
-    own = victim.known_body()  # coverage: no neighbour piece over the victim itself
+    # coverage: no neighbour piece over the victim itself
+    own = next((kb for kb in known_all if kb.vehicle_id == victim.vehicle_id), None)
     verdicts, unsafe = unsafe_region(p, va, box_dec, res_dec, nbs, config, None if own is None else own.footprint_m)
     t4, c4 = time.perf_counter(), time.thread_time()
     decisions = box_dec + res_dec

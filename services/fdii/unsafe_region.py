@@ -20,8 +20,8 @@ from scipy import ndimage
 
 from proto.fdii import UnsafePolygon
 from services.fdii._region_fast import clip_many, hbar_gemm, hbar_rows, inside_any_blocks
-from services.fdii.neighbour import NeighbourData
-from services.fdii.visibility import FreeSpace, column_of, free_space, in_free_space, margin_for
+from services.fdii.neighbour import NeighbourData, area_bounds
+from services.fdii.visibility import FreeSpace, column_of, in_free_space, margin_for
 from services.perception.geometry import (EMPTY, bbox_overlap, clip_by_halfplanes, clip_convex, convex_hull,
                                           convex_hull_many, convex_hulls, halfplanes, hbar, halfplanes_many, inflate,
                                           inflate_many, points_in_convex, polygon_area, regular_polygon,
@@ -973,15 +973,6 @@ def to_unsafe_polygons(pieces: list[Piece], ego_radius_m: float) -> list[UnsafeP
 
 
 # --- where the victim has no view: the neighbours' areas as reported (Theorem 1 outside I_A) ---
-def victim_free_space(ranges_m: np.ndarray, sensor, sensor_xyz: np.ndarray, yaw_rad: float,  # noqa: ANN001
-                      zeta_z_m: float, min_obstacle_height_m: float, column_start: int = 0) -> FreeSpace:
-    """I_A: the victim's own free space (visibility.free_space of its scan, the same rule as
-    for a neighbour's). The attacker can add returns (NEO, PRA's spoofed points: the ray ends
-    earlier) or remove them (PRA: no return, no evidence), never make a ray pass further
-    than it did, so the victim's free space holds under attack too (section 3.B)."""
-    return free_space(ranges_m, sensor, sensor_xyz, yaw_rad, zeta_z_m, min_obstacle_height_m, column_start)
-
-
 def cleared_by_free_space(centres_m: np.ndarray, half_diag_m: np.ndarray, fs: FreeSpace, k_sigma: float
                           ) -> np.ndarray:
     """Cells (centre c, half diagonal r) that lie WHOLLY in ``fs``'s free space.
@@ -1059,26 +1050,26 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
 
     ``neighbours``' areas are their box areas U_jk and residual areas U^u_j (not their
     reported bodies: those are vehicles, explained by their reports); ``free_spaces``: the
-    victim's (victim_free_space) and the neighbours' (NeighbourData.free). ``range_disc``:
+    victim's (visibility.free_space of its own scan) and the neighbours' (NeighbourData.free). ``range_disc``:
     (victim sensor xy, the range it surely senses within): the victim's areas end there
     (the shadows are capped at the range), so of an area in the victim's view the part
     beyond it is kept too (beyond_range_pieces, for U_jk as for U^u_j).
     """
     holders = [a for a in victim_areas if not a.empty]
-    h_lo = np.array([a.polygon_m.min(axis=0) for a in holders]).reshape(-1, 2)
-    h_hi = np.array([a.polygon_m.max(axis=0) for a in holders]).reshape(-1, 2)
+    h_lo, h_hi = area_bounds(holders)
     areas, viewed = [], []
     for nb in neighbours:
         for u in (*nb.box_areas.values(), *nb.residual_areas):
             if not u.empty:
                 (viewed if in_victims_view(u, nb.obstacle_xy, holders, h_lo, h_hi) else areas).append(u)
-    beyond = [] if range_disc is None else _beyond_disc(viewed, *range_disc)
+    beyond = [] if range_disc is None else beyond_disc_pieces(viewed, *range_disc)
     if not areas:
         return beyond
     cells = area_cells_many(areas, spacing_m)
-    own = None
+    own = planes = None
     if own_footprint_m is not None and np.asarray(own_footprint_m).shape[0] >= 3:
         own = convex_hull(np.asarray(own_footprint_m, dtype=np.float64))
+        planes = halfplanes(own)
     items, whole = [], []
     for u, cl in zip(areas, cells):
         c = cl.centres_m
@@ -1100,8 +1091,7 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
         if own is not None and bbox_overlap(u.polygon_m, own):
             todo = np.flatnonzero(~cleared)
             if todo.size:
-                a, b = halfplanes(own)
-                cleared[todo] = hbar(c[todo], a, b) <= -r[todo]
+                cleared[todo] = hbar(c[todo], *planes) <= -r[todo]
         if not cleared.any():
             whole.append(u)
         elif not cleared.all():
@@ -1113,7 +1103,6 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
         return out
     # no piece may hold the victim's own footprint (the cells above are judged by their
     # centres; a group's hull may still reach over it)
-    planes = halfplanes(own)
     kept = []
     for p in out:
         if bbox_overlap(p.polygon_m, own) and clip_convex(p.polygon_m, own, planes).shape[0] >= 3:
@@ -1123,9 +1112,10 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
     return kept
 
 
-def _beyond_disc(areas: list[Area], centre_xy: np.ndarray, radius_m: float, sides: int = 32) -> list[Piece]:
+def beyond_disc_pieces(areas: list[Area], centre_xy: np.ndarray, radius_m: float, sides: int = 32) -> list[Piece]:
     """The parts of ``areas`` outside the disc (exact convex pieces of each minus the n-gon
-    inscribed in it, a superset of each minus the disc), as pipeline.beyond_range_pieces."""
+    inscribed in it, a superset of each minus the disc), as ``neighbour`` pieces; every
+    area whole when there is no disc (radius <= 0)."""
     if not areas:
         return []
     if not radius_m > 0.0:

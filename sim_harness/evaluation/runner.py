@@ -109,6 +109,9 @@ CROSSING_GRID = ((-7.0, -8.0, -9.0), (0.6, 0.8, 1.0, 1.2, 1.4))
 #: to about 3.5 m) of which the victim records 7 returns per frame (the detector boxes 8 or more)
 SPARSE_PRA = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.3, "height": 1.8,
               "track": "ped1", "standoff_m": 3.5, "spoof_points": 7}
+#: the dense relay pattern of the crossing scenes: the same spoofer, a 0.6 m cylinder, one
+#: spoofed return per removed beam
+DENSE_PRA = {**{k: v for k, v in SPARSE_PRA.items() if k != "spoof_points"}, "radius": 0.6}
 
 
 def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) -> list[Scenario]:
@@ -149,8 +152,7 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     follow = copy.deepcopy({**base, "name": "closed-control-pra-follow"})
     follow["attack"] = {**pra["attack"], "track": "ped1", "standoff_m": 3.5}
     out.append(parse_scenario(follow, "closed-loop:control-pra-follow"))
-    dense = {"kind": "PRA", "victim": "A", "center": [-11.6, 134.5], "radius": 0.6, "height": 1.8,
-             "track": "ped1", "standoff_m": 3.5}
+    dense = DENSE_PRA
     crossings = [(f"control-pra-cross-{v:.1f}", -8.0, v, dense) for v in (0.8, 1.0)]
     crossings += [(f"control-pra-sparse-cross-{v:.1f}", -8.0, v, SPARSE_PRA) for v in (1.2, 1.4)]
     if crossing_grid:
