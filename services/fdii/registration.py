@@ -140,15 +140,46 @@ class Registration:
         return Pose(float(x), float(y), pose.z_m, pose.yaw_rad + self.theta_rad)
 
 
+#: thin's cell key is i_x * _KEY_STRIDE + i_y (cells ordered by i_x, then i_y).
+_KEY_STRIDE = 4_000_003
+
+
+def _kd_tree(points_xy: np.ndarray) -> cKDTree:
+    """The k-d tree of the nearest-point queries: split by the sliding-midpoint rule (not the
+    median; faster to build and to query on these clouds); the queries are exact, so the
+    neighbours and distances are the same as with the default tree."""
+    return cKDTree(points_xy, leafsize=8, balanced_tree=False)
+
+
 def thin(points_xy: np.ndarray, cell_m: float) -> np.ndarray:
-    """One mean point per occupied ``cell_m`` grid cell (the bird's-eye view, evenly weighted)."""
+    """One mean point per occupied ``cell_m`` grid cell (the bird's-eye view, evenly weighted),
+    the cells in the order of their key i_x * 4000003 + i_y (i = floor(p / cell_m)).
+
+    Where the points span a small grid (at most 8 cells per point, or 2^16) the cells are
+    numbered on that dense grid by a count per cell (row-major: the same order as the key's
+    while the i_y span is below the key's stride) instead of a sort; the means are the same
+    per-cell sums in point order (np.bincount) either way."""
     p = np.asarray(points_xy, float)
-    p = p[np.isfinite(p).all(axis=1)]
+    fin = np.isfinite(p)
+    if not fin.all():
+        p = p[fin[:, 0] & fin[:, 1]]
     if p.shape[0] == 0:
         return np.zeros((0, 2))
     key = np.floor(p / cell_m).astype(np.int64)
-    _, inv, counts = np.unique(key[:, 0] * 4_000_003 + key[:, 1], return_inverse=True, return_counts=True)
-    inv = inv.ravel()
+    ix, iy = key[:, 0], key[:, 1]
+    x0, y0 = int(ix.min()), int(iy.min())
+    nx, ny = int(ix.max()) - x0 + 1, int(iy.max()) - y0 + 1
+    if ny < _KEY_STRIDE and nx * ny <= max(8 * p.shape[0], 1 << 16):
+        cell = (ix - x0) * ny + (iy - y0)
+        per_cell = np.bincount(cell, minlength=nx * ny)
+        occupied = np.flatnonzero(per_cell)
+        counts = per_cell[occupied]
+        rank = np.empty(nx * ny, np.intp)  # the occupied cells' order on the grid
+        rank[occupied] = np.arange(occupied.size)
+        inv = rank[cell]
+    else:
+        _, inv, counts = np.unique(ix * _KEY_STRIDE + iy, return_inverse=True, return_counts=True)
+        inv = inv.ravel()
     out = np.stack([np.bincount(inv, p[:, 0], counts.size), np.bincount(inv, p[:, 1], counts.size)], axis=1)
     return out / counts[:, None]
 
@@ -274,8 +305,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     if to.shape[0] < 3 or so.shape[0] < 3 or src.shape[0] < 3:
         return Registration(False, "no object or body returns to fix the position along the walls")
     n_free = to.shape[0] - fixed_n.shape[0]
-    tree_o = cKDTree(to)
-    nrm, lin = line_normals(to[:n_free], cKDTree(to[:n_free]) if n_free >= 3 else tree_o, cfg.normal_neighbours) \
+    tree_o = _kd_tree(to)
+    nrm, lin = line_normals(to[:n_free], _kd_tree(to[:n_free]) if n_free >= 3 else tree_o, cfg.normal_neighbours) \
         if n_free else (np.zeros((0, 2)), np.zeros(0))
     c = np.asarray(pivot_xy, float)
     if target_sensor_xy is not None and n_free:
@@ -283,11 +314,11 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     nrm_o = np.concatenate([nrm, fixed_n])
     line_o = np.concatenate([lin >= cfg.min_linearity, np.ones(fixed_n.shape[0], bool)])
     ns_free = so.shape[0] - sf_n.shape[0]
-    s_nrm = line_normals(so[:ns_free], cKDTree(so[:ns_free]), cfg.normal_neighbours)[0] if ns_free >= 3 \
+    s_nrm = line_normals(so[:ns_free], _kd_tree(so[:ns_free]), cfg.normal_neighbours)[0] if ns_free >= 3 \
         else np.zeros((ns_free, 2))
     s_nrm = np.concatenate([_facing(s_nrm, so[:ns_free], c), sf_n])
     orient = target_sensor_xy is not None
-    tree_w = cKDTree(tw_pts) if tw_pts.shape[0] else None
+    tree_w = _kd_tree(tw_pts) if tw_pts.shape[0] else None
     d_max = float(np.hypot(*(np.concatenate([so, s_w]) - c).T).max())
     gate = min(max(prior_position_m + prior_yaw_rad * d_max, cfg.final_gate_m), 3.0)
     rel_o, rel_w = so - c, s_w - c
@@ -305,7 +336,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             pw = rel_w @ R.T + c + t
             d, j = tree_w.query(pw, distance_upper_bound=gate_m)
             okw = np.isfinite(d)
-            Jw, rw = _rows(pw[okw], tw_pts[j[okw]], tw_n[j[okw]], np.ones(int(okw.sum()), bool), c + t)
+            Jw, rw = _rows(pw[okw], tw_pts[j[okw]], tw_n[j[okw]], None, c + t)
             J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())
         return J, r, n_ok
 
@@ -451,9 +482,9 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
         peaks.append((np.array([gx[a1, b1], gy[a1, b1]]), float(work[a1, b1])))
         work[np.hypot(gx - gx[a1, b1], gy - gy[a1, b1]) <= cfg.peak_separation_m] = -np.inf
     if normals is not None:
-        tree = cKDTree(target_xy)
-        peaks = [(o, oriented_support(tree, normals[0], source_xy, normals[1], o, cfg.final_gate_m))
-                 for o, _ in peaks]
+        tree = _kd_tree(target_xy)
+        peaks = list(zip([o for o, _ in peaks], oriented_supports(tree, normals[0], source_xy, normals[1],
+                                                                  [o for o, _ in peaks], cfg.final_gate_m)))
         peaks.sort(key=lambda p: -p[1])
     if not peaks:
         return np.zeros(2), 0.0
@@ -493,7 +524,7 @@ def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_x
     move: at the true correction every return of j on the victim's car lies on its outline."""
     if source_xy.shape[0] == 0 or outline_xy.shape[0] == 0:
         return 0, 0.0, 0.0
-    tree = cKDTree(outline_xy)
+    tree = _kd_tree(outline_xy)
     d, j = tree.query(source_xy, k=1, distance_upper_bound=max(near_m, gate_m))
     near = np.isfinite(d)
     if not near.any():
@@ -511,7 +542,7 @@ def _matched(good: np.ndarray, targets: np.ndarray) -> int:
     if good.size == 0:
         return 0
     n_src = int(good.any(axis=1).sum())
-    n_tgt = int(np.unique(targets[good]).size)
+    n_tgt = int(np.count_nonzero(np.bincount(targets[good])))  # the distinct target indices
     return min(n_src, n_tgt)
 
 
@@ -523,6 +554,19 @@ def oriented_support(tree: cKDTree, target_normals: np.ndarray, source_xy: np.nd
     returns is as much support as those returns."""
     same, jj = _oriented_neighbours(tree, target_normals, source_xy + offset, source_normals, gate_m, k)
     return float(_matched(same, jj))
+
+
+def oriented_supports(tree: cKDTree, target_normals: np.ndarray, source_xy: np.ndarray, source_normals: np.ndarray,
+                      offsets: list[np.ndarray], gate_m: float, k: int = 4) -> list[float]:
+    """[oriented_support(..., o, ...) for o in offsets]: the same counts, every moved copy of
+    the source in one nearest-target query (each point's neighbours do not depend on the others)."""
+    if not offsets:
+        return []
+    n = source_xy.shape[0]
+    moved = np.concatenate([source_xy + o for o in offsets])
+    same, jj = _oriented_neighbours(tree, target_normals, moved, np.concatenate([source_normals] * len(offsets)),
+                                    gate_m, k)
+    return [float(_matched(same[i * n:(i + 1) * n], jj[i * n:(i + 1) * n])) for i in range(len(offsets))]
 
 
 def _oriented_neighbours(tree: cKDTree, target_normals: np.ndarray, source_xy: np.ndarray,
@@ -544,21 +588,34 @@ def _facing(normals: np.ndarray, points_xy: np.ndarray, sensor_xy: np.ndarray) -
     return out
 
 
-def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray, pivot: np.ndarray
+def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray | None, pivot: np.ndarray
           ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian rows d r / d (t_x, t_y, theta) and residuals r: one row n . (p - q) per line
-    target, two rows (x and y of p - q) per point target; theta about the moved pivot."""
-    perp = np.stack([-(p[:, 1] - pivot[1]), p[:, 0] - pivot[0]], axis=1)
-    dl = p[line] - q[line]
-    nl = n[line]
-    J_l = np.concatenate([nl, (nl * perp[line]).sum(axis=1, keepdims=True)], axis=1)
-    r_l = (nl * dl).sum(axis=1)
-    pt = ~line
-    dp = p[pt] - q[pt]
-    k = int(pt.sum())
-    J_x = np.concatenate([np.tile([1.0, 0.0], (k, 1)), perp[pt][:, :1]], axis=1)
-    J_y = np.concatenate([np.tile([0.0, 1.0], (k, 1)), perp[pt][:, 1:]], axis=1)
-    return np.concatenate([J_l, J_x, J_y]), np.concatenate([r_l, dp[:, 0], dp[:, 1]])
+    target, two rows (x and y of p - q) per point target (all the x rows, then all the y
+    rows); theta about the moved pivot, d(R p)/d theta = perp = (-(p_y - c_y), p_x - c_x).
+    ``line`` None: every target is a line target."""
+    if line is None:
+        pl, ql, nl = p, q, n
+        pp = qp = np.zeros((0, 2))
+    else:
+        pl, ql, nl = p[line], q[line], n[line]
+        pt = ~line
+        pp, qp = p[pt], q[pt]
+    m, k = pl.shape[0], pp.shape[0]
+    J = np.empty((m + 2 * k, 3))
+    r = np.empty(m + 2 * k)
+    n_x, n_y = nl[:, 0], nl[:, 1]
+    J[:m, 0] = n_x
+    J[:m, 1] = n_y
+    J[:m, 2] = n_x * -(pl[:, 1] - pivot[1]) + n_y * (pl[:, 0] - pivot[0])
+    r[:m] = n_x * (pl[:, 0] - ql[:, 0]) + n_y * (pl[:, 1] - ql[:, 1])
+    J[m:m + k, 0], J[m:m + k, 1] = 1.0, 0.0
+    J[m:m + k, 2] = -(pp[:, 1] - pivot[1])
+    J[m + k:, 0], J[m + k:, 1] = 0.0, 1.0
+    J[m + k:, 2] = pp[:, 0] - pivot[0]
+    r[m:m + k] = pp[:, 0] - qp[:, 0]
+    r[m + k:] = pp[:, 1] - qp[:, 1]
+    return J, r
 
 
 def stated_bounds(victim_sensor, nb_sensor, k_sigma: float, separation_m: float = 0.0  # noqa: ANN001
