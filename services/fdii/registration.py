@@ -465,13 +465,19 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     occ = np.ones(shape, dtype=bool)
     ti = np.floor((target_xy - lo) / g).astype(int)
     occ[ti[:, 0], ti[:, 1]] = False
-    d = distance_transform_edt(occ) * g
-    L = np.exp(-0.5 * (d / g) ** 2)
+    # every cell's nearest target cell (scipy's exact feature transform, as distance_transform_edt
+    # builds it); d and exp(-d^2 / (2 cell^2)) only at the cells the window reads: the same
+    # floats as over the whole grid (the squared distance summed in integers is the float sum
+    # of the same integer squares, exact below 2^53)
+    near = distance_transform_edt(occ, return_distances=False, return_indices=True)
     si = np.floor((src - lo) / g).astype(int)
     offs = np.arange(-k, k + 1)
     score = np.empty((offs.size, offs.size))
     for a, ox in enumerate(offs):
-        score[a] = L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0)
+        cx, cy = si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]
+        dx, dy = near[0][cx, cy] - cx, near[1][cx, cy] - cy
+        d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
+        score[a] = np.exp(-0.5 * (d / g) ** 2).sum(axis=0)
     gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
     peaks = []
     work = score.copy()
