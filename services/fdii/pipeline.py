@@ -27,7 +27,7 @@ from services.perception.occupied_area import (Area, body_area, body_shadow_area
                                               wall_shadow)
 from services.perception.prune import wall_footprint
 from services.perception.observation import observe_above
-from services.perception.pipeline import Perception, perceive
+from services.perception.pipeline import Perception, PrunedScan, perceive, prune_scan
 from services.perception.reuse import same_explanation
 
 
@@ -257,21 +257,27 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
 
 
 def register_neighbours(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
-                        static_map: SimMap | None = None) -> tuple[list[NeighbourView], dict[str, Registration]]:
+                        static_map: SimMap | None = None, pruned: PrunedScan | None = None
+                        ) -> tuple[list[NeighbourView], dict[str, Registration]]:
     """Each neighbour's view registered to the victim's frame where the check passes
     (registration.register_view; nothing to do without a stated pose error), and the
-    registrations that were applied, by neighbour id."""
+    registrations that were applied, by neighbour id. ``pruned``: the victim's scan as
+    perception.pipeline.prune_scan gives it (with ``static_map`` and the perception config),
+    if built (it holds the victim's returns and their wall mask)."""
     rc, pc = config.registration, config.perception
     if not rc.enabled or not neighbours:
         return list(neighbours), {}
     if not any(b > 0.0 for nb in neighbours for b in stated_bounds(victim.sensor, nb.sensor, pc.k_sigma)):
         return list(neighbours), {}
+    on_wall = None
     if victim.perception is not None:
         pts = victim.perception.observation.points_m
+    elif pruned is not None:
+        pts, on_wall = pruned.above.points_m, pruned.on_map
     else:
         pts = observe_above(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose, pc.zeta_z_m,
                             victim.column_start).points_m
-    cloud = victim_cloud(pts, victim, pc.zeta_z_m, pc.k_sigma, static_map, pc.map_margin_m, rc.cell_m)
+    cloud = victim_cloud(pts, victim, pc.zeta_z_m, pc.k_sigma, static_map, pc.map_margin_m, rc.cell_m, on_wall)
     out, applied = [], {}
     for nb in neighbours:
         v, reg = register_view(cloud, victim, nb, pc.k_sigma, pc.zeta_z_m, rc, static_map, pc.map_margin_m)
@@ -302,7 +308,12 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
         raise ValueError("neighbours must be distinct vehicles other than the victim")
     pc = config.perception
     t0, c0 = time.perf_counter(), time.thread_time()
-    neighbours, registered = register_neighbours(victim, neighbours, config, static_map)
+    # the victim's returns above the ground and their wall mask: the registration's and the
+    # perception's (neither depends on the neighbours)
+    pruned = None if victim.perception is not None else \
+        prune_scan(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose, static_map, pc,
+                   victim.column_start)
+    neighbours, registered = register_neighbours(victim, neighbours, config, static_map, pruned)
     if registered and victim.perception is not None:
         # the registered bodies are where the victim's perception must look for them
         kbs = [kb for kb in _known_bodies(victim, neighbours) if kb.vehicle_id != victim.vehicle_id]
@@ -313,7 +324,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     others = [kb for kb in known_all if kb.vehicle_id != victim.vehicle_id]
     p = victim.perception or perceive(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose,
                                       static_map, pc, victim.body_pose, victim.body, others,
-                                      column_start=victim.column_start)
+                                      column_start=victim.column_start, pruned=pruned)
     va = areas if areas is not None and victim.perception is not None else \
         victim_areas(p, victim.vehicle_id, others, pc.k_sigma, pc.cluster_cell_m, static_map)
     t1, c1 = time.perf_counter(), time.thread_time()

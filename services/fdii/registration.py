@@ -645,14 +645,24 @@ class VictimCloud:
 
 
 def victim_cloud(victim_xyz_points: np.ndarray, victim, zeta_z_m: float, k_sigma: float,  # noqa: ANN001
-                 static_map=None, map_margin_m: float = 0.3, cell_m: float | None = None  # noqa: ANN001
-                 ) -> VictimCloud:
-    """VictimCloud of A's returns (world frame as A believes it), thinned to ``cell_m``."""
+                 static_map=None, map_margin_m: float = 0.3, cell_m: float | None = None,  # noqa: ANN001
+                 on_wall: np.ndarray | None = None) -> VictimCloud:
+    """VictimCloud of A's returns (world frame as A believes it), thinned to ``cell_m``.
+
+    ``on_wall``: the points' default-map mask (map_mask_bounded with A's pose and sensor,
+    ``map_margin_m`` and ``k_sigma``, as built here) if the caller already has it (the
+    perception's, perception.pipeline.prune_scan)."""
     v = np.asarray(victim_xyz_points, float).reshape(-1, 3)
-    v = v[v[:, 2] > zeta_z_m]
+    above = v[:, 2] > zeta_z_m
+    if not above.all():
+        v = v[above]
+        on_wall = None if on_wall is None else on_wall[above]
     walls = static_map is not None and bool(static_map.walls)
-    on = map_mask_bounded(v, static_map, np.array([victim.pose.x_m, victim.pose.y_m, victim.pose.z_m]),
-                          victim.sensor, map_margin_m, k_sigma) if walls else np.zeros(v.shape[0], bool)
+    if on_wall is not None:
+        on = np.asarray(on_wall, bool)
+    else:
+        on = map_mask_bounded(v, static_map, np.array([victim.pose.x_m, victim.pose.y_m, victim.pose.z_m]),
+                              victim.sensor, map_margin_m, k_sigma) if walls else np.zeros(v.shape[0], bool)
     cell = RegistrationConfig().cell_m if cell_m is None else cell_m
     o, w = thin(v[~on, :2], cell), thin(v[on, :2], cell)
     return VictimCloud(np.concatenate([o, w]), np.concatenate([np.zeros(o.shape[0], bool), np.ones(w.shape[0], bool)]))

@@ -119,26 +119,48 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
     return left
 
 
+@dataclass(frozen=True, eq=False)
+class PrunedScan:
+    """The first steps of perceive, which depend on the scan, the pose and the map only (not
+    on the reported bodies): O(x, S) above the ground (``above``, observe_above) and which of
+    its points the default map explains (``on_map``, map_mask_bounded with the perception's
+    margin and the sensor's pose bound)."""
+
+    above: Observation
+    on_map: np.ndarray
+
+
+def prune_scan(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
+               static_map: SimMap | None, config: PerceptionConfig, column_start: int = 0) -> PrunedScan:
+    """PrunedScan of one scan: O(x, S) above the ground only (observe_above: the same points,
+    in the same order, as observe + ground_mask) and its default-map mask."""
+    up = observe_above(ranges_m, extra_points_m, sensor, pose, config.zeta_z_m, column_start)
+    return PrunedScan(up, map_mask_bounded(up.points_m, static_map, up.sensor_xyz, sensor, config.map_margin_m,
+                                           config.k_sigma))
+
+
 def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel, pose: Pose,
              static_map: SimMap | None, config: PerceptionConfig, body_pose: Pose | None = None,
              body: BodySize | None = None, known_bodies=(), column_start: int = 0,  # noqa: ANN001
-             detector: Detector | None = None) -> Perception:
+             detector: Detector | None = None, pruned: PrunedScan | None = None) -> Perception:
     """Perception of one scan: O(x, S) -> pruned O -> bodies explained -> boxes O^b_k and residual O^u.
 
     ``known_bodies``: vehicles that report themselves, as KnownBody or (vehicle_id,
     body_pose, BodySize[, sigma_pos_m, sigma_yaw_rad]); their points are explained (real),
     never boxes or residual. ``body_pose``/``body`` are the perceiving vehicle's own (its own
-    returns, if any, are dropped). Raises ValueError on bad input.
+    returns, if any, are dropped). ``pruned``: prune_scan(ranges_m, extra_points_m, sensor,
+    pose, static_map, config, column_start) if the caller already built it (for the frame's
+    registration). Raises ValueError on bad input.
     """
     if not isinstance(config, PerceptionConfig):
         raise ValueError("perceive needs a PerceptionConfig")
-    # O(x, S) above the ground only (observe_above: the same points, in the same order, as
-    # observe + ground_mask); the full observation is built only if someone asks for it
-    up = observe_above(ranges_m, extra_points_m, sensor, pose, config.zeta_z_m, column_start)
+    # the full observation is built only if someone asks for it
+    if pruned is None:
+        pruned = prune_scan(ranges_m, extra_points_m, sensor, pose, static_map, config, column_start)
+    up, w = pruned.above, pruned.on_map
     obs = LazyObservation(up.ranges_m, extra_points_m, sensor, pose, column_start, up.sensor_xyz, up.yaw_rad)
     pts, ch, col = up.points_m, up.channel, up.column
     n_ground = _valid_returns(up.ranges_m, extra_points_m, sensor) - pts.shape[0]
-    w = map_mask_bounded(pts, static_map, up.sensor_xyz, sensor, config.map_margin_m, config.k_sigma)
     keep = np.nonzero(~w)[0]
     pts, ch, col = pts[keep], ch[keep], col[keep]
     kbs = list(as_known_bodies(known_bodies))
