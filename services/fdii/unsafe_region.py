@@ -1070,16 +1070,23 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
     if own_footprint_m is not None and np.asarray(own_footprint_m).shape[0] >= 3:
         own = convex_hull(np.asarray(own_footprint_m, dtype=np.float64))
         planes = halfplanes(own)
+    # the free-space test is pointwise (each cell by its own centre and half diagonal): every
+    # area's cells against each free space in one pass, a cell cleared by one not asked again
+    sizes = [cl.centres_m.shape[0] for cl in cells]
+    bounds = np.concatenate(([0], np.cumsum(sizes))).tolist()
+    c_all = np.concatenate([cl.centres_m for cl in cells])
+    r_all = np.concatenate([np.full(n, 0.7072 * cl.step) for n, cl in zip(sizes, cells)])
+    free_all = np.zeros(c_all.shape[0], dtype=bool)
+    for fs in free_spaces:
+        todo = np.flatnonzero(~free_all)
+        if todo.size == 0:
+            break
+        free_all[todo] = cleared_by_free_space(c_all[todo], r_all[todo], fs, k_sigma)
     items, whole = [], []
-    for u, cl in zip(areas, cells):
+    for k, (u, cl) in enumerate(zip(areas, cells)):
         c = cl.centres_m
-        r = np.full(c.shape[0], 0.7072 * cl.step)
-        cleared = np.zeros(c.shape[0], dtype=bool)
-        for fs in free_spaces:
-            todo = np.flatnonzero(~cleared)
-            if todo.size == 0:
-                break
-            cleared[todo] = cleared_by_free_space(c[todo], r[todo], fs, k_sigma)
+        r = r_all[bounds[k]:bounds[k + 1]]
+        cleared = free_all[bounds[k]:bounds[k + 1]].copy()
         lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
         near = np.flatnonzero((h_lo[:, 0] <= hi[0]) & (lo[0] <= h_hi[:, 0]) & (h_lo[:, 1] <= hi[1])
                               & (lo[1] <= h_hi[:, 1])).tolist() if holders else []
