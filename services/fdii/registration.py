@@ -473,9 +473,12 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     si = np.floor((src - lo) / g).astype(int)
     offs = np.arange(-k, k + 1)
     score = np.empty((offs.size, offs.size))
+    near_x, near_y = near[0].ravel(), near[1].ravel()  # by flat cell index x * shape[1] + y
+    cy = si[:, 1:2] + offs[None, :]
+    flat_y = si[:, 0:1] * shape[1] + cy
     for a, ox in enumerate(offs):
-        cx, cy = si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]
-        dx, dy = near[0][cx, cy] - cx, near[1][cx, cy] - cy
+        cx, at = si[:, 0:1] + ox, flat_y + ox * shape[1]
+        dx, dy = near_x.take(at) - cx, near_y.take(at) - cy
         d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
         score[a] = np.exp(-0.5 * (d / g) ** 2).sum(axis=0)
     gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
@@ -613,8 +616,12 @@ def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray | None, 
     n_x, n_y = nl[:, 0], nl[:, 1]
     J[:m, 0] = n_x
     J[:m, 1] = n_y
+    # n . v as numpy's row sum (n * v).sum(axis=1) gives it: n_x v_x + n_y v_y, + 0.0 (that
+    # sum starts from +0.0: two -0.0 products make +0.0)
     J[:m, 2] = n_x * -(pl[:, 1] - pivot[1]) + n_y * (pl[:, 0] - pivot[0])
+    J[:m, 2] += 0.0
     r[:m] = n_x * (pl[:, 0] - ql[:, 0]) + n_y * (pl[:, 1] - ql[:, 1])
+    r[:m] += 0.0
     J[m:m + k, 0], J[m:m + k, 1] = 1.0, 0.0
     J[m:m + k, 2] = -(pp[:, 1] - pivot[1])
     J[m + k:, 0], J[m + k:, 1] = 0.0, 1.0

@@ -157,6 +157,30 @@ def test_thin_keeps_one_mean_point_per_cell() -> None:
     assert np.allclose(sorted(map(tuple, out)), [(0.02, 0.03), (0.5, 0.5)])
 
 
+def _thin_by_sort(p: np.ndarray, cell: float) -> np.ndarray:
+    """thin's definition: the cells sorted by their key i_x * 4000003 + i_y (np.unique)."""
+    p = p[np.isfinite(p).all(axis=1)]
+    key = np.floor(p / cell).astype(np.int64)
+    _, inv, counts = np.unique(key[:, 0] * 4_000_003 + key[:, 1], return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    return np.stack([np.bincount(inv, p[:, 0], counts.size), np.bincount(inv, p[:, 1], counts.size)],
+                    axis=1) / counts[:, None]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 3000), st.sampled_from([0.05, 0.1, 0.37]), st.sampled_from([1.0, 30.0, 1e5]),
+       st.integers(0, 2**31))
+def test_thin_on_a_dense_grid_is_thin_by_sorting(n: int, cell: float, spread: float, seed: int) -> None:
+    """A small span numbers the cells on a dense grid, a large one sorts the keys: the same
+    points, bit for bit, in the same order."""
+    rng = np.random.default_rng(seed)
+    p = rng.normal(0.0, spread, (n, 2)) + rng.uniform(-200.0, 200.0, 2)
+    p[rng.random(n) < 0.05] = np.nan
+    if not np.isfinite(p).all(axis=1).any():
+        return
+    assert thin(p, cell).tobytes() == _thin_by_sort(p, cell).tobytes()
+
+
 def test_visible_outline_is_the_side_facing_the_viewer() -> None:
     square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
     pts, nrm = visible_outline(square, np.array([10.0, 0.0]), 0.1)
