@@ -472,15 +472,14 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     near = distance_transform_edt(occ, return_distances=False, return_indices=True)
     si = np.floor((src - lo) / g).astype(int)
     offs = np.arange(-k, k + 1)
-    score = np.empty((offs.size, offs.size))
-    near_x, near_y = near[0].ravel(), near[1].ravel()  # by flat cell index x * shape[1] + y
-    cy = si[:, 1:2] + offs[None, :]
-    flat_y = si[:, 0:1] * shape[1] + cy
-    for a, ox in enumerate(offs):
-        cx, at = si[:, 0:1] + ox, flat_y + ox * shape[1]
-        dx, dy = near_x.take(at) - cx, near_y.take(at) - cy
-        d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
-        score[a] = np.exp(-0.5 * (d / g) ** 2).sum(axis=0)
+    # the cells (offset x, source point, offset y), by flat index x * shape[1] + y; each
+    # offset's score the sum over the source points in their order
+    cx = si[None, :, 0:1] + offs[:, None, None]
+    cy = (si[:, 1:2] + offs[None, :])[None, :, :]
+    at = cx * shape[1] + cy
+    dx, dy = near[0].ravel().take(at) - cx, near[1].ravel().take(at) - cy
+    d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
+    score = np.exp(-0.5 * (d / g) ** 2).sum(axis=1)
     gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
     peaks = []
     work = score.copy()

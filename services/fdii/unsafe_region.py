@@ -1008,12 +1008,13 @@ def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo:
     if not holders or obstacle_xy.shape[0] == 0:
         return False
     lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
-    q = obstacle_xy[(obstacle_xy[:, 0] >= lo[0]) & (obstacle_xy[:, 0] <= hi[0]) & (obstacle_xy[:, 1] >= lo[1])
-                    & (obstacle_xy[:, 1] <= hi[1])]
+    ox, oy = obstacle_xy[:, 0], obstacle_xy[:, 1]
+    q = obstacle_xy[(ox >= lo[0]) & (ox <= hi[0]) & (oy >= lo[1]) & (oy <= hi[1])]
     q = q[hbar(q, u.a_l, u.b_l) <= 0.0] if q.shape[0] else q
     if q.shape[0] == 0:
         return False
-    q_lo, q_hi = q.min(axis=0), q.max(axis=0)
+    qx, qy = q[:, 0], q[:, 1]  # the bounding box column by column (the same minima and maxima)
+    q_lo, q_hi = (qx.min(), qy.min()), (qx.max(), qy.max())
     near = np.flatnonzero((h_lo[:, 0] <= q_hi[0]) & (q_lo[0] <= h_hi[:, 0]) & (h_lo[:, 1] <= q_hi[1])
                           & (q_lo[1] <= h_hi[:, 1]))
     held = np.zeros(q.shape[0], dtype=bool)
