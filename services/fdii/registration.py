@@ -466,20 +466,11 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     ti = np.floor((target_xy - lo) / g).astype(int)
     occ[ti[:, 0], ti[:, 1]] = False
     # every cell's nearest target cell (scipy's exact feature transform, as distance_transform_edt
-    # builds it); d and exp(-d^2 / (2 cell^2)) only at the cells the window reads: the same
-    # floats as over the whole grid (the squared distance summed in integers is the float sum
-    # of the same integer squares, exact below 2^53)
+    # builds it)
     near = distance_transform_edt(occ, return_distances=False, return_indices=True)
     si = np.floor((src - lo) / g).astype(int)
     offs = np.arange(-k, k + 1)
-    # the cells (offset x, source point, offset y), by flat index x * shape[1] + y; each
-    # offset's score the sum over the source points in their order
-    cx = si[None, :, 0:1] + offs[:, None, None]
-    cy = (si[:, 1:2] + offs[None, :])[None, :, :]
-    at = cx * shape[1] + cy
-    dx, dy = near[0].ravel().take(at) - cx, near[1].ravel().take(at) - cy
-    d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
-    score = np.exp(-0.5 * (d / g) ** 2).sum(axis=1)
+    score = _landscape(near, si, offs, g)
     gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
     peaks = []
     work = score.copy()
@@ -499,6 +490,40 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     if len(peaks) < 2:
         return peaks[0][0], peaks[0][1]
     return peaks[0][0], peaks[0][1] - peaks[1][1]
+
+
+def _landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> np.ndarray:
+    """translation_peak's scores (offsets x offsets): for the offset (offs[a], offs[b]) the
+    sum over the source cells ``si``, in their order, of exp(-0.5 (d / g)^2), d = g times the
+    distance [cells] from the moved cell to its nearest target cell (``near``: the feature
+    transform). d has distance_transform_edt's floats: the squared distance summed in
+    integers is the float sum of the same integer squares (exact below 2^53). Evaluated at
+    the cells the window reads while they are at most _READ_CELLS times the grid's cells,
+    else over the whole grid once (the same floats either way)."""
+    m, shape = offs.size, near.shape[1:]
+    score = np.empty((m, m))
+    if si.shape[0] * m * m <= _READ_CELLS * shape[0] * shape[1]:
+        near_x, near_y = near[0].ravel(), near[1].ravel()  # by flat cell index x * shape[1] + y
+        cy = si[:, 1:2] + offs[None, :]
+        flat_y = si[:, 0:1] * shape[1] + cy
+        for a, ox in enumerate(offs):
+            cx, at = si[:, 0:1] + ox, flat_y + ox * shape[1]
+            dx, dy = near_x.take(at) - cx, near_y.take(at) - cy
+            d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
+            score[a] = np.exp(-0.5 * (d / g) ** 2).sum(axis=0)
+        return score
+    dx = near[0] - np.arange(shape[0], dtype=np.int64)[:, None]
+    dy = near[1] - np.arange(shape[1], dtype=np.int64)[None, :]
+    d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
+    L = np.exp(-0.5 * (d / g) ** 2)
+    for a, ox in enumerate(offs):
+        score[a] = L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0)
+    return score
+
+
+#: _landscape reads the cells one by one while they are at most this many times the grid's
+#: (a cell read costs about a quarter of a grid cell's distance and exponential).
+_READ_CELLS = 4
 
 
 def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: int, source_xy: np.ndarray,
