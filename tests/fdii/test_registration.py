@@ -181,6 +181,28 @@ def test_thin_on_a_dense_grid_is_thin_by_sorting(n: int, cell: float, spread: fl
     assert thin(p, cell).tobytes() == _thin_by_sort(p, cell).tobytes()
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(20, 300), st.integers(20, 150), st.integers(1, 12), st.integers(3, 3000), st.integers(0, 2**31))
+def test_landscape_is_that_of_the_distance_transform(nx: int, ny: int, k: int, n: int, seed: int) -> None:
+    """translation_peak's scores read cell by cell or over the grid: the floats of
+    exp(-d^2 / (2 cell^2)) on distance_transform_edt's distances, summed in the same order."""
+    from scipy.ndimage import distance_transform_edt
+
+    from services.fdii.registration import _landscape
+
+    if nx <= 2 * k or ny <= 2 * k:
+        return
+    rng = np.random.default_rng(seed)
+    occ = np.ones((nx, ny), bool)
+    occ[rng.integers(0, nx, 50), rng.integers(0, ny, 50)] = False
+    si = np.stack([rng.integers(k, nx - k, n), rng.integers(k, ny - k, n)], axis=1)
+    offs, g = np.arange(-k, k + 1), 0.1
+    L = np.exp(-0.5 * ((distance_transform_edt(occ) * g) / g) ** 2)
+    ref = np.stack([L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0) for ox in offs])
+    near = distance_transform_edt(occ, return_distances=False, return_indices=True)
+    assert _landscape(near, si, offs, g).tobytes() == ref.tobytes()
+
+
 def test_visible_outline_is_the_side_facing_the_viewer() -> None:
     square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
     pts, nrm = visible_outline(square, np.array([10.0, 0.0]), 0.1)
