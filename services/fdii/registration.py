@@ -329,7 +329,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         d, j = tree_o.query(po, distance_upper_bound=gate_m)
         ok = np.isfinite(d)
         if orient:
-            ok[ok] = (nrm_o[j[ok]] * (s_nrm[ok] @ R.T)).sum(axis=1) > 0.0
+            ok[ok] = _dot(nrm_o[j[ok]], s_nrm[ok] @ R.T) > 0.0
         J, r = _rows(po[ok], to[j[ok]], nrm_o[j[ok]], line_o[j[ok]], c + t)
         n_ok = int(ok.sum())
         if tree_w is not None and rel_w.shape[0]:
@@ -563,7 +563,7 @@ def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_x
     if not near.any():
         return 0, 0.0, 0.0
     jj = np.where(near, j, 0)
-    hit = near & (d <= gate_m) & ((outline_normals[jj] * source_normals).sum(axis=1) > 0.0)
+    hit = near & (d <= gate_m) & (_dot(outline_normals[jj], source_normals) > 0.0)
     if not hit.any():
         return 0, 0.0, 0.0
     n = outline_normals[jj[hit]]
@@ -610,12 +610,18 @@ def _oriented_neighbours(tree: cKDTree, target_normals: np.ndarray, source_xy: n
     d, j = np.asarray(d).reshape(source_xy.shape[0], -1), np.asarray(j).reshape(source_xy.shape[0], -1)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
-    return ok & ((target_normals[jj] * source_normals[:, None, :]).sum(axis=2) > 0.0), jj
+    return ok & (_dot(target_normals[jj], source_normals[:, None, :]) > 0.0), jj
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The 2-D dot products a . b along the last axis (broadcast), for comparisons with 0:
+    (a * b).sum(axis=-1) but for the sign of a zero (numpy's sum starts from +0.0)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
 def _facing(normals: np.ndarray, points_xy: np.ndarray, sensor_xy: np.ndarray) -> np.ndarray:
     """The normals flipped to face the sensor that measured the points."""
-    flip = ((sensor_xy[None, :] - points_xy) * normals).sum(axis=1) < 0.0
+    flip = _dot(sensor_xy[None, :] - points_xy, normals) < 0.0
     out = normals.copy()
     out[flip] = -out[flip]
     return out
