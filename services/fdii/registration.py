@@ -146,8 +146,9 @@ _KEY_STRIDE = 4_000_003
 
 def _kd_tree(points_xy: np.ndarray) -> cKDTree:
     """The k-d tree of the nearest-point queries: split by the sliding-midpoint rule (not the
-    median; faster to build and to query on these clouds); the queries are exact, so the
-    neighbours and distances are the same as with the default tree."""
+    median; faster to build and to query on these clouds). The queries are exact: the same
+    nearest points and distances as with the default tree (only which of two points at
+    exactly the same distance comes first could differ)."""
     return cKDTree(points_xy, leafsize=8, balanced_tree=False)
 
 
