@@ -158,8 +158,8 @@ def thin(points_xy: np.ndarray, cell_m: float) -> np.ndarray:
 
     Where the points span a small grid (at most 8 cells per point, or 2^16) the cells are
     numbered on that dense grid by a count per cell (row-major: the same order as the key's
-    while the i_y span is below the key's stride) instead of a sort; the means are the same
-    per-cell sums in point order (np.bincount) either way."""
+    while the i_y span is below the key's stride and the key does not overflow) instead of a
+    sort; the means are the same per-cell sums in point order (np.bincount) either way."""
     p = np.asarray(points_xy, float)
     fin = np.isfinite(p)
     if not fin.all():
@@ -170,14 +170,16 @@ def thin(points_xy: np.ndarray, cell_m: float) -> np.ndarray:
     ix, iy = key[:, 0], key[:, 1]
     x0, y0 = int(ix.min()), int(iy.min())
     nx, ny = int(ix.max()) - x0 + 1, int(iy.max()) - y0 + 1
-    if ny < _KEY_STRIDE and nx * ny <= max(8 * p.shape[0], 1 << 16):
+    small_keys = -(1 << 40) < x0 and x0 + nx < (1 << 40)  # |i_x| * 4000003 + |i_y| < 2^63
+    if small_keys and ny < _KEY_STRIDE and nx * ny <= max(8 * p.shape[0], 1 << 16):
         cell = (ix - x0) * ny + (iy - y0)
-        per_cell = np.bincount(cell, minlength=nx * ny)
-        occupied = np.flatnonzero(per_cell)
-        counts = per_cell[occupied]
-        rank = np.empty(nx * ny, np.intp)  # the occupied cells' order on the grid
-        rank[occupied] = np.arange(occupied.size)
+        occupied = np.zeros(nx * ny, dtype=bool)
+        occupied[cell] = True
+        occupied = np.flatnonzero(occupied)
+        rank = np.empty(nx * ny, np.int32)  # the occupied cells' order on the grid
+        rank[occupied] = np.arange(occupied.size, dtype=np.int32)
         inv = rank[cell]
+        counts = np.bincount(inv, minlength=occupied.size)
     else:
         _, inv, counts = np.unique(ix * _KEY_STRIDE + iy, return_inverse=True, return_counts=True)
         inv = inv.ravel()
@@ -523,7 +525,7 @@ def _landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> 
 
 
 #: _landscape reads the cells one by one while they are at most this many times the grid's
-#: (a cell read costs about a quarter of a grid cell's distance and exponential).
+#: (measured: both ways cost about the same at 4 to 5 reads per grid cell).
 _READ_CELLS = 4
 
 
