@@ -1008,12 +1008,13 @@ def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo:
     if not holders or obstacle_xy.shape[0] == 0:
         return False
     lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
-    q = obstacle_xy[(obstacle_xy[:, 0] >= lo[0]) & (obstacle_xy[:, 0] <= hi[0]) & (obstacle_xy[:, 1] >= lo[1])
-                    & (obstacle_xy[:, 1] <= hi[1])]
+    ox, oy = obstacle_xy[:, 0], obstacle_xy[:, 1]
+    q = obstacle_xy[(ox >= lo[0]) & (ox <= hi[0]) & (oy >= lo[1]) & (oy <= hi[1])]
     q = q[hbar(q, u.a_l, u.b_l) <= 0.0] if q.shape[0] else q
     if q.shape[0] == 0:
         return False
-    q_lo, q_hi = q.min(axis=0), q.max(axis=0)
+    qx, qy = q[:, 0], q[:, 1]  # the bounding box column by column (the same minima and maxima)
+    q_lo, q_hi = (qx.min(), qy.min()), (qx.max(), qy.max())
     near = np.flatnonzero((h_lo[:, 0] <= q_hi[0]) & (q_lo[0] <= h_hi[:, 0]) & (h_lo[:, 1] <= q_hi[1])
                           & (q_lo[1] <= h_hi[:, 1]))
     held = np.zeros(q.shape[0], dtype=bool)
@@ -1070,16 +1071,23 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
     if own_footprint_m is not None and np.asarray(own_footprint_m).shape[0] >= 3:
         own = convex_hull(np.asarray(own_footprint_m, dtype=np.float64))
         planes = halfplanes(own)
+    # the free-space test is pointwise (each cell by its own centre and half diagonal): every
+    # area's cells against each free space in one pass, a cell cleared by one not asked again
+    sizes = [cl.centres_m.shape[0] for cl in cells]
+    bounds = np.concatenate(([0], np.cumsum(sizes))).tolist()
+    c_all = np.concatenate([cl.centres_m for cl in cells])
+    r_all = np.concatenate([np.full(n, 0.7072 * cl.step) for n, cl in zip(sizes, cells)])
+    free_all = np.zeros(c_all.shape[0], dtype=bool)
+    for fs in free_spaces:
+        todo = np.flatnonzero(~free_all)
+        if todo.size == 0:
+            break
+        free_all[todo] = cleared_by_free_space(c_all[todo], r_all[todo], fs, k_sigma)
     items, whole = [], []
-    for u, cl in zip(areas, cells):
+    for k, (u, cl) in enumerate(zip(areas, cells)):
         c = cl.centres_m
-        r = np.full(c.shape[0], 0.7072 * cl.step)
-        cleared = np.zeros(c.shape[0], dtype=bool)
-        for fs in free_spaces:
-            todo = np.flatnonzero(~cleared)
-            if todo.size == 0:
-                break
-            cleared[todo] = cleared_by_free_space(c[todo], r[todo], fs, k_sigma)
+        r = r_all[bounds[k]:bounds[k + 1]]
+        cleared = free_all[bounds[k]:bounds[k + 1]].copy()
         lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
         near = np.flatnonzero((h_lo[:, 0] <= hi[0]) & (lo[0] <= h_hi[:, 0]) & (h_lo[:, 1] <= hi[1])
                               & (lo[1] <= h_hi[:, 1])).tolist() if holders else []
