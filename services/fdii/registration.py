@@ -96,6 +96,14 @@ class RegistrationConfig:
     min_body_support: int = 10
     """At convergence at least this many returns must lie on the vehicles' own body
     outlines (body_support; 0: not required)."""
+    min_wall_pin: float = 40.0
+    """The default map's walls fix a direction of the translation (:func:`wall_pins`) when the
+    neighbour's wall returns on the victim's give at least this many returns' worth there
+    (an eigenvalue of sum n n^T over the matched returns, n the map's wall normal) ..."""
+    min_wall_azimuth_deg: float = 30.0
+    """... and those matched returns span at least this much azimuth seen from the victim's
+    sensor: far more than a spoofer's window, so no spoofed wall moves the fix (0: walls
+    never fix a direction; the landscape and the anchor then judge every direction)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -334,8 +342,10 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             elif small:
                 break
         po = rel_o @ _rot(th).T + c + t
+        pinned = wall_pins(tree_w, tw_n, rel_w @ _rot(th).T + c + t, cfg.final_gate_m, cfg.min_wall_pin,
+                           target_sensor_xy, cfg.min_wall_azimuth_deg)
         off, margin = translation_peak(to, po, prior_position_m, cfg,
-                                       (nrm_o, s_nrm @ _rot(th).T) if orient else None)
+                                       (nrm_o, s_nrm @ _rot(th).T) if orient else None, pinned)
         if margin < cfg.min_peak_margin:
             return Registration(False, f"ambiguous translation (peak margin {margin:.1f} < {cfg.min_peak_margin})")
         if float(np.hypot(*off)) <= 1.5 * cfg.cell_m:
@@ -355,10 +365,11 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         # other returns elsewhere, never j's returns on the victim's car)
         count, pin, share = anchor_support(to[n_free:], nrm_o[n_free:], rel_o[:ns_free] @ _rot(th).T + c + t,
                                            s_nrm[:ns_free] @ _rot(th).T, cfg.final_gate_m,
-                                           prior_position_m + cfg.final_gate_m)
+                                           prior_position_m + cfg.final_gate_m, pinned)
         if count < cfg.min_anchor_returns or pin < cfg.min_anchor_pin or share < cfg.min_anchor_share:
             return Registration(False, f"the neighbour's returns on our own body: {count}, pinning {pin:.1f} "
-                                       f"in the weakest direction, {share:.0%} of those near it (need "
+                                       f"in the weakest direction the walls leave, {share:.0%} of those near "
+                                       f"it (need "
                                        f"{cfg.min_anchor_returns}, {cfg.min_anchor_pin}, "
                                        f"{cfg.min_anchor_share:.0%})")
     J, r, n_in = system(t, th, cfg.final_gate_m)
@@ -406,7 +417,8 @@ def wall_normals(points_xy: np.ndarray, on_wall: np.ndarray, walls) -> np.ndarra
 
 
 def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: float, cfg: RegistrationConfig,
-                     normals: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, float]:
+                     normals: tuple[np.ndarray, np.ndarray] | None = None,
+                     pinned: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """(offset [m] of the best translation of the source, its margin over the best one more than
     ``peak_separation_m`` away) on a ``cell_m`` grid within ``radius_m`` (correlative scan
     matching): the score of an offset is the sum over source points of
@@ -416,7 +428,12 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     ``normals`` (target, source; facing their LiDARs): the landscape's peaks (up to
     ``peak_candidates``, each more than ``peak_separation_m`` from the others) are scored
     again counting only source points with a target point of a surface facing the same way
-    within ``final_gate_m`` (:func:`oriented_support`); best and margin are then those."""
+    within ``final_gate_m`` (:func:`oriented_support`); best and margin are then those.
+
+    ``pinned`` (m, 2): unit directions the default map's walls already fix (:func:`wall_pins`):
+    only offsets within 1.5 cells of zero along each of them are candidates (a shift across
+    a wall is ruled out by the wall, whatever the objects say), so the margin is the objects'
+    along the directions the walls leave free."""
     g = cfg.cell_m
     # the window reaches past the peak separation, so a second peak can exist at all
     k = max(int(math.ceil(max(radius_m, cfg.peak_separation_m + 2 * g) / g)), 1)
@@ -444,6 +461,8 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
     peaks = []
     work = score.copy()
+    for n in (() if pinned is None else pinned):
+        work[np.abs(gx * n[0] + gy * n[1]) > 1.5 * g] = -np.inf
     for _ in range(int(cfg.peak_candidates) if normals is not None else 2):
         a1, b1 = np.unravel_index(int(np.argmax(work)), work.shape)
         if not np.isfinite(work[a1, b1]):
@@ -451,8 +470,11 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
         peaks.append((np.array([gx[a1, b1], gy[a1, b1]]), float(work[a1, b1])))
         work[np.hypot(gx - gx[a1, b1], gy - gy[a1, b1]) <= cfg.peak_separation_m] = -np.inf
     if normals is not None:
+        # a rival just past the separation still has its points within the final gate: the
+        # rescoring gate is half the separation, so two peaks never share their support
+        gate = min(cfg.final_gate_m, 0.5 * cfg.peak_separation_m)
         tree = cKDTree(target_xy)
-        peaks = [(o, oriented_support(tree, normals[0], source_xy, normals[1], o, cfg.final_gate_m))
+        peaks = [(o, oriented_support(tree, normals[0], source_xy, normals[1], o, gate))
                  for o, _ in peaks]
         peaks.sort(key=lambda p: -p[1])
     if not peaks:
@@ -485,12 +507,17 @@ def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: in
 
 
 def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_xy: np.ndarray,
-                   source_normals: np.ndarray, gate_m: float, near_m: float) -> tuple[int, float, float]:
+                   source_normals: np.ndarray, gate_m: float, near_m: float,
+                   pinned: np.ndarray | None = None) -> tuple[int, float, float]:
     """j's real returns (``source_xy``, in the victim's frame by the estimate) on the victim's
     own body outline: (how many lie within ``gate_m`` of it on a surface facing the same way,
     lambda_min of sum n n^T of the outline normals they hit, their share of all j's returns
     within ``near_m`` of the outline). The one structure no spoofer of the victim's LiDAR can
-    move: at the true correction every return of j on the victim's car lies on its outline."""
+    move: at the true correction every return of j on the victim's car lies on its outline.
+
+    ``pinned``: directions the default map's walls fix (:func:`wall_pins`); the pin is then
+    taken over the directions they leave free only (u^T (sum n n^T) u for the unit u normal
+    to one pinned direction; infinite when the walls fix both)."""
     if source_xy.shape[0] == 0 or outline_xy.shape[0] == 0:
         return 0, 0.0, 0.0
     tree = cKDTree(outline_xy)
@@ -503,7 +530,42 @@ def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_x
     if not hit.any():
         return 0, 0.0, 0.0
     n = outline_normals[jj[hit]]
-    return int(hit.sum()), float(np.linalg.eigvalsh(n.T @ n)[0]), float(hit.sum() / near.sum())
+    A = n.T @ n
+    k = 0 if pinned is None else len(pinned)
+    if k >= 2:
+        pin = math.inf
+    elif k == 1:
+        u = np.array([-pinned[0][1], pinned[0][0]])
+        pin = float(u @ A @ u)
+    else:
+        pin = float(np.linalg.eigvalsh(A)[0])
+    return int(hit.sum()), pin, float(hit.sum() / near.sum())
+
+
+def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wall_xy: np.ndarray, gate_m: float,
+              min_pin: float, target_sensor_xy: np.ndarray | None, min_azimuth_deg: float) -> np.ndarray:
+    """(m, 2) unit directions of the translation the default map's walls fix at the current
+    estimate: the eigenvectors of W = sum n n^T (n: the map's normal of the victim's wall
+    return nearest each of j's wall returns ``source_wall_xy``, within ``gate_m``) whose
+    eigenvalue is at least ``min_pin`` returns' worth, provided the matched victim returns span
+    ``min_azimuth_deg`` of azimuth from ``target_sensor_xy`` (a spoof window is far narrower,
+    so no spoofer of the victim's LiDAR moves such a fix; without the sensor position, none).
+    Two parallel walls fix the lateral direction; they never fix the one along them."""
+    none = np.zeros((0, 2))
+    if tree_w is None or source_wall_xy.shape[0] == 0 or target_sensor_xy is None or min_azimuth_deg <= 0:
+        return none
+    d, j = tree_w.query(source_wall_xy, distance_upper_bound=gate_m)
+    ok = np.isfinite(d)
+    if int(ok.sum()) < max(min_pin, 1.0):
+        return none
+    q = tree_w.data[j[ok]]
+    az = np.arctan2(q[:, 1] - target_sensor_xy[1], q[:, 0] - target_sensor_xy[0])
+    gaps = np.diff(np.sort(az), append=np.sort(az)[0] + 2 * math.pi)
+    if 2 * math.pi - float(gaps.max()) < math.radians(min_azimuth_deg):
+        return none
+    n = target_wall_normals[j[ok]]
+    w, v = np.linalg.eigh(n.T @ n)
+    return np.array([v[:, i] for i in range(2) if w[i] >= min_pin]).reshape(-1, 2)
 
 
 def _matched(good: np.ndarray, targets: np.ndarray) -> int:

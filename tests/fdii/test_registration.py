@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from proto.sim import Wall
 from services.fdii.registration import (Registration, RegistrationConfig, register, thin, visible_outline,
-                                        wall_normals)
+                                        wall_normals, wall_pins)
 
 K = 3.0
 WALLS = (Wall((-40.0, -6.0), (40.0, -6.0)), Wall((-40.0, 6.0), (40.0, 6.0)))
@@ -218,11 +218,11 @@ def test_registration_check_against_the_harness_truth() -> None:
     assert s["error_median_m"] < s["error_before_median_m"]
 
 
-def _attack_scene(shift: float):  # noqa: ANN202
+def _attack_scene(shift: float, axis: int = 0):  # noqa: ANN202
     """The victim A at the origin (its body 4.5 x 1.9 m), neighbour j 12 m ahead, 3 m aside,
     parked objects, two walls; j's believed frame is off by (0.2, 0.1) m. A's compromised
-    LiDAR copies its returns on the objects and on j's car ``shift`` m along the street;
-    j's returns on A's own car it cannot touch."""
+    LiDAR copies its returns on the objects and on j's car ``shift`` m along the street
+    (``axis`` 0; 1: across it); j's returns on A's own car it cannot touch."""
     from services.fdii.registration import visible_outline
 
     rng = np.random.default_rng(21)
@@ -233,7 +233,7 @@ def _attack_scene(shift: float):  # noqa: ANN202
     objs = _objects(rng)
     face_a = a_body[np.isclose(a_body[:, 0], 2.25) | np.isclose(a_body[:, 1], 0.95)]  # j sees A's front and side
     face_j = j_body[np.isclose(j_body[:, 0], 12.0 - 2.25) | np.isclose(j_body[:, 1], 3.0 - 0.95)]  # j's rear, side
-    moved = np.concatenate([objs, face_j]) + np.array([shift, 0.0])
+    moved = np.concatenate([objs, face_j]) + shift * np.eye(2)[axis]
     tgt, tn, _ = _split(_wall_points(rng), moved, 0.1)
     src_w = _move(_wall_points(rng), -t_true, 0.0, c)
     src_o = _move(np.concatenate([objs, face_a]), -t_true, 0.0, c)
@@ -266,3 +266,53 @@ def test_the_honest_scene_registers_with_the_anchor() -> None:
                    s_fixed)
     assert reg.ok, reg.reason
     assert float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m
+
+
+def test_a_spoofer_cannot_move_it_across_the_street_either() -> None:
+    """The same copies 0.8 m across the street: the walls, which the victim sees over far
+    more azimuth than a spoof window, hold the lateral direction; refused, or right."""
+    tgt, src, c, tn, on, a_xy, fixed, s_fixed, t_true = _attack_scene(0.8, axis=1)
+    reg = register(tgt, src, c, K * 0.4, K * math.radians(0.4), 0.01, RegistrationConfig(), fixed, tn, on, a_xy,
+                   s_fixed)
+    assert not reg.ok or float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m, reg
+
+
+def test_wall_pins_fix_the_lateral_direction_only() -> None:
+    """Two parallel walls seen over a wide azimuth fix the direction across them, never the
+    one along them; a short stretch of wall (a spoof window could hold it) fixes nothing."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(5)
+    w, tn, _ = _split(_wall_points(rng), np.zeros((0, 2)), 0.1)
+    sensor = np.array([0.0, 0.0])
+    pins = wall_pins(cKDTree(w), tn, w + np.array([0.03, 0.02]), 0.3, 40.0, sensor, 30.0)
+    assert pins.shape == (1, 2) and abs(abs(pins[0, 1]) - 1.0) < 1e-6
+    short = (w[:, 1] > 0) & (np.abs(w[:, 0] - 20.0) < 0.8)  # 1.6 m of wall 20 m ahead: about 4 deg
+    assert short.sum() >= 10
+    assert wall_pins(cKDTree(w[short]), tn[short], w[short], 0.3, 10.0, sensor, 30.0).shape == (0, 2)
+    assert wall_pins(cKDTree(w), tn, w, 0.3, 40.0, None, 30.0).shape == (0, 2)
+    assert wall_pins(cKDTree(w), tn, w, 0.3, 40.0, sensor, 0.0).shape == (0, 2)
+
+
+def test_walls_and_one_face_of_each_car_register_together() -> None:
+    """j 12 m ahead in A's lane: j sees only A's front, A only j's rear, and the walls. The
+    faces fix the position along the street, the walls the one across it: neither alone
+    pins the translation, together they do (with walls that fix nothing, refused)."""
+    rng = np.random.default_rng(9)
+    a_xy, c = np.array([0.0, 0.0]), np.array([12.0, 0.0])
+    t_true = np.array([0.25, -0.15])
+    a_rect = np.array([[2.25, 0.95], [-2.25, 0.95], [-2.25, -0.95], [2.25, -0.95]])
+    a_body = _box_points(a_xy, 4.5, 1.9, 0.0)
+    j_body = _box_points(c, 4.5, 1.9, 0.0)
+    face_a = a_body[np.isclose(a_body[:, 0], 2.25)]
+    face_j = j_body[np.isclose(j_body[:, 0], 12.0 - 2.25)]
+    tgt, tn, _ = _split(_wall_points(rng), face_j + rng.normal(0.0, 0.01, face_j.shape), 0.1)
+    src, _, on = _split(_move(_wall_points(rng), -t_true, 0.0, c),
+                        _move(face_a + rng.normal(0.0, 0.01, face_a.shape), -t_true, 0.0, c), 0.1)
+    fixed = visible_outline(a_rect, c, 0.1)
+    s_fixed = visible_outline(_move(a_rect + c, -t_true, 0.0, c), a_xy, 0.1)
+    args = (tgt, src, c, K * 0.4, K * math.radians(0.4), 0.01)
+    reg = register(*args, RegistrationConfig(), fixed, tn, on, a_xy, s_fixed)
+    assert reg.ok, reg.reason
+    assert float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m
+    assert not register(*args, RegistrationConfig(min_wall_azimuth_deg=0.0), fixed, tn, on, a_xy, s_fixed).ok
