@@ -19,7 +19,11 @@ Its result is kept only if it is *checked*:
 - the correction lies within the prior bound (k (sigma_A + sigma_j), and likewise for yaw):
   a correction the stated bounds rule out is a wrong minimum, not a measurement;
 - the vehicles' own body outlines support it, and the neighbour's own returns on the
-  victim's body (which no spoofer of the victim's LiDAR can move) pin it in every direction;
+  victim's body (which no spoofer of the victim's LiDAR can move) pin it in every direction
+  the default map's walls leave free (:func:`wall_pins`: the walls fix the direction across
+  them when the neighbour's wall returns lie on the victim's over more azimuth than any
+  spoof window covers; the translation landscape's rival peaks are then looked for along
+  the walls only);
 - the estimate is well conditioned in *every* direction (checked by register_view): the Gauss-Newton covariance
   ``covariance_inflation`` s^2 H^-1 (s: the inlier residual scale, floored at the range
   noise) gives sigma_t = sqrt(lambda_max) and sigma_theta below the prior ones. A street of
