@@ -30,12 +30,17 @@ def test_attack_free_frames_under_pose_noise_are_no_attack(name: str) -> None:
                 assert rep.attack_class not in ATTACKS, (name, vid, rep.seq, rep.attack_class)
 
 
-@pytest.mark.parametrize("name,victim", [("gen-pra-2024-0025-pra2", "A"), ("gen-neo-2024-0001", "A")])
+@pytest.mark.parametrize("name,victim", [("gen-pra-2024-0025-pra2", "A"), ("gen-neo-2024-0001", "A"),
+                                         ("gen-pra-2024-0019-pra2", "A"), ("gen-neo-2024-0008", "A")])
 def test_registration_names_the_attack_under_pose_noise(name: str, victim: str) -> None:
     """With the stated 0.2 m / 0.2 deg pose error the victim's frames missed the class (PRA2 scene)
     and UNVERIFIED (NEO scene) before the neighbours' scans were registered to the victim's
     frame (services.fdii.registration): the 1.2 m pose margin swallowed what j sees. With
-    registration every frame names the attack of the ground truth."""
+    registration every frame names the attack of the ground truth. gen-pra-2024-0019-pra2
+    (PRA3 in every frame) and gen-neo-2024-0008 (UNVERIFIED) were still missed until the
+    default map's walls fixed the lateral direction (registration.wall_pins): the key
+    neighbour sees one face of the victim's car and shares only walls with it along the
+    other direction."""
     sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
     res = run_inprocess(sc)
     got = [rep.attack_class for rep in res.reports[victim]]
