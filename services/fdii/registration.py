@@ -21,9 +21,11 @@ Its result is kept only if it is *checked*:
 - the vehicles' own body outlines support it, and the neighbour's own returns on the
   victim's body (which no spoofer of the victim's LiDAR can move) pin it in every direction
   the default map's walls leave free (:func:`wall_pins`: the walls fix the direction across
-  them when the neighbour's wall returns lie on the victim's over more azimuth than any
-  spoof window covers; the translation landscape's rival peaks are then looked for along
-  the walls only);
+  them when the victim's wall returns that the neighbour's match fix it even without those
+  in any one spoof window, and the neighbour's wall returns alone agree with the estimate
+  there; the translation landscape's rival peaks are then looked for along the walls only,
+  and the anchor's pin along them counts only faces within ``max_anchor_face_deg`` of that
+  direction);
 - the estimate is well conditioned in *every* direction (checked by register_view): the Gauss-Newton covariance
   ``covariance_inflation`` s^2 H^-1 (s: the inlier residual scale, floored at the range
   noise) gives sigma_t = sqrt(lambda_max) and sigma_theta below the prior ones. A street of
@@ -42,7 +44,13 @@ counterpart in j's (j sees through them or is shadowed): they fall outside the g
 removal hides returns from A: j's points there have no counterpart either. Both are a small
 share of the correspondences (walls, bodies, other objects), and the Huber-weighted estimate
 must also fit the neighbour's returns on the victim's own body, which the victim's LiDAR
-cannot touch (a compromised victim could copy its other returns elsewhere).
+cannot touch (a compromised victim could copy its other returns elsewhere). The walls' part
+assumes more: the spoofer injects and removes returns within one azimuth window of at most
+``spoof_window_deg`` (40 deg) of A's scan, so it cannot rewrite A's wall returns wherever
+they are seen. An attacker that shifts all of A's wall returns (and the objects with them)
+across the street moves the walls' fix with them and is not caught where j sees only one
+face of A; against such an attacker set ``spoof_window_deg`` to 0 (the anchor then pins
+every direction, as before the walls' part; about half the registrations are lost).
 """
 
 from __future__ import annotations
@@ -101,15 +109,28 @@ class RegistrationConfig:
     """At convergence at least this many returns must lie on the vehicles' own body
     outlines (body_support; 0: not required)."""
     min_wall_pin: float = 40.0
-    """The default map's walls fix a direction of the translation (:func:`wall_pins`) when the
-    neighbour's wall returns on the victim's give at least this many returns' worth there
-    (an eigenvalue of sum n n^T over the matched returns, n the map's wall normal) ..."""
-    min_wall_azimuth_deg: float = 30.0
-    """... and those matched returns span at least this much azimuth seen from the victim's
-    sensor: far more than a spoofer's window, so no spoofed wall moves the fix (0: walls
-    never fix a direction; the landscape and the anchor then judge every direction)."""
+    """The default map's walls fix a direction v of the translation (:func:`wall_pins`) when
+    the victim's wall returns matched by the neighbour's give at least this many returns'
+    worth along v (sum (n . v)^2 over distinct victim returns, n the map's wall normal) ..."""
+    spoof_window_deg: float = 40.0
+    """... also without the victim's returns in any one azimuth window this wide (seen from
+    the victim's sensor): the widest window a spoofer of the victim's LiDAR is assumed to
+    inject or remove returns in (the harness's spoof cylinder of 1.3 m spans it from 3.6 m
+    on). An attacker who rewrites the victim's wall returns over more than one such window
+    is outside this model; 0 switches the walls' part off (the landscape and the anchor then
+    judge every direction, as against an attacker who may move any return) ..."""
+    max_wall_disagreement_m: float = 0.1
+    """... and the neighbour's wall returns alone agree with the estimate along v within this
+    (the mean point-to-wall residual along v: objects that pulled the fit off the walls
+    leave the direction to the anchor)."""
+    max_anchor_face_deg: float = 30.0
+    """With one direction fixed by the walls, the anchor's pin along the free direction u
+    counts only returns on faces whose normal is within this angle of u (a face at a
+    shallow angle to u barely limits a shift along u within the gate)."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.max_anchor_face_deg, (int, float)) and 0.0 <= self.max_anchor_face_deg <= 90.0):
+            raise ValueError("RegistrationConfig.max_anchor_face_deg must be in [0, 90]")
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name == "enabled":
@@ -346,8 +367,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             elif small:
                 break
         po = rel_o @ _rot(th).T + c + t
-        pinned = wall_pins(tree_w, tw_n, rel_w @ _rot(th).T + c + t, cfg.final_gate_m, cfg.min_wall_pin,
-                           target_sensor_xy, cfg.min_wall_azimuth_deg)
+        pinned = wall_pins(tree_w, tw_n, rel_w @ _rot(th).T + c + t, target_sensor_xy, cfg)
         off, margin = translation_peak(to, po, prior_position_m, cfg,
                                        (nrm_o, s_nrm @ _rot(th).T) if orient else None, pinned)
         if margin < cfg.min_peak_margin:
@@ -369,7 +389,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         # other returns elsewhere, never j's returns on the victim's car)
         count, pin, share = anchor_support(to[n_free:], nrm_o[n_free:], rel_o[:ns_free] @ _rot(th).T + c + t,
                                            s_nrm[:ns_free] @ _rot(th).T, cfg.final_gate_m,
-                                           prior_position_m + cfg.final_gate_m, pinned)
+                                           prior_position_m + cfg.final_gate_m, pinned,
+                                           math.radians(cfg.max_anchor_face_deg))
         if count < cfg.min_anchor_returns or pin < cfg.min_anchor_pin or share < cfg.min_anchor_share:
             return Registration(False, f"the neighbour's returns on our own body: {count}, pinning {pin:.1f} "
                                        f"in the weakest direction the walls leave, {share:.0%} of those near "
@@ -512,7 +533,8 @@ def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: in
 
 def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_xy: np.ndarray,
                    source_normals: np.ndarray, gate_m: float, near_m: float,
-                   pinned: np.ndarray | None = None) -> tuple[int, float, float]:
+                   pinned: np.ndarray | None = None, max_face_rad: float = math.radians(30.0)
+                   ) -> tuple[int, float, float]:
     """j's real returns (``source_xy``, in the victim's frame by the estimate) on the victim's
     own body outline: (how many lie within ``gate_m`` of it on a surface facing the same way,
     lambda_min of sum n n^T of the outline normals they hit, their share of all j's returns
@@ -520,8 +542,11 @@ def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_x
     move: at the true correction every return of j on the victim's car lies on its outline.
 
     ``pinned``: directions the default map's walls fix (:func:`wall_pins`); the pin is then
-    taken over the directions they leave free only (u^T (sum n n^T) u for the unit u normal
-    to one pinned direction; infinite when the walls fix both)."""
+    taken along the direction they leave free only: sum (n . u)^2 for the unit u normal to
+    the one pinned direction, over the hits whose outline normal is within ``max_face_rad``
+    of +-u (a face at a shallow angle to u limits a shift along u only to about
+    gate / sin(angle): the long side of a car yawed 15 deg to the walls does not anchor the
+    position along them); infinite when the walls fix both."""
     if source_xy.shape[0] == 0 or outline_xy.shape[0] == 0:
         return 0, 0.0, 0.0
     tree = cKDTree(outline_xy)
@@ -540,36 +565,70 @@ def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_x
         pin = math.inf
     elif k == 1:
         u = np.array([-pinned[0][1], pinned[0][0]])
-        pin = float(u @ A @ u)
+        nu = n @ u
+        nu = nu[np.abs(nu) >= math.cos(max_face_rad)]
+        pin = float(nu @ nu)
     else:
         pin = float(np.linalg.eigvalsh(A)[0])
     return int(hit.sum()), pin, float(hit.sum() / near.sum())
 
 
-def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wall_xy: np.ndarray, gate_m: float,
-              min_pin: float, target_sensor_xy: np.ndarray | None, min_azimuth_deg: float) -> np.ndarray:
-    """(m, 2) unit directions of the translation the default map's walls fix at the current
-    estimate: the eigenvectors of W = sum n n^T (n: the map's normal of the victim's wall
-    return nearest each of j's wall returns ``source_wall_xy``, within ``gate_m``) whose
-    eigenvalue is at least ``min_pin`` returns' worth, provided the matched victim returns span
-    ``min_azimuth_deg`` of azimuth from ``target_sensor_xy`` (a spoof window is far narrower,
-    so no spoofer of the victim's LiDAR moves such a fix; without the sensor position, none).
-    Two parallel walls fix the lateral direction; they never fix the one along them."""
+def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wall_xy: np.ndarray,
+              target_sensor_xy: np.ndarray | None, cfg: RegistrationConfig) -> np.ndarray:
+    """(m, 2) unit directions v of the translation the default map's walls fix at the current
+    estimate (``source_wall_xy``: j's wall returns moved by it), robust to a spoofer of the
+    victim's LiDAR acting in one azimuth window (``cfg.spoof_window_deg``).
+
+    The victim's wall returns nearest j's within the final gate (each counted once, n its
+    map normal) give W = sum n n^T; an eigenvector v of W is a fixed direction when
+
+    - sum (n . v)^2 >= ``min_wall_pin`` still holds without the returns of the worst azimuth
+      window of ``spoof_window_deg`` seen from ``target_sensor_xy`` (so the returns a
+      spoofer can inject or remove do not make the fix), and
+    - j's wall returns alone agree with the estimate along v: |sum (n.v) r / sum (n.v)^2| <=
+      ``max_wall_disagreement_m``, r the point-to-wall residuals (objects that pulled the fit
+      off the walls, e.g. copies of them moved by a spoofer, leave v to the anchor).
+
+    Two parallel walls fix the lateral direction, never the one along them. None without the
+    sensor position or with ``spoof_window_deg`` 0."""
     none = np.zeros((0, 2))
-    if tree_w is None or source_wall_xy.shape[0] == 0 or target_sensor_xy is None or min_azimuth_deg <= 0:
+    if (tree_w is None or source_wall_xy.shape[0] == 0 or target_sensor_xy is None or cfg.spoof_window_deg <= 0
+            or not np.isfinite(np.asarray(target_sensor_xy, float)).all()):
         return none
-    d, j = tree_w.query(source_wall_xy, distance_upper_bound=gate_m)
+    sxy = np.asarray(target_sensor_xy, float)
+    d, j = tree_w.query(source_wall_xy, distance_upper_bound=cfg.final_gate_m)
     ok = np.isfinite(d)
-    if int(ok.sum()) < max(min_pin, 1.0):
+    if not ok.any():
         return none
-    q = tree_w.data[j[ok]]
-    az = np.arctan2(q[:, 1] - target_sensor_xy[1], q[:, 0] - target_sensor_xy[0])
-    gaps = np.diff(np.sort(az), append=np.sort(az)[0] + 2 * math.pi)
-    if 2 * math.pi - float(gaps.max()) < math.radians(min_azimuth_deg):
+    jj = np.unique(j[ok])
+    if jj.size < cfg.min_wall_pin:
         return none
-    n = target_wall_normals[j[ok]]
-    w, v = np.linalg.eigh(n.T @ n)
-    return np.array([v[:, i] for i in range(2) if w[i] >= min_pin]).reshape(-1, 2)
+    q, n = tree_w.data[jj], target_wall_normals[jj]
+    w, vecs = np.linalg.eigh(n.T @ n)
+    az = np.sort(np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0]))
+    order = np.argsort(np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0]), kind="stable")
+    win = math.radians(cfg.spoof_window_deg)
+    az2 = np.concatenate([az, az + 2.0 * math.pi])
+    ends = np.searchsorted(az2, az + win, side="right")     # window [az_i, az_i + win]
+    # the residuals of j's matched wall returns against the victim's, along each normal
+    r = ((source_wall_xy[ok] - tree_w.data[j[ok]]) * target_wall_normals[j[ok]]).sum(axis=1)
+    n_src = target_wall_normals[j[ok]]
+    out = []
+    for i in range(2):
+        v = vecs[:, i]
+        if w[i] < cfg.min_wall_pin:
+            continue
+        g = (n[order] @ v) ** 2
+        cg = np.concatenate([[0.0], np.cumsum(np.concatenate([g, g]))])
+        worst = float((cg[ends] - cg[np.arange(az.size)]).max()) if win < 2.0 * math.pi else float(g.sum())
+        if float(g.sum()) - worst < cfg.min_wall_pin:
+            continue
+        nv = n_src @ v
+        den = float(nv @ nv)
+        if den <= 0.0 or abs(float((nv * r).sum()) / den) > cfg.max_wall_disagreement_m:
+            continue
+        out.append(v)
+    return np.array(out).reshape(-1, 2)
 
 
 def _matched(good: np.ndarray, targets: np.ndarray) -> int:

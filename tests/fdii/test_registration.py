@@ -279,19 +279,59 @@ def test_a_spoofer_cannot_move_it_across_the_street_either() -> None:
 
 def test_wall_pins_fix_the_lateral_direction_only() -> None:
     """Two parallel walls seen over a wide azimuth fix the direction across them, never the
-    one along them; a short stretch of wall (a spoof window could hold it) fixes nothing."""
+    one along them. Not fixed: walls a spoofer's window could hold (all of the victim's
+    matched returns within one ``spoof_window_deg``), j's wall returns that disagree with the
+    estimate across the walls, no (or a non-finite) sensor position, the walls' part off."""
     from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(5)
+    cfg = RegistrationConfig()
     w, tn, _ = _split(_wall_points(rng), np.zeros((0, 2)), 0.1)
     sensor = np.array([0.0, 0.0])
-    pins = wall_pins(cKDTree(w), tn, w + np.array([0.03, 0.02]), 0.3, 40.0, sensor, 30.0)
+    pins = wall_pins(cKDTree(w), tn, w + np.array([0.03, 0.02]), sensor, cfg)
     assert pins.shape == (1, 2) and abs(abs(pins[0, 1]) - 1.0) < 1e-6
-    short = (w[:, 1] > 0) & (np.abs(w[:, 0] - 20.0) < 0.8)  # 1.6 m of wall 20 m ahead: about 4 deg
-    assert short.sum() >= 10
-    assert wall_pins(cKDTree(w[short]), tn[short], w[short], 0.3, 10.0, sensor, 30.0).shape == (0, 2)
-    assert wall_pins(cKDTree(w), tn, w, 0.3, 40.0, None, 30.0).shape == (0, 2)
-    assert wall_pins(cKDTree(w), tn, w, 0.3, 40.0, sensor, 0.0).shape == (0, 2)
+    # 9 m of one wall 15.5-24.5 m ahead: 13-20 deg from the sensor, inside one window (of 40
+    # deg; a 3 deg window leaves enough of it)
+    one = (w[:, 1] > 0) & (np.abs(w[:, 0] - 20.0) < 4.5)
+    assert one.sum() >= 80
+    assert wall_pins(cKDTree(w[one]), tn[one], w[one], sensor, cfg).shape == (0, 2)
+    assert wall_pins(cKDTree(w[one]), tn[one], w[one], sensor, RegistrationConfig(spoof_window_deg=3.0)).shape == (1, 2)
+    # j's walls 0.25 m across from the victim's: the estimate is off the walls, nothing fixed
+    assert wall_pins(cKDTree(w), tn, w + np.array([0.0, 0.25]), sensor, cfg).shape == (0, 2)
+    assert wall_pins(cKDTree(w), tn, w, None, cfg).shape == (0, 2)
+    assert wall_pins(cKDTree(w), tn, w, np.array([np.nan, 0.0]), cfg).shape == (0, 2)
+    assert wall_pins(cKDTree(w), tn, w, sensor, RegistrationConfig(spoof_window_deg=0.0)).shape == (0, 2)
+
+
+def _rot(xy: np.ndarray, a: float) -> np.ndarray:
+    c, s_ = math.cos(a), math.sin(a)
+    return xy @ np.array([[c, s_], [-s_, c]])
+
+
+def test_a_yawed_victim_seen_from_the_side_is_no_anchor_along_the_street() -> None:
+    """Review of the walls' part: A stands 15 deg to the walls, j beside it sees only A's long
+    side, and the one structure along the street is a 0.8 m box. A's spoofer removes A's
+    returns on the box and injects a copy 0.5 m along the street (one window). The side's
+    normal is 75 deg from the street, so its returns barely limit a shift along it: the
+    anchor must not count them (refused, or right within the bound)."""
+    psi = math.radians(15.0)
+    for shift in (0.0, 0.5, 0.8):
+        rng = np.random.default_rng(21)
+        a_xy, c = np.array([0.0, 0.0]), np.array([1.0, 3.9])
+        t_true = np.array([0.2, 0.1])
+        a_rect = _rot(np.array([[2.25, 0.95], [-2.25, 0.95], [-2.25, -0.95], [2.25, -0.95]]), psi)
+        side = a_rect[0] + np.arange(0.0, 1.0, 0.05 / 4.5)[:, None] * (a_rect[1] - a_rect[0])
+        j_body = _box_points(c, 4.5, 1.9, 0.0)
+        face_j = j_body[np.isclose(j_body[:, 1], c[1] - 0.95)]
+        box = _box_points(np.array([8.0, -3.0]), 0.8, 0.8, 0.3) + rng.normal(0, 0.01, (1, 2))
+        tgt, tn, _ = _split(_wall_points(rng), np.concatenate([box + np.array([shift, 0.0]), face_j]), 0.1)
+        src, _, on = _split(_move(_wall_points(rng), -t_true, 0.0, c),
+                            _move(np.concatenate([box, side + rng.normal(0, 0.01, side.shape)]), -t_true, 0.0, c),
+                            0.1)
+        j_rect = _move(np.array([[2.25, 0.95], [-2.25, 0.95], [-2.25, -0.95], [2.25, -0.95]]) + c, -t_true, 0.0, c)
+        reg = register(tgt, src, c, K * 0.4, K * math.radians(0.4), 0.01, RegistrationConfig(),
+                       visible_outline(a_rect, c, 0.1), tn, on, a_xy, visible_outline(j_rect, a_xy, 0.1))
+        assert not reg.ok or float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m, (shift, reg)
 
 
 def test_walls_and_one_face_of_each_car_register_together() -> None:
@@ -315,4 +355,26 @@ def test_walls_and_one_face_of_each_car_register_together() -> None:
     reg = register(*args, RegistrationConfig(), fixed, tn, on, a_xy, s_fixed)
     assert reg.ok, reg.reason
     assert float(np.hypot(*(reg.t_xy - t_true))) <= K * reg.position_stddev_m
-    assert not register(*args, RegistrationConfig(min_wall_azimuth_deg=0.0), fixed, tn, on, a_xy, s_fixed).ok
+    assert not register(*args, RegistrationConfig(spoof_window_deg=0.0), fixed, tn, on, a_xy, s_fixed).ok
+
+
+def test_an_attacker_outside_the_window_model_is_refused_with_the_walls_part_off() -> None:
+    """Review of the walls' part: a spoofer that shifts *all* of A's wall returns (and its
+    returns on j) 0.4 m across the street is outside the window model (``spoof_window_deg``):
+    the walls then fix the wrong place and j, ahead, sees only A's front. With the walls'
+    part off (``spoof_window_deg`` 0, the setting against such an attacker) it is refused."""
+    rng = np.random.default_rng(9)
+    a_xy, c = np.array([0.0, 0.0]), np.array([12.0, 0.0])
+    t_true, shift = np.array([0.25, -0.15]), np.array([0.0, 0.4])
+    a_rect = np.array([[2.25, 0.95], [-2.25, 0.95], [-2.25, -0.95], [2.25, -0.95]])
+    face_a = _box_points(a_xy, 4.5, 1.9, 0.0)
+    face_a = face_a[np.isclose(face_a[:, 0], 2.25)]
+    face_j = _box_points(c, 4.5, 1.9, 0.0)
+    face_j = face_j[np.isclose(face_j[:, 0], 12.0 - 2.25)]
+    tgt, tn, _ = _split(_wall_points(rng) + shift, face_j + shift + rng.normal(0.0, 0.01, face_j.shape), 0.1)
+    src, _, on = _split(_move(_wall_points(rng), -t_true, 0.0, c),
+                        _move(face_a + rng.normal(0.0, 0.01, face_a.shape), -t_true, 0.0, c), 0.1)
+    args = (tgt, src, c, K * 0.4, K * math.radians(0.4), 0.01)
+    rest = (visible_outline(a_rect, c, 0.1), tn, on, a_xy, visible_outline(_move(a_rect + c, -t_true, 0.0, c), a_xy, 0.1))
+    off = register(*args, RegistrationConfig(spoof_window_deg=0.0), *rest)
+    assert not off.ok or float(np.hypot(*(off.t_xy - t_true))) <= K * off.position_stddev_m, off
