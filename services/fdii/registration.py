@@ -19,7 +19,13 @@ Its result is kept only if it is *checked*:
 - the correction lies within the prior bound (k (sigma_A + sigma_j), and likewise for yaw):
   a correction the stated bounds rule out is a wrong minimum, not a measurement;
 - the vehicles' own body outlines support it, and the neighbour's own returns on the
-  victim's body (which no spoofer of the victim's LiDAR can move) pin it in every direction;
+  victim's body (which no spoofer of the victim's LiDAR can move) pin it in every direction
+  the default map's walls leave free (:func:`wall_pins`: the walls fix the direction across
+  them when the victim's wall returns that the neighbour's match fix it even without those
+  in any one spoof window, and the neighbour's wall returns alone agree with the estimate
+  there; the translation landscape's rival peaks are then looked for along the walls only,
+  and the anchor's pin along them counts only faces within ``max_anchor_face_deg`` of that
+  direction);
 - the estimate is well conditioned in *every* direction (checked by register_view): the Gauss-Newton covariance
   ``covariance_inflation`` s^2 H^-1 (s: the inlier residual scale, floored at the range
   noise) gives sigma_t = sqrt(lambda_max) and sigma_theta below the prior ones. A street of
@@ -38,7 +44,13 @@ counterpart in j's (j sees through them or is shadowed): they fall outside the g
 removal hides returns from A: j's points there have no counterpart either. Both are a small
 share of the correspondences (walls, bodies, other objects), and the Huber-weighted estimate
 must also fit the neighbour's returns on the victim's own body, which the victim's LiDAR
-cannot touch (a compromised victim could copy its other returns elsewhere).
+cannot touch (a compromised victim could copy its other returns elsewhere). The walls' part
+assumes more: the spoofer injects and removes returns within one azimuth window of at most
+``spoof_window_deg`` (40 deg) of A's scan, so it cannot rewrite A's wall returns wherever
+they are seen. An attacker that shifts all of A's wall returns (and the objects with them)
+across the street moves the walls' fix with them and is not caught where j sees only one
+face of A; against such an attacker set ``spoof_window_deg`` to 0 (the anchor then pins
+every direction, as before the walls' part; about half the registrations are lost).
 """
 
 from __future__ import annotations
@@ -96,8 +108,29 @@ class RegistrationConfig:
     min_body_support: int = 10
     """At convergence at least this many returns must lie on the vehicles' own body
     outlines (body_support; 0: not required)."""
+    min_wall_pin: float = 40.0
+    """The default map's walls fix a direction v of the translation (:func:`wall_pins`) when
+    the victim's wall returns matched by the neighbour's give at least this many returns'
+    worth along v (sum (n . v)^2 over distinct victim returns, n the map's wall normal) ..."""
+    spoof_window_deg: float = 40.0
+    """... also without the victim's returns in any one azimuth window this wide (seen from
+    the victim's sensor): the widest window a spoofer of the victim's LiDAR is assumed to
+    inject or remove returns in (the harness's spoof cylinder of 1.3 m spans it from 3.6 m
+    on). An attacker who rewrites the victim's wall returns over more than one such window
+    is outside this model; 0 switches the walls' part off (the landscape and the anchor then
+    judge every direction, as against an attacker who may move any return) ..."""
+    max_wall_disagreement_m: float = 0.1
+    """... and the neighbour's wall returns alone agree with the estimate along v within this
+    (the mean point-to-wall residual along v: objects that pulled the fit off the walls
+    leave the direction to the anchor)."""
+    max_anchor_face_deg: float = 30.0
+    """With one direction fixed by the walls, the anchor's pin along the free direction u
+    counts only returns on faces whose normal is within this angle of u (a face at a
+    shallow angle to u barely limits a shift along u within the gate)."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.max_anchor_face_deg, (int, float)) and 0.0 <= self.max_anchor_face_deg <= 90.0):
+            raise ValueError("RegistrationConfig.max_anchor_face_deg must be in [0, 90]")
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name == "enabled":
@@ -368,8 +401,9 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             elif small:
                 break
         po = rel_o @ _rot(th).T + c + t
+        pinned = wall_pins(tree_w, tw_n, rel_w @ _rot(th).T + c + t, target_sensor_xy, cfg)
         off, margin = translation_peak(to, po, prior_position_m, cfg,
-                                       (nrm_o, s_nrm @ _rot(th).T) if orient else None)
+                                       (nrm_o, s_nrm @ _rot(th).T) if orient else None, pinned)
         if margin < cfg.min_peak_margin:
             return Registration(False, f"ambiguous translation (peak margin {margin:.1f} < {cfg.min_peak_margin})")
         if float(np.hypot(*off)) <= 1.5 * cfg.cell_m:
@@ -389,10 +423,12 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         # other returns elsewhere, never j's returns on the victim's car)
         count, pin, share = anchor_support(to[n_free:], nrm_o[n_free:], rel_o[:ns_free] @ _rot(th).T + c + t,
                                            s_nrm[:ns_free] @ _rot(th).T, cfg.final_gate_m,
-                                           prior_position_m + cfg.final_gate_m)
+                                           prior_position_m + cfg.final_gate_m, pinned,
+                                           math.radians(cfg.max_anchor_face_deg))
         if count < cfg.min_anchor_returns or pin < cfg.min_anchor_pin or share < cfg.min_anchor_share:
             return Registration(False, f"the neighbour's returns on our own body: {count}, pinning {pin:.1f} "
-                                       f"in the weakest direction, {share:.0%} of those near it (need "
+                                       f"in the weakest direction the walls leave, {share:.0%} of those near "
+                                       f"it (need "
                                        f"{cfg.min_anchor_returns}, {cfg.min_anchor_pin}, "
                                        f"{cfg.min_anchor_share:.0%})")
     J, r, n_in = system(t, th, cfg.final_gate_m)
@@ -440,7 +476,8 @@ def wall_normals(points_xy: np.ndarray, on_wall: np.ndarray, walls) -> np.ndarra
 
 
 def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: float, cfg: RegistrationConfig,
-                     normals: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, float]:
+                     normals: tuple[np.ndarray, np.ndarray] | None = None,
+                     pinned: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """(offset [m] of the best translation of the source, its margin over the best one more than
     ``peak_separation_m`` away) on a ``cell_m`` grid within ``radius_m`` (correlative scan
     matching): the score of an offset is the sum over source points of
@@ -450,7 +487,12 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     ``normals`` (target, source; facing their LiDARs): the landscape's peaks (up to
     ``peak_candidates``, each more than ``peak_separation_m`` from the others) are scored
     again counting only source points with a target point of a surface facing the same way
-    within ``final_gate_m`` (:func:`oriented_support`); best and margin are then those."""
+    within ``final_gate_m`` (:func:`oriented_support`); best and margin are then those.
+
+    ``pinned`` (m, 2): unit directions the default map's walls already fix (:func:`wall_pins`):
+    only offsets within 1.5 cells of zero along each of them are candidates (a shift across
+    a wall is ruled out by the wall, whatever the objects say), so the margin is the objects'
+    along the directions the walls leave free."""
     g = cfg.cell_m
     # the window reaches past the peak separation, so a second peak can exist at all
     k = max(int(math.ceil(max(radius_m, cfg.peak_separation_m + 2 * g) / g)), 1)
@@ -477,6 +519,8 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
     gx, gy = np.meshgrid(offs * g, offs * g, indexing="ij")
     peaks = []
     work = score.copy()
+    for n in (() if pinned is None else pinned):
+        work[np.abs(gx * n[0] + gy * n[1]) > 1.5 * g] = -np.inf
     for _ in range(int(cfg.peak_candidates) if normals is not None else 2):
         a1, b1 = np.unravel_index(int(np.argmax(work)), work.shape)
         if not np.isfinite(work[a1, b1]):
@@ -484,9 +528,12 @@ def translation_peak(target_xy: np.ndarray, source_xy: np.ndarray, radius_m: flo
         peaks.append((np.array([gx[a1, b1], gy[a1, b1]]), float(work[a1, b1])))
         work[np.hypot(gx - gx[a1, b1], gy - gy[a1, b1]) <= cfg.peak_separation_m] = -np.inf
     if normals is not None:
+        # a rival just past the separation still has its points within the final gate: the
+        # rescoring gate is half the separation, so two peaks never share their support
+        gate = min(cfg.final_gate_m, 0.5 * cfg.peak_separation_m)
         tree = _kd_tree(target_xy)
         peaks = list(zip([o for o, _ in peaks], oriented_supports(tree, normals[0], source_xy, normals[1],
-                                                                  [o for o, _ in peaks], cfg.final_gate_m)))
+                                                                  [o for o, _ in peaks], gate)))
         peaks.sort(key=lambda p: -p[1])
     if not peaks:
         return np.zeros(2), 0.0
@@ -552,12 +599,21 @@ def body_support(tree: cKDTree, target_normals: np.ndarray, n_target_scanned: in
 
 
 def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_xy: np.ndarray,
-                   source_normals: np.ndarray, gate_m: float, near_m: float) -> tuple[int, float, float]:
+                   source_normals: np.ndarray, gate_m: float, near_m: float,
+                   pinned: np.ndarray | None = None, max_face_rad: float = math.radians(30.0)
+                   ) -> tuple[int, float, float]:
     """j's real returns (``source_xy``, in the victim's frame by the estimate) on the victim's
     own body outline: (how many lie within ``gate_m`` of it on a surface facing the same way,
     lambda_min of sum n n^T of the outline normals they hit, their share of all j's returns
     within ``near_m`` of the outline). The one structure no spoofer of the victim's LiDAR can
-    move: at the true correction every return of j on the victim's car lies on its outline."""
+    move: at the true correction every return of j on the victim's car lies on its outline.
+
+    ``pinned``: directions the default map's walls fix (:func:`wall_pins`); the pin is then
+    taken along the direction they leave free only: sum (n . u)^2 for the unit u normal to
+    the one pinned direction, over the hits whose outline normal is within ``max_face_rad``
+    of +-u (a face at a shallow angle to u limits a shift along u only to about
+    gate / sin(angle): the long side of a car yawed 15 deg to the walls does not anchor the
+    position along them); infinite when the walls fix both."""
     if source_xy.shape[0] == 0 or outline_xy.shape[0] == 0:
         return 0, 0.0, 0.0
     tree = _kd_tree(outline_xy)
@@ -570,7 +626,76 @@ def anchor_support(outline_xy: np.ndarray, outline_normals: np.ndarray, source_x
     if not hit.any():
         return 0, 0.0, 0.0
     n = outline_normals[jj[hit]]
-    return int(hit.sum()), float(np.linalg.eigvalsh(n.T @ n)[0]), float(hit.sum() / near.sum())
+    A = n.T @ n
+    k = 0 if pinned is None else len(pinned)
+    if k >= 2:
+        pin = math.inf
+    elif k == 1:
+        u = np.array([-pinned[0][1], pinned[0][0]])
+        nu = n @ u
+        nu = nu[np.abs(nu) >= math.cos(max_face_rad)]
+        pin = float(nu @ nu)
+    else:
+        pin = float(np.linalg.eigvalsh(A)[0])
+    return int(hit.sum()), pin, float(hit.sum() / near.sum())
+
+
+def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wall_xy: np.ndarray,
+              target_sensor_xy: np.ndarray | None, cfg: RegistrationConfig) -> np.ndarray:
+    """(m, 2) unit directions v of the translation the default map's walls fix at the current
+    estimate (``source_wall_xy``: j's wall returns moved by it), robust to a spoofer of the
+    victim's LiDAR acting in one azimuth window (``cfg.spoof_window_deg``).
+
+    The victim's wall returns nearest j's within the final gate (each counted once, n its
+    map normal) give W = sum n n^T; an eigenvector v of W is a fixed direction when
+
+    - sum (n . v)^2 >= ``min_wall_pin`` still holds without the returns of the worst azimuth
+      window of ``spoof_window_deg`` seen from ``target_sensor_xy`` (so the returns a
+      spoofer can inject or remove do not make the fix), and
+    - j's wall returns alone agree with the estimate along v: |sum (n.v) r / sum (n.v)^2| <=
+      ``max_wall_disagreement_m``, r the point-to-wall residuals (objects that pulled the fit
+      off the walls, e.g. copies of them moved by a spoofer, leave v to the anchor).
+
+    Two parallel walls fix the lateral direction, never the one along them. None without the
+    sensor position or with ``spoof_window_deg`` 0."""
+    none = np.zeros((0, 2))
+    if (tree_w is None or source_wall_xy.shape[0] == 0 or target_sensor_xy is None or cfg.spoof_window_deg <= 0
+            or not np.isfinite(np.asarray(target_sensor_xy, float)).all()):
+        return none
+    sxy = np.asarray(target_sensor_xy, float)
+    d, j = tree_w.query(source_wall_xy, distance_upper_bound=cfg.final_gate_m)
+    ok = np.isfinite(d)
+    if not ok.any():
+        return none
+    jj = np.unique(j[ok])
+    if jj.size < cfg.min_wall_pin:
+        return none
+    q, n = tree_w.data[jj], target_wall_normals[jj]
+    w, vecs = np.linalg.eigh(n.T @ n)
+    az = np.sort(np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0]))
+    order = np.argsort(np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0]), kind="stable")
+    win = math.radians(cfg.spoof_window_deg)
+    az2 = np.concatenate([az, az + 2.0 * math.pi])
+    ends = np.searchsorted(az2, az + win, side="right")     # window [az_i, az_i + win]
+    # the residuals of j's matched wall returns against the victim's, along each normal
+    r = ((source_wall_xy[ok] - tree_w.data[j[ok]]) * target_wall_normals[j[ok]]).sum(axis=1)
+    n_src = target_wall_normals[j[ok]]
+    out = []
+    for i in range(2):
+        v = vecs[:, i]
+        if w[i] < cfg.min_wall_pin:
+            continue
+        g = (n[order] @ v) ** 2
+        cg = np.concatenate([[0.0], np.cumsum(np.concatenate([g, g]))])
+        worst = float((cg[ends] - cg[np.arange(az.size)]).max()) if win < 2.0 * math.pi else float(g.sum())
+        if float(g.sum()) - worst < cfg.min_wall_pin:
+            continue
+        nv = n_src @ v
+        den = float(nv @ nv)
+        if den <= 0.0 or abs(float((nv * r).sum()) / den) > cfg.max_wall_disagreement_m:
+            continue
+        out.append(v)
+    return np.array(out).reshape(-1, 2)
 
 
 def _matched(good: np.ndarray, targets: np.ndarray) -> int:
