@@ -80,17 +80,23 @@ def window_view(view, sf: ScanFrame, roi_m):  # noqa: ANN001, ANN201
     """A neighbour's decoded answer cut down to the columns it sends for ``roi_m`` (an early
     answer for a wider ROI then holds exactly what the answer for this ROI would: the same
     columns by :func:`column_window` and the off-grid returns by :func:`crop`'s rule). An
-    answer that is already that window, or does not hold it, is returned as it is."""
+    answer that is already that window, or does not hold it, is returned as it is. A full
+    scan holds every window, also one that wraps past its last column."""
     from dataclasses import replace
 
     w = None if roi_m is None else direct_window(sf, roi_m)
-    if w is None or (w[0], w[1]) == (sf.column_start, sf.column_count) or w[2] + w[1] > sf.column_count:
+    full = sf.column_count >= sf.sensor.columns
+    if w is None or (w[0], w[1]) == (sf.column_start, sf.column_count) or (w[2] + w[1] > sf.column_count
+                                                                            and not full):
         return view
     start, count, lo = w
     extra = np.asarray(view.extra_points_m)
     if extra.shape[0]:
         extra = _extra_in_window(extra, sf.sensor, start, count)
-    return replace(view, ranges_m=view.ranges_m[:, lo:lo + count], extra_points_m=extra, column_start=start)
+    # a full scan holds a window that wraps past its last column too (the columns modulo n)
+    ranges = view.ranges_m[:, lo:lo + count] if lo + count <= sf.column_count else \
+        view.ranges_m[:, (lo + np.arange(count)) % sf.sensor.columns]
+    return replace(view, ranges_m=ranges, extra_points_m=extra, column_start=start)
 
 
 def direct_window(sf: ScanFrame, roi_m) -> tuple[int, int, int] | None:  # noqa: ANN001

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from proto.envelope import decode, encode
@@ -92,6 +92,7 @@ def test_covers_refuses_junk_and_accepts_everything_without_roi(world) -> None:
 @settings(max_examples=60, deadline=None)
 @given(st.tuples(st.floats(-80, 30), st.floats(125, 150), st.floats(0.5, 30), st.floats(0.5, 15)),
        st.tuples(st.floats(-80, 30), st.floats(125, 150), st.floats(0.5, 30), st.floats(0.5, 15)))
+@example(r1=(-55.0, 126.0, 1.0, 15.0), r2=(-56.0, 126.0, 1.0, 15.0))
 def test_covers_means_every_column_of_the_roi_is_there(world, r1, r2) -> None:
     smap, frames = world
     br = _brains(smap)
