@@ -100,8 +100,10 @@ class RegistrationConfig:
     own body outline (anchor_support: the one structure a spoofer of the victim's LiDAR
     cannot move) ..."""
     min_anchor_pin: float = 2.0
-    """... and their outline normals must pin the translation in every direction with this
-    many returns' worth (lambda_min of sum n n^T: a corner, not one side, of the car)."""
+    """... and their outline normals must pin the translation in every direction the default
+    map's walls leave free with this many returns' worth (lambda_min of sum n n^T: a corner,
+    not one side, of the car; with the walls fixing one direction, sum (n . u)^2 along the
+    free one over the faces facing it, anchor_support)."""
     min_anchor_share: float = 0.8
     """... and at least this share of the neighbour's returns near the victim's outline must
     lie on it (a fit that moves part of the victim's car off its outline is wrong)."""
