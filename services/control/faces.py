@@ -28,9 +28,14 @@ class FaceCache:
     every 30 ms: the contents (bytes and shapes) are compared with the previous call and the
     arrays are rebuilt only when they differ. ``version`` increases on every rebuild, so
     downstream caches (the visibility graph) can key on it. More than ``max_polygons``
-    polygons: the nearest P-1 are kept and the rest merged into their convex hull (a
-    superset, moving at the largest speed of the polygons merged); that choice depends on the
-    ego position and is not cached.
+    polygons: if none beyond the first P (the caller's order, nearest first) can be reached
+    within the horizon (``reach``: per polygon the hbar(s0) from which no step of the horizon
+    can be constrained, see ``SafeController._reachable``), the first P are kept (dropping the
+    rest changes no constraint of the QP); otherwise the unreachable ones are dropped and, if
+    still more than P remain, the nearest P-1 are kept and the rest merged into their convex
+    hull (a superset, moving at the largest speed of the polygons merged). Without ``reach``
+    every polygon counts as reachable. The choice depends on the ego position; it is made per
+    call and the arrays are kept while it is the same.
     """
 
     def __init__(self, max_polygons: int, max_faces: int, ego_radius_m: float) -> None:
@@ -38,9 +43,10 @@ class FaceCache:
         self._key: bytes | None = None
         self._planes: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._sel_key: bytes | None = None
         self.version = 0
 
-    def __call__(self, polygons, s0: np.ndarray, speeds=None
+    def __call__(self, polygons, s0: np.ndarray, speeds=None, reach=None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         polys = [np.asarray(v, dtype=float) for v in polygons]
         c_in = np.zeros(len(polys)) if speeds is None else np.asarray(speeds, dtype=float).reshape(-1)
@@ -64,11 +70,31 @@ class FaceCache:
         self._planes = cache
         c = c_in
         if len(planes) > self.P:
-            order = np.argsort([poly.hbar(a, b, s0) for a, b in planes])
-            rest = np.vstack([polys[i] for i in order[self.P - 1:]])
-            a, b = poly.half_planes(poly.convex_hull(rest), self.F)
-            planes = [planes[i] for i in order[:self.P - 1]] + [(a, poly.inflate(b, self.r))]
-            c = np.append(c_in[order[:self.P - 1]], c_in[order[self.P - 1:]].max())
+            hb = np.array([float(poly.hbar(a, b, s0)) for a, b in planes])
+            far = np.zeros(len(planes), bool) if reach is None else \
+                hb >= np.broadcast_to(np.asarray(reach, dtype=float), hb.shape)
+            if far[self.P:].all():
+                # what lies beyond the first P (the caller's order, nearest first) cannot
+                # constrain any step of the horizon: keep the first P, drop the rest (exact)
+                sel, merged = np.arange(self.P), None
+            else:
+                order = np.argsort(np.where(far, np.inf, hb), kind="stable")
+                n_near = int((~far).sum())
+                if n_near <= self.P:
+                    sel, merged = np.sort(order[:self.P]), None
+                else:                           # too many reachable: superset of the farthest
+                    rest = np.vstack([polys[i] for i in order[self.P - 1:n_near]])
+                    a, b = poly.half_planes(poly.convex_hull(rest), self.F)
+                    sel = np.sort(order[:self.P - 1])
+                    merged = (a, poly.inflate(b, self.r)), c_in[order[self.P - 1:n_near]].max()
+            sel_key = key + sel.tobytes() + (b"m" if merged else b"")
+            if sel_key == self._sel_key:
+                return self._out
+            self._sel_key = sel_key
+            planes = [planes[i] for i in sel] + ([merged[0]] if merged else [])
+            c = np.append(c_in[sel], [merged[1]] if merged else [])
+        else:
+            self._sel_key = None
         A, B = np.empty((len(planes), self.F, 2)), np.empty((len(planes), self.F))
         counts = np.array([len(b) for _, b in planes], dtype=int)
         for k, (a, b) in enumerate(planes):

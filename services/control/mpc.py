@@ -83,7 +83,7 @@ class _Compiled:
     def __init__(self, qp, nU: int, nX: int) -> None:
         self.qp, self.lay = qp, qp.offsets
         self.p, self.U, self.X, self.check = (np.zeros(qp.n_param), np.zeros(nU),
-                                              np.zeros(nX), np.zeros(3))
+                                              np.zeros(nX), np.zeros(4))
         self.n_out = nU + nX
         self.warm = self.lay["warm"].start
         self.faces: tuple | None = None
@@ -133,6 +133,11 @@ class SafeController:
         """Forget the warm start (the next step starts from the initial guess)."""
         self._U: np.ndarray | None = None
         self._X: np.ndarray | None = None
+        self._sigma = 0.0
+        self._held = False
+        self._floor = 0.0
+        self._rebase = False
+        self._w = np.minimum(np.arange(self.config.horizon + 1), self.config.growth_steps).astype(float)
 
     # --- the controller -------------------------------------------------------------------
     def step(self, x, polygons, reference, moving=None, age_s: float = 0.0) -> ControlResult:
@@ -150,7 +155,7 @@ class SafeController:
             return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
         s0 = x[self._s]
         try:
-            A, B, counts, grow, B_plan = self._motion(polygons, s0, moving, age_s)
+            A, B, counts, grow, B_plan = self._motion(polygons, x, moving, age_s)
             h0 = A @ s0 + B                                       # h_l(s0)  (n, F)
             hbar0 = h0.max(axis=1)
             r = np.asarray(reference, dtype=float).reshape(-1)
@@ -173,26 +178,75 @@ class SafeController:
                 return self._brake(x, t0, f"inside unsafe polygon {k} (raw polygon entered, "
                                    f"hbar={min_hbar:.3f} m)", min_hbar)
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
+        # passive safety: the content may walk for as long as the car takes to stop; a car
+        # that can be at rest after one step needs one step of growth, else the lookahead
+        N = 1 if self._stoppable(x) else self.config.growth_steps
+        self._w = np.minimum(np.arange(self.config.horizon + 1), N).astype(float)
         U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-        if fail and grow.any():
-            # the growing barrier cannot be kept from here (a polygon that may close in at
-            # c faster than the car can back off, e.g. the car at rest within c dt / gamma of
-            # it): hold the lookahead's growth as a static margin instead (eq. 5 on the
-            # polygon grown by c (age + tau), no growth within the horizon)
-            Bs = B - (grow * self.config.growth_steps)[:, None]
-            h0s = A @ s0 + Bs
-            hbar0s = h0s.max(axis=1)
-            if hbar0s.min() >= -r_ego:
-                U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, Bs, h0s, hbar0s,
-                                                         np.zeros_like(grow))
-                note = " (moving-obstacle DCBF infeasible: lookahead held as a static margin)" + note
+        sigma, held = self._sigma, False
+        if not fail and sigma > self.config.feasibility_tol:
+            note += f" (walking-speed bound relaxed by {sigma:.3f} m: least violation)"
+            if self._held or self._stoppable(x):
+                held_try = self._hold(x, xr, wq, wf, A, B, s0, grow, age_s)
+                if held_try is not None:
+                    U_new, X_new, note_h = held_try
+                    held = True
+                    note = (" (walking-speed bound not keepable, car stoppable: lookahead held "
+                            "as a static margin, depth " + note_h + ")")
         if fail:
             return self._brake(x, t0, fail, min_hbar)
+        self._held = held
+        if not held:
+            self._floor = 0.0
         self._U, self._X = U_new, X_new
         return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=(reason + note).strip(),
                              solve_ms=(time.perf_counter() - t0) * 1e3,
                              predicted_states=X_new, min_hbar=min_hbar,
                              reference_point=xr[self._s].copy())
+
+    def _hold(self, x, xr, wq, wf, A, B, s0, grow, age_s):
+        """The hold (module doc): eq. 5 on the polygons grown by the lookahead as a static
+        margin, B_s = B - g N (no growth within the horizon), with a margin depth that does not
+        grow while held. The depth is measured on the observed polygon grown by c tau (without
+        the age growth c age_s, which restarts every LiDAR frame): D = min_l hbar_l(s0) there;
+        the floor F <= 0 is D when the hold starts and then max(F, D), so the car may leave the
+        margin but neither drive deeper nor let a polygon that comes closer push it deeper.
+        Polygon l's rows are re-based by shift_l = max(min(hbar_l(s0), 0), F - c_l age_s):
+        shallower than the floor it keeps its current depth (the rows of eq. 5 demand no
+        recovery the car at rest cannot give in one step), at the floor it must recover.
+        (U, X, note) or None if that does not solve (then the least-violation solution stands)."""
+        Bs = B - (grow * self.config.growth_steps)[:, None]
+        hbar0s = (A @ s0 + Bs).max(axis=1)
+        if not len(hbar0s) or hbar0s.min() < -self.config.ego_radius_m:
+            return None
+        aged = grow / float(self.config.dt) * max(float(age_s), 0.0)      # c_l age_s
+        depth = min(float((hbar0s + aged).min()), 0.0)
+        if not self._held:
+            # put there (the observed polygon itself within the ego radius when the hold
+            # starts: a polygon that appeared around the car or FDII's jitter): depth held at
+            # whatever it is each step, as for static polygons; else the floor ratchets
+            self._rebase = bool((A @ s0 + B + aged[:, None]).max(axis=1).min() < 0.0)
+        floor = -np.inf if self._rebase else (max(self._floor, depth) if self._held else depth)
+        shift = np.maximum(np.minimum(hbar0s, 0.0), floor - aged)
+        Bh = Bs - shift[:, None]
+        h0h = A @ s0 + Bh
+        hbar0h = h0h.max(axis=1)
+        w, self._w = self._w, np.zeros_like(self._w)
+        U, X, fail = self._solve(x, xr, wq, wf, A, Bh, h0h, hbar0h, hbar0h.tolist(),
+                                 np.zeros_like(grow))
+        self._w = w
+        if fail:
+            return None
+        self._floor = floor
+        return U, X, (f"{-depth:.3f} m held" if self._rebase
+                      else f"{-depth:.3f} m, floor {-floor:.3f} m")
+
+    def _stoppable(self, x) -> bool:
+        """Can the car be at rest after one step? (double integrator: every speed component
+        within one step's input bound; bicycle: v is an input, so always.)"""
+        if not self.model.linear:
+            return True
+        return bool((np.abs(x[2:4]) <= self._u_lim + 1e-12).all())
 
     def _attempt(self, x, xr, wq, wf, A, B, h0, hbar0, grow):
         """:meth:`_solve`, and if that fails inside a margin, once more with the margin
@@ -212,11 +266,14 @@ class SafeController:
             return U_new, X_new, fail, " (exact recovery infeasible, margin re-based: depth held)"
         return U_new, X_new, fail, ""
 
-    def _motion(self, polygons, s0, moving, age_s):
+    def _motion(self, polygons, x, moving, age_s):
         """(A, B, counts, g, B_plan): the inflated faces of the polygons, a moving one grown by
         c age_s (B - c age_s, module doc); g = c dt, its growth per step of the lookahead; and
         the faces the reference planner routes around: grown by c tau, once per FaceCache
-        rebuild, so the planner's graph stays cached between LiDAR frames (liveness only)."""
+        rebuild, so the planner's graph stays cached between LiDAR frames (liveness only).
+        More polygons than ``max_polygons``: those the car cannot reach within the horizon
+        (the bound of :meth:`_reachable` with the largest step d over the horizon) are dropped
+        before any are merged (:class:`services.control.faces.FaceCache`)."""
         age = float(age_s)
         if not math.isfinite(age):
             raise ValueError(f"age_s must be finite, got {age_s!r}")
@@ -226,7 +283,12 @@ class SafeController:
             if m.shape != (len(polygons),):
                 raise ValueError(f"moving must hold one flag per polygon ({len(polygons)}), got {m.shape}")
             speeds = np.where(m, float(self.config.obstacle_speed_mps), 0.0)
-        A, B0, counts, c = self._faces(polygons, s0, speeds)
+        reach = None
+        if len(polygons) > self.config.max_polygons:
+            cs = np.zeros(len(polygons)) if speeds is None else speeds
+            d = self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
+            reach = self._reach * (d + cs * float(self.config.dt)) + cs * max(age, 0.0)
+        A, B0, counts, c = self._faces(polygons, x[self._s], speeds, reach)
         if not c.any():
             return A, B0, counts, c, B0
         if self._plan_faces[0] is not B0:
@@ -255,12 +317,12 @@ class SafeController:
                   or A.flags.writeable or B.flags.writeable):
             p[lay["A"]], p[lay["B"]] = A.reshape(-1), B.reshape(-1)
             c.faces = (A, B)
-        p[lay["grow"]] = grow
+        p[lay["grow"]], p[lay["wsteps"]] = grow, self._w
         try:
             c.eval()
         except RuntimeError as exc:                               # a plugin that throws
             return None, None, f"{self.config.solver} failed: " + str(exc).splitlines()[0]
-        viol, n_finite, short = c.check.tolist()
+        viol, n_finite, short, self._sigma = c.check.tolist()
         if n_finite != c.n_out:
             return None, None, f"{self.config.solver} returned non-finite values"
         if not viol <= self.config.feasibility_tol:                # NaN fails too
@@ -270,7 +332,8 @@ class SafeController:
         if n and not short <= self.config.feasibility_tol:         # NaN fails too
             if self.model.linear:
                 return None, None, f"applied step misses the DCBF by {short:.2e} m"
-            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short, grow_all)
+            relaxed = grow_all * self._w[1] - self._sigma * (grow_all > 0.0)
+            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short, relaxed)
         return U_new, X_new, ""
 
     def _shorten(self, x, U, X, A, B, h0, hbar0, short, grow):

@@ -87,14 +87,14 @@ def _slices(sizes) -> dict[str, slice]:
 def _layout(nx: int, nU: int, P: int, T: int) -> dict[str, slice]:
     """Inner parameter vector of the QP data (faces already chosen)."""
     return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("ubar", nU),
-                    ("a", P * T * 2), ("b", P * T), ("hbar0", P), ("grow", P)])
+                    ("a", P * T * 2), ("b", P * T), ("hbar0", P), ("grow", P), ("wsteps", T + 1)])
 
 
 def _outer_layout(nx: int, nU: int, P: int, F: int, T: int) -> dict[str, slice]:
     """Parameter vector of the whole solve (see the module doc)."""
     return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("uprev", nU),
                     ("xprev", nx * (T + 1)), ("warm", 1), ("A", P * F * 2), ("B", P * F),
-                    ("grow", P)])
+                    ("grow", P), ("wsteps", T + 1)])
 
 
 def initial_guess(cfg: MpcConfig, model) -> np.ndarray:
@@ -172,6 +172,18 @@ def shortfall_sym(A, B, s0, s1, g1: float, P: int, F: int, grow=None):
     return ca.mmax(g1 * hbar0 - best)
 
 
+#: exact-penalty weight rho of the slack sigma on the moving polygons' DCBF rows (cost per
+#: metre of relaxation, far above any multiplier of the hard problem: sigma = 0 whenever it
+#: is feasible) and sigma's small quadratic weight (the QP stays strictly convex)
+SLACK_WEIGHT = 1e5
+SLACK_QUAD = 1.0
+
+
+def moving_mask(grow):
+    """1 for a polygon that grows (its content may move), else 0 (symbolic, per polygon)."""
+    return grow > 0.0
+
+
 def model_of(cfg: MpcConfig):
     """The model named by ``cfg`` (eq. fblinear or eq. 3)."""
     if cfg.model == "double_integrator":
@@ -231,8 +243,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     ix, iy = model.pos
     lay = _layout(nx, nU, P, T)
     out_lay = _outer_layout(nx, nU, P, F, T)
-    n_param = out_lay["grow"].stop
-    n_grow = cfg.growth_steps
+    n_param = out_lay["wsteps"].stop
     data = _qp_data(cfg, model, P, lay)
     # the face choice and the applied-step check as SX functions of their own (the property
     # tests call them; the solve calls them symbolically, i.e. inlined)
@@ -247,6 +258,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     x0 = po[out_lay["x0"]]
     uprev, xprev, warm = po[out_lay["uprev"]], po[out_lay["xprev"]], po[out_lay["warm"]]
     A_f, B_f, grow = po[out_lay["A"]], po[out_lay["B"]], po[out_lay["grow"]]
+    wsteps = po[out_lay["wsteps"]]
     U_sh = ca.vertcat(uprev[nu:], uprev[nU - nu:])                 # shifted previous input
     if not model.linear:                       # linearisation point keeps |v| >= 1 (eq. 3)
         v = [ca.if_else(ca.fabs(U_sh[k]) < 1.0, ca.if_else(U_sh[k] < 0.0, -1.0, 1.0), U_sh[k])
@@ -260,24 +272,28 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
                                                  xprev[min(t + 1, T) * nx + iy]), s_x0)
                      for t in range(1, T + 1)]
     a_sel, b_sel, hbar0 = sel(ca.horzcat(*cols), A_f, B_f)
-    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0, grow)
+    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0, grow, wsteps)
     prep = ca.Function("prep", [po], [inner])
 
     # --- post: exact rollout, violation, applied-step shortfall (step_shortfall) -----------
-    Us = ca.SX.sym("U", nU)
+    Zs = ca.SX.sym("Z", nU + 1)                         # (U, sigma)
+    Us, sig = Zs[:nU], Zs[nU]
     Ak_s = ca.SX.sym("A", data.sparsity_out(2))
     lk_s, uk_s = ca.SX.sym("lba", data.sparsity_out(3)), ca.SX.sym("uba", data.sparsity_out(4))
     u_lo, u_hi = (np.tile(np.asarray(v, dtype=float), T) for v in cfg.input_bounds)
-    AU = ca.mtimes(Ak_s, Us)                            # never trust a solver's status alone
-    viol = ca.mmax(ca.vertcat(lk_s - AU, AU - uk_s, ca.DM(u_lo) - Us, Us - ca.DM(u_hi), 0))
+    AU = ca.mtimes(Ak_s, Zs)                            # never trust a solver's status alone
+    viol = ca.mmax(ca.vertcat(lk_s - AU, AU - uk_s, ca.DM(u_lo) - Us, Us - ca.DM(u_hi), -sig, 0))
     xsym = [x0]
     for t in range(T):
         xsym.append(model.f_sym(xsym[-1], Us[t * nu:(t + 1) * nu]))
     X = ca.vertcat(*xsym)                               # x[0], x[1], ... stacked
     n_finite = ca.sum1(ca.fabs(ca.vertcat(Us, X)) < ca.inf)   # NaN and +-inf count 0
-    short = sf(s_x0, ca.vertcat(xsym[1][ix], xsym[1][iy]), A_f, B_f, min(1, n_grow) * grow)
-    post = ca.Function("post", [po, Us, Ak_s, lk_s, uk_s],
-                       [X, ca.vertcat(viol, n_finite, short)])
+    # the applied step against eq. 5 (growth of step 1); a moving polygon's barrier relaxed
+    # by the slack sigma (0 whenever the hard problem is feasible, see _qp_data)
+    short = sf(s_x0, ca.vertcat(xsym[1][ix], xsym[1][iy]), A_f, B_f,
+               wsteps[1] * grow - sig * moving_mask(grow))
+    post = ca.Function("post", [po, Zs, Ak_s, lk_s, uk_s],
+                       [X, ca.vertcat(viol, n_finite, short, sig)])
 
     opts = dict(_SOLVER_OPTS[cfg.solver], error_on_fail=False)
     solver = ca.conic("dcbf_qp", cfg.solver, {"h": data.sparsity_out(0),
@@ -285,13 +301,16 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     pm = ca.MX.sym("p", n_param)
     pk = prep(pm)
     U = pk[lay["ubar"]]
+    z_lo, z_hi = np.r_[u_lo, 0.0], np.r_[u_hi, np.inf]          # U x [0, inf) for sigma
     iters = 1 if model.linear else cfg.sqp_iterations
     for it in range(iters):
         if it:                                         # SQP: relinearise at the last U
             pk = ca.vertcat(pk[:lay["ubar"].start], U, pk[lay["ubar"].stop:])
         Hk, gk, Ak, lk, uk = data(pk)
-        U = solver(h=Hk, g=gk, a=Ak, lba=lk, uba=uk, lbx=u_lo, ubx=u_hi, x0=U)["x"]
-    Xk, check = post(pm, U, Ak, lk, uk)
+        Z = solver(h=Hk, g=gk, a=Ak, lba=lk, uba=uk, lbx=z_lo, ubx=z_hi,
+                   x0=ca.vertcat(U, 0.0))["x"]
+        U = Z[:nU]
+    Xk, check = post(pm, Z, Ak, lk, uk)
     fn = ca.Function("mpc_dcbf", [pm], [U, Xk, check])
 
     return QpFunction(fn=fn, offsets=out_lay, n_param=n_param,
@@ -303,12 +322,11 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
     """Inner parameter vector (faces chosen) -> (H, g, A, lba, uba) of the condensed QP."""
     nx, nu, T = model.nx, model.nu, cfg.horizon
     nU, g1 = nu * T, 1.0 - float(cfg.gamma)
-    p = ca.SX.sym("p", lay["grow"].stop)
+    p = ca.SX.sym("p", lay["wsteps"].stop)
     x0, xr, wq, wf = (p[lay[k]] for k in ("x0", "xr", "wq", "wf"))
     ubar = ca.SX.zeros(nU) if model.linear else p[lay["ubar"]]
     a = ca.reshape(p[lay["a"]], 2, P * T)          # column (pp * T + t)
-    b, hbar0, grow = p[lay["b"]], p[lay["hbar0"]], p[lay["grow"]]
-    n_grow = cfg.growth_steps
+    b, hbar0, grow, w = p[lay["b"]], p[lay["hbar0"]], p[lay["grow"]], p[lay["wsteps"]]
     _, r_diag, _ = cfg.weights()
     x_lo, x_hi = (np.asarray(v) for v in cfg.state_bounds)
 
@@ -338,32 +356,39 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
             g += ca.mtimes(GW, cvec[t] - xr)
         H, g = 2.0 * H, 2.0 * g
 
-    rows, lba, uba = [], [], []
+    rows, lba, uba, sig_col = [], [], [], []
     comp = [j for j in range(nx) if np.isfinite(x_lo[j]) or np.isfinite(x_hi[j])]
     for t in range(1, T + 1):
         for j in comp:
             rows.append(gam[t][j, :])
             lba.append(x_lo[j] - cvec[t][j])
             uba.append(x_hi[j] - cvec[t][j])
+            sig_col.append(0.0)                        # the state bounds X stay hard
+    m = moving_mask(grow)
     ix, iy = model.pos
     for pp in range(P):
         for t in range(T):
             k = pp * T + t
             ak, bk = a[:, k], b[k]
             hn_row = ak[0] * gam[t + 1][ix, :] + ak[1] * gam[t + 1][iy, :]
-            hn_c = ak[0] * cvec[t + 1][ix] + ak[1] * cvec[t + 1][iy] + bk - min(t + 1, n_grow) * grow[pp]
+            hn_c = ak[0] * cvec[t + 1][ix] + ak[1] * cvec[t + 1][iy] + bk - w[t + 1] * grow[pp]
             if t == 0:
                 rows.append(hn_row)
                 lba.append(g1 * hbar0[pp] - hn_c)
             else:
                 h_row = ak[0] * gam[t][ix, :] + ak[1] * gam[t][iy, :]
-                h_c = ak[0] * cvec[t][ix] + ak[1] * cvec[t][iy] + bk - min(t, n_grow) * grow[pp]
+                h_c = ak[0] * cvec[t][ix] + ak[1] * cvec[t][iy] + bk - w[t] * grow[pp]
                 rows.append(hn_row - g1 * h_row)
                 lba.append(g1 * h_c - hn_c)
                 rows.append(h_row)
                 lba.append(g1 ** t * ca.fmin(hbar0[pp], 0.0) - h_c)
             uba += [ca.inf] * (1 if t == 0 else 2)
-    A = ca.vertcat(*rows) if rows else ca.SX(0, nU)
+            sig_col += [m[pp]] * (1 if t == 0 else 2)
+    # the slack sigma >= 0: one column, in the DCBF rows of the moving polygons only
+    rows = [ca.horzcat(r, c) for r, c in zip(rows, sig_col)]
+    H = ca.blockcat([[H, ca.SX.zeros(nU, 1)], [ca.SX.zeros(1, nU), ca.SX(2.0 * SLACK_QUAD)]])
+    g = ca.vertcat(g, SLACK_WEIGHT)
+    A = ca.vertcat(*rows) if rows else ca.SX(0, nU + 1)
     lba_v = ca.vertcat(*lba) if lba else ca.SX(0, 1)
     uba_v = ca.vertcat(*[ca.SX(v) for v in uba]) if uba else ca.SX(0, 1)
     return ca.Function("qp_data", [p], [H, g, A, lba_v, uba_v], {"cse": True})

@@ -52,7 +52,7 @@ def _body_key(kb: KnownBody) -> str:
 class FdiiStage:
     """Perception of our own scan, FDII with the neighbours' frames, and the region for MPC."""
 
-    def __init__(self, config: FdiiConfig | None = None, max_polygons: int = 8) -> None:
+    def __init__(self, config: FdiiConfig | None = None, max_polygons: int | None = None) -> None:
         self.config = config or FdiiConfig()
         self.max_polygons = max_polygons
         self._bodies: dict[str, KnownBody] = {}
@@ -105,11 +105,15 @@ class FdiiStage:
 
     def unsafe_polygons(self, report: FdiiReport | None, state: SimState,
                         static_map: SimMap | None = None) -> tuple[list[np.ndarray], list[bool]]:
-        """What the controller must stay out of, nearest the ego first (at most
-        ``max_polygons``): the unsafe region of the latest FDII report and the default
-        map's walls (the admissible state set X of eq. 5), and per polygon whether its
-        content may move (the unsafe region: a pedestrian may walk; walls: no), for
-        :meth:`services.control.SafeController.step`."""
+        """What the controller must stay out of, nearest the ego first: the unsafe region of
+        the latest FDII report and the default map's walls (the admissible state set X of
+        eq. 5), and per polygon whether its content may move (the unsafe region: a pedestrian
+        may walk; walls: no), for :meth:`services.control.SafeController.step`.
+
+        All of them by default (``max_polygons`` None): the controller drops the ones it
+        cannot reach within its horizon and merges the rest into a superset if still too many
+        (fail-safe). A cap keeps only the nearest (distance 0 for a polygon holding the ego)
+        and can drop a relevant polygon; it is for tools that want a short list."""
         ego = state.x[:2] if state.model == "double_integrator" else state.x[1:3]
         polys = []
         if report is not None:
@@ -117,5 +121,6 @@ class FdiiStage:
         if static_map is not None:
             polys += [(wall_footprint(w), False) for w in static_map.walls]
         polys.sort(key=lambda vm: boundary_distance(ego, vm[0]))  # an ego inside is nearest its own edge
-        polys = polys[: self.max_polygons]
+        if self.max_polygons is not None:
+            polys = polys[: self.max_polygons]
         return [v for v, _ in polys], [m for _, m in polys]

@@ -99,14 +99,23 @@ def _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow):
     hbar0 = h0.max(axis=1)
     a_sel, b_sel = select_faces(A, B, h0, Xb[:, :2])
     q, _, f = cfg.weights()
-    p = np.concatenate([x, xr, q, f, U, a_sel.reshape(-1), b_sel.reshape(-1), hbar0, grow])
+    w = _wsteps(cfg)
+    p = np.concatenate([x, xr, q, f, U, a_sel.reshape(-1), b_sel.reshape(-1), hbar0, grow, w])
     H, g, Ak, lba, uba = qp.data(p)
     lo, hi = (np.tile(v, T) for v in cfg.input_bounds)
-    Us = np.asarray(qp.solver(h=H, g=g, a=Ak, lba=lba, uba=uba, lbx=lo, ubx=hi, x0=U)["x"]).ravel()
+    Z = np.asarray(qp.solver(h=H, g=g, a=Ak, lba=lba, uba=uba, lbx=np.r_[lo, 0.0],
+                             ubx=np.r_[hi, np.inf], x0=np.r_[U, 0.0])["x"]).ravel()
+    Us, sigma = Z[:-1], Z[-1]                 # the slack of the moving polygons' rows
     X = [x]
     for t in range(T):
         X.append(m.f(X[-1], Us[2 * t:2 * t + 2]))
-    return Us, np.array(X), step_shortfall(A, B, h0, hbar0, X[1][:2], 1.0 - cfg.gamma, grow)
+    relaxed = grow * w[1] - sigma * (grow > 0.0)
+    return Us, np.array(X), step_shortfall(A, B, h0, hbar0, X[1][:2], 1.0 - cfg.gamma, relaxed), sigma
+
+
+def _wsteps(cfg):
+    """Growth steps w_t = min(t, N) of the lookahead (what SafeController passes)."""
+    return np.minimum(np.arange(cfg.horizon + 1), cfg.growth_steps).astype(float)
 
 
 @settings(max_examples=30, deadline=None)
@@ -128,11 +137,14 @@ def test_built_function_reproduces_the_numpy_pipeline(seed, P, moving):
     p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]] = x, xr, q, f
     p[lay["uprev"]], p[lay["xprev"]], p[lay["warm"]] = U_prev, X_prev.reshape(-1), 1.0
     p[lay["A"]], p[lay["B"]], p[lay["grow"]] = A.reshape(-1), B.reshape(-1), grow
+    p[lay["wsteps"]] = _wsteps(cfg)
     U, X, check = (np.asarray(v).ravel() for v in qp.fn(p))
-    U_ref, X_ref, short_ref = _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow)
+    U_ref, X_ref, short_ref, sigma_ref = _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow)
     assert check[1] == U.size + X.size                              # all finite
     # the same QP solved on the same data up to float reassociation: relative 1e-10 (U
     # reaches hundreds when the input bounds of _cfg are loose)
     np.testing.assert_allclose(U, U_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(X.reshape(-1, 4), X_ref, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(check[2], short_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(check[3], sigma_ref, rtol=1e-9, atol=1e-9)
+    assert moving or check[3] == 0.0                                 # static rows: no slack
