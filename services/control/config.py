@@ -58,12 +58,13 @@ class MpcConfig:
     within ``waypoint_switch_m``. Liveness only: the DCBF constraints keep safety.
 
     ``obstacle_speed_mps``: the largest speed of whatever a polygon marked ``moving`` holds
-    (:meth:`SafeController.step`); the DCBF then holds against any motion within that bound
-    over ``obstacle_lookahead_s`` (see :mod:`services.control.mpc`). The default 1.5 m/s bounds
-    a walking pedestrian (a brisk walk is about 1.4 m/s); 0 is the paper's static model.
-    It does not bound a running person or a driving vehicle: anything faster needs a larger
-    bound. ``obstacle_lookahead_s``: at least the time the car needs to stop; the default
-    0.3 s is the double integrator's (3 m/s shed at 0.3 m/s per 0.03 s step).
+    (:meth:`SafeController.step`); the DCBF of each predicted step then holds against the
+    polygon's reachable set under that bound, for as long as the car takes to stop (passive
+    safety, see :mod:`services.control.mpc`). The default 1.5 m/s bounds a walking pedestrian
+    (a brisk walk is about 1.4 m/s); 0 is the paper's static model. It does not bound a
+    running person or a driving vehicle: anything faster needs a larger bound.
+    ``obstacle_lookahead_s``: the time the car needs to stop when it cannot stop in one step;
+    the default 0.3 s is the double integrator's (3 m/s shed at 0.3 m/s per 0.03 s step).
     """
 
     model: str = "double_integrator"

@@ -32,15 +32,42 @@ the caller marks as ``moving`` (FDII's unsafe region: it may hold a walking pede
 the map's walls) holds its content at the LiDAR stamp; ``age_s`` later that content lies
 within the polygon grown by c age_s (every face moved out by it: b_l - c age_s; c =
 ``MpcConfig.obstacle_speed_mps``), whichever way it walks at speed <= c, and t steps later
-within the polygon grown by c (age_s + t dt). The controller uses that barrier over the
-lookahead tau = ``MpcConfig.obstacle_lookahead_s`` (N = tau / dt steps, default the double
-integrator's braking time): h_l(s, t) = a_l . s + b_l - c age_s - c dt min(t, N)
-(:mod:`services.control.qp`), so the applied step meets eq. 5, and its segment check,
-against any motion within the bound. Where that growing barrier cannot be kept (a car at
-rest closer than c dt / gamma to a polygon cannot back off fast enough), the polygon grown
-by the whole lookahead is held as a static margin instead, and the result says so. c = 0
-is the paper's static model. Safety against a pedestrian walking into a car at rest is not
-claimed: no control of the ego gives it.
+within its reachable set, the polygon grown by c (age_s + t dt). The DCBF of predicted step
+t is taken against the reachable set of that step (:mod:`services.control.qp`):
+
+  h_l(s, t) = a_l . s + b_l - c age_s - c dt w_t,      w_t = min(t, N)
+  h(x[t+1], t+1) >= (1 - gamma) h(x[t], t)             (eq. 5 on the growing set)
+
+Passive safety (a collision, if any, happens with the car at rest: safety against a
+pedestrian walking into a car at rest is not claimed, no control of the ego gives it) fixes
+how long the growth counts: for as long as the car takes to stop. N = 1 when the car can be
+at rest after one step (:meth:`SafeController._stoppable`: every speed component within one
+step's input bound), else N = tau / dt with tau = ``MpcConfig.obstacle_lookahead_s`` (the
+double integrator's braking time from its speed bound). Near a moving polygon the car thus
+either keeps the braking-time distance c (age_s + tau) or creeps at a speed it can shed in
+one step.
+
+Least violation. The DCBF rows of the moving polygons are relaxed by one slack sigma >= 0
+with an exact penalty (cost rho sigma + sigma^2, rho = ``qp.SLACK_WEIGHT`` far above the
+multipliers of the hard problem): sigma = 0 and the solution is the hard one whenever that
+is feasible. When it is not (the walking-speed bound closes in faster than the car can back
+off), the car takes the input that minimises the worst shortfall of the bound, i.e. the
+best escape its input bounds allow, instead of braking, which in front of a walking
+pedestrian leaves the car in its path (issue 9: the former fallback, the lookahead held as
+a static margin re-based at the current depth every step, let a car at 1.5 m/s drive across
+a pedestrian's path while the pedestrian closed in, and it walked into the car's flank). The
+map's walls and the state bounds X stay hard; the result says "walking-speed bound relaxed
+by sigma m"; the applied step is checked against eq. 5 relaxed by the same sigma.
+
+Hold. Escaping at full effort is right for a car in motion, not for one that can be at rest
+after this step (passive safety: it may stop instead). Then, and while held, the lookahead's
+growth is held as a static margin (eq. 5 on the polygon grown by c (age_s + tau), no growth
+within the horizon) with a depth floor that ratchets (:meth:`SafeController._hold`): the
+car may leave the margin, but neither drive deeper nor stay while a polygon that comes
+closer pushes it deeper; then the hold does not solve and the least-violation input stands
+(the car backs off as fast as the content actually approaches). A car put inside the margin
+by a polygon that appeared around it (the observed polygon already within the ego radius
+when the hold starts) holds its depth as for static polygons. c = 0 is the paper's model.
 """
 
 from __future__ import annotations

@@ -13,10 +13,23 @@ one face l_t (outside this module, from the shifted previous solution) and impos
   t >= 1:     h_{l_t}(x[t+1], t+1) >= (1 - gamma) h_{l_t}(x[t], t)  (R1)
               h_{l_t}(x[t], t) >= (1 - gamma)^t min(hbar(x[0]), 0)  (R2)
 
-with h_l(s, t) = a_l . s + b_l - g min(t, N): a polygon whose content may move at up to
-c m/s (``MpcConfig.obstacle_speed_mps``; g = c dt per step, 0 for a static one) grows by g
-per step for the N = ``MpcConfig.growth_steps`` steps of the lookahead, so the barrier at
-step t is the one of the polygon grown by g min(t, N) (faces moved out).
+with h_l(s, t) = a_l . s + b_l - g w_t: a polygon whose content may move at up to c m/s
+(``MpcConfig.obstacle_speed_mps``; g = c dt per step, 0 for a static one) grows by g per
+step while the car may still be moving, w_t = min(t, N) a parameter of each solve
+(``wsteps``, set by the controller: N = 1 for a car that can stop in one step, else the
+lookahead's steps), so the barrier at step t is the one of the polygon's step-t reachable
+set, grown by g w_t (faces moved out).
+
+Least violation: the rows (R1, R2) of the moving polygons (g > 0) carry a slack sigma >= 0,
+
+  row(U) + sigma >= lower bound,     cost J(U) + rho sigma + sigma^2,
+
+one sigma for all of them (it bounds the worst shortfall). rho = ``SLACK_WEIGHT`` is an
+exact penalty: if the hard problem is feasible and rho exceeds the sum of its multipliers of
+those rows, the optimum has sigma = 0 and is the hard one; otherwise sigma is the smallest
+worst shortfall the input bounds allow. The static polygons' rows and the state bounds X
+stay hard (sigma's column is 0 there); ``check`` reports sigma, and the applied step's
+shortfall is taken against eq. 5 relaxed by it.
 
 Since hbar(x[1]) >= h_{l_0}(x[1]), every feasible applied step satisfies the paper's DCBF
 hbar(x[1]) - hbar(x[0]) >= -gamma hbar(x[0]) exactly, not a smoothed surrogate; and with
@@ -39,9 +52,11 @@ a property test compares both on random geometry.
 Parameter vector (``offsets``): x0, x_r, Q diag, F diag, U_prev (nu T), X_prev
 (nx (T+1)), warm (1: shift U_prev, X_prev; 0: the initial guess), A (P*F*2), B (P*F)
 (all faces of the P polygons of this frame, padded to F by repeating a face), grow (P: g
-per polygon). The QP data function takes the inner vector (``data_offsets``): x0, x_r,
-Q diag, F diag, ubar, a (P*T*2), b (P*T), hbar0 (P), grow (P). Outputs: U, X (stacked x[0..T]) and ``check`` = (constraint
-violation, number of finite entries of U and X, shortfall of the applied step).
+per polygon), wsteps (T+1: w_t). The QP data function takes the inner vector
+(``data_offsets``): x0, x_r, Q diag, F diag, ubar, a (P*T*2), b (P*T), hbar0 (P), grow (P),
+wsteps (T+1); its decision vector is (U, sigma). Outputs: U, X (stacked x[0..T]) and
+``check`` = (constraint violation, number of finite entries of U and X, shortfall of the
+applied step, sigma).
 """
 
 from __future__ import annotations

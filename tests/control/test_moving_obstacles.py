@@ -84,3 +84,66 @@ def test_config_rejects_a_negative_speed_bound():
         MpcConfig(obstacle_speed_mps=-1.0)
     with pytest.raises(ValueError, match="obstacle_lookahead_s"):
         MpcConfig(obstacle_lookahead_s=float("nan"))
+
+
+def approaching(ctrl, speed_mps: float, steps: int = 150):
+    """A car at rest 1.2 m (plus its radius) below a pedestrian disc that walks straight at it
+    (-y) at ``speed_mps``, observed once per 100 ms frame; the goal is where the car stands.
+    Returns the smallest distance between the car's disc and the true pedestrian."""
+    model = double_integrator(DT)
+    r = ctrl.config.ego_radius_m
+    x = np.array([0.0, 0.0, 0.0, 0.0])
+    start = np.array([0.0, r + 0.3 + 1.2])
+    worst = np.inf
+    for k in range(steps):
+        t = k * DT
+        t_frame = np.floor(t / FRAME + 1e-9) * FRAME
+        seen = poly.regular_polygon(start + [0.0, -speed_mps * t_frame], 0.3, 12)
+        res = ctrl.step(x, [seen], np.zeros(2), [True], t - t_frame)
+        x = model.f(x, res.u)
+        true_now = poly.regular_polygon(start + [0.0, -speed_mps * (t + DT)], 0.3, 12)
+        worst = min(worst, poly.segment_distance(x[:2], x[:2], true_now) - r)
+    return worst
+
+
+def test_a_waiting_car_backs_off_a_pedestrian_walking_at_it():
+    """The car stands where it wants to be and a pedestrian walks straight at it: it is not
+    held at its depth (the former static-margin fallback re-based the margin every step, so
+    the pedestrian could walk into the car): it backs off, and the pedestrian never reaches it."""
+    ctrl = SafeController(MpcConfig(prebuild=False, ego_radius_m=1.0))
+    assert approaching(ctrl, 1.0) > 0.0
+
+
+def test_slack_is_zero_when_the_walking_speed_bound_can_be_kept():
+    """The exact penalty: far from the polygon (feasible hard problem) no relaxation, the
+    reason stays empty; a car driving at 3 m/s at a polygon that may walk at it from 1.2 m
+    cannot keep the bound: it is relaxed (least violation), not braked."""
+    cfg = MpcConfig(prebuild=False, ego_radius_m=1.0)
+    square = poly.regular_polygon((0.0, 0.0), 0.5, 4, np.pi / 4)
+    far = SafeController(cfg).step(np.array([-8.0, 0.0, 1.0, 0.0]), [square], np.array([-12.0, 0.0]),
+                                   [True], 0.05)
+    assert not far.degraded and far.reason == ""
+    near = SafeController(cfg).step(np.array([-2.7, 0.0, 3.0, 0.0]), [square], np.array([5.0, 0.0]),
+                                    [True], 0.05)
+    assert not near.degraded and "relaxed by" in near.reason
+    assert near.u[0] < 0.0                                          # it brakes as hard as it can
+
+
+def test_more_polygons_than_slots_keeps_a_reachable_one():
+    """FaceCache with more polygons than max_polygons: if only unreachable ones lie beyond the
+    first P they are dropped (exact); a reachable one beyond them is never dropped silently:
+    it ends up in the merged superset."""
+    from services.control.faces import FaceCache
+
+    cache = FaceCache(max_polygons=2, max_faces=16, ego_radius_m=1.0)
+    s0 = np.zeros(2)
+    near = [poly.regular_polygon((3.0, 0.0), 0.5, 6), poly.regular_polygon((-3.0, 0.0), 0.5, 6)]
+    far = poly.regular_polygon((40.0, 0.0), 0.5, 6)
+    close = poly.regular_polygon((0.0, 2.5), 0.5, 6)
+    reach = np.full(3, 10.0)
+    A, B, _, _ = cache(near + [far], s0, None, reach)
+    assert len(B) == 2 and np.allclose(B, cache(near, s0)[1])      # the far one dropped
+    A, B, _, _ = cache([near[0], far, close], s0, None, reach)
+    assert len(B) == 2
+    hb = (A @ np.array([0.0, 1.5]) + B).max(axis=1)                 # a point next to `close`
+    assert hb.min() < 0.0                                           # still covered

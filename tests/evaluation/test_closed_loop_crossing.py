@@ -14,3 +14,16 @@ def test_crossing_pedestrian_hidden_by_a_following_pra_is_never_hit():
     assert "error" not in d, d.get("traceback")
     assert d["collision"] is False and d["min_clearance_m"] > 0.0
     assert d["goal_reached"]
+
+
+def test_sparse_crossing_that_walked_into_the_car_no_longer_does():
+    """Issue 9: the sparse-PRA crossing from kerb x = -8 at 0.8 m/s. With the lookahead held as
+    a static margin whenever the walking-speed bound could not be kept, the car (slowed to
+    0.2-0.4 m/s with the pedestrian's path 2 m ahead, inside the margin) set off at 1.5 m/s
+    and the pedestrian walked into its rear flank at about 4.5 s; with the least-violation
+    slack it keeps clear (about 1 m) and reaches the goal at about 7.7 s."""
+    d = evaluate_task({"closed": "closed-sparse-x-8-v0.8", "methods": ["ours"], "crossing_grid": True,
+                       "closed_duration_s": 9.0})
+    assert "error" not in d, d.get("traceback")
+    assert d["collision"] is False and d["min_clearance_m"] > 0.0
+    assert d["goal_reached"]
