@@ -139,8 +139,8 @@ class SafeController:
         self._u_lo, self._u_hi = (np.asarray(v, dtype=float) for v in config.input_bounds)
         self._u_lim = np.maximum(np.abs(self._u_lo), np.abs(self._u_hi))
         self._x_lo, self._x_hi = config.state_bounds
-        q, _, f = config.weights()
-        self._q, self._f = np.asarray(q), np.asarray(f)
+        q, r, f = config.weights()
+        self._q, self._r, self._f = np.asarray(q), np.asarray(r), np.asarray(f)
         i = self.model.pos[0]
         if list(self.model.pos) != [i, i + 1]:
             raise ValueError("the model's position (x, y) must be adjacent state components")
@@ -148,6 +148,9 @@ class SafeController:
         self._reach = self.config.horizon + 1.0 / self.config.gamma + 1.0   # _reachable
         self._g1 = 1.0 - float(config.gamma)
         self._faces = FaceCache(config.max_polygons, config.max_faces, config.ego_radius_m)
+        steps = np.arange(config.horizon + 1)
+        self._w_full = np.minimum(steps, config.growth_steps).astype(float)   # w_t, N = tau/dt
+        self._w_one = np.minimum(steps, 1).astype(float)                      # N = 1
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
         self._plan_faces: tuple = (None, None)      # (FaceCache's B, B grown by c tau)
         self.reset()
@@ -162,9 +165,10 @@ class SafeController:
         self._X: np.ndarray | None = None
         self._sigma = 0.0
         self._held = False
-        self._floor = 0.0
+        self._floor: float | None = None
         self._rebase = False
-        self._w = np.minimum(np.arange(self.config.horizon + 1), self.config.growth_steps).astype(float)
+        self._w = self._w_full
+        self._vcap = np.inf
 
     # --- the controller -------------------------------------------------------------------
     def step(self, x, polygons, reference, moving=None, age_s: float = 0.0) -> ControlResult:
@@ -205,12 +209,22 @@ class SafeController:
                 return self._brake(x, t0, f"inside unsafe polygon {k} (raw polygon entered, "
                                    f"hbar={min_hbar:.3f} m)", min_hbar)
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
-        # passive safety: the content may walk for as long as the car takes to stop; a car
-        # that can be at rest after one step needs one step of growth, else the lookahead
-        N = 1 if self._stoppable(x) else self.config.growth_steps
-        self._w = np.minimum(np.arange(self.config.horizon + 1), N).astype(float)
+        self._w, self._vcap = self._w_full, np.inf
         U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
         sigma, held = self._sigma, False
+        if not fail and grow.any() and self._stoppable(x):
+            # passive safety: the content may walk for as long as the car takes to stop; a car
+            # that can be, and stays, at rest-able speed after this step (every speed component
+            # within one step's input bound at x[1]) needs one step of growth only. Both plans
+            # are safe on their terms; the one of lower cost (eq. 5's, plus rho sigma) is taken
+            self._w, self._vcap = self._w_one, float(self._u_lim.max())
+            U_p, X_p, fail_p, note_p = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
+            if not fail_p and (self._cost(U_p, X_p, xr, wq, wf, self._sigma)
+                               < self._cost(U_new, X_new, xr, wq, wf, sigma)):
+                U_new, X_new, note, sigma = U_p, X_p, note_p + " (creeping: passive safety)", self._sigma
+            self._w, self._vcap = self._w_full, np.inf
+        if grow.any() and not fail:
+            self._track_floor(hbar0, grow, age_s, sigma)
         if not fail and sigma > self.config.feasibility_tol:
             note += f" (walking-speed bound relaxed by {sigma:.3f} m: least violation)"
             if self._held or self._stoppable(x):
@@ -223,8 +237,6 @@ class SafeController:
         if fail:
             return self._brake(x, t0, fail, min_hbar)
         self._held = held
-        if not held:
-            self._floor = 0.0
         self._U, self._X = U_new, X_new
         return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=(reason + note).strip(),
                              solve_ms=(time.perf_counter() - t0) * 1e3,
@@ -234,26 +246,23 @@ class SafeController:
     def _hold(self, x, xr, wq, wf, A, B, s0, grow, age_s):
         """The hold (module doc): eq. 5 on the polygons grown by the lookahead as a static
         margin, B_s = B - g N (no growth within the horizon), with a margin depth that does not
-        grow while held. The depth is measured on the observed polygon grown by c tau (without
-        the age growth c age_s, which restarts every LiDAR frame): D = min_l hbar_l(s0) there;
-        the floor F <= 0 is D when the hold starts and then max(F, D), so the car may leave the
-        margin but neither drive deeper nor let a polygon that comes closer push it deeper.
-        Polygon l's rows are re-based by shift_l = max(min(hbar_l(s0), 0), F - c_l age_s):
-        shallower than the floor it keeps its current depth (the rows of eq. 5 demand no
-        recovery the car at rest cannot give in one step), at the floor it must recover.
-        (U, X, note) or None if that does not solve (then the least-violation solution stands)."""
+        grow while the walking-speed bound cannot be kept: the floor F <= 0 of
+        :meth:`_track_floor`. Polygon l's rows are re-based by
+        shift_l = max(min(hbar_l(s0), 0), F - c_l age_s): shallower than the floor it keeps its
+        current depth (the rows of eq. 5 demand no recovery that a car at rest cannot give in
+        one step), at the floor it must recover, so the car may leave the margin but neither
+        drive deeper nor stay while a polygon that comes closer pushes it deeper. A car put
+        there (the observed polygon itself within the ego radius when the floor was last
+        certified: one that appeared around the car, or FDII's jitter) holds whatever depth
+        it has each step, as for static polygons (F = -inf). (U, X, note), or None if that does not solve: then
+        the least-violation solution stands."""
         Bs = B - (grow * self.config.growth_steps)[:, None]
         hbar0s = (A @ s0 + Bs).max(axis=1)
         if not len(hbar0s) or hbar0s.min() < -self.config.ego_radius_m:
             return None
         aged = grow / float(self.config.dt) * max(float(age_s), 0.0)      # c_l age_s
         depth = min(float((hbar0s + aged).min()), 0.0)
-        if not self._held:
-            # put there (the observed polygon itself within the ego radius when the hold
-            # starts: a polygon that appeared around the car or FDII's jitter): depth held at
-            # whatever it is each step, as for static polygons; else the floor ratchets
-            self._rebase = bool((A @ s0 + B + aged[:, None]).max(axis=1).min() < 0.0)
-        floor = -np.inf if self._rebase else (max(self._floor, depth) if self._held else depth)
+        floor = -np.inf if self._rebase else self._floor
         shift = np.maximum(np.minimum(hbar0s, 0.0), floor - aged)
         Bh = Bs - shift[:, None]
         h0h = A @ s0 + Bh
@@ -264,9 +273,31 @@ class SafeController:
         self._w = w
         if fail:
             return None
-        self._floor = floor
         return U, X, (f"{-depth:.3f} m held" if self._rebase
                       else f"{-depth:.3f} m, floor {-floor:.3f} m")
+
+    def _track_floor(self, hbar0, grow, age_s, sigma) -> None:
+        """The hold's depth floor F (:meth:`_hold`): the depth D <= 0 of the car in the margin of
+        the polygons grown by c tau (measured without the age growth). Certified afresh,
+        F = D, on every step where the walking-speed bound is kept (sigma = 0); while it is
+        not, F = max(F, D): it only rises, so stopping and starting again does not reset it.
+        Whether the car was put there (:meth:`_hold`) is decided at the same certification."""
+        aged = grow / float(self.config.dt) * max(float(age_s), 0.0)
+        D = min(float((hbar0 - grow * self.config.growth_steps + aged).min()), 0.0)
+        if sigma <= self.config.feasibility_tol or self._floor is None:
+            self._floor = D
+            # put there: the observed polygon itself within the ego radius when certified
+            self._rebase = bool(float((hbar0 + aged).min()) < 0.0)
+        else:
+            self._floor = max(self._floor, D)
+
+    def _cost(self, U, X, xr, wq, wf, sigma) -> float:
+        """Eq. 5's cost of a plan (stage weights wq, terminal wf, R) plus rho sigma."""
+        from .qp import SLACK_WEIGHT
+
+        e = X[1:] - xr
+        q = (e[:-1] ** 2 @ wq).sum() + e[-1] ** 2 @ wf
+        return float(q + (U.reshape(-1, self.model.nu) ** 2 @ self._r).sum() + SLACK_WEIGHT * sigma)
 
     def _stoppable(self, x) -> bool:
         """Can the car be at rest after one step? (double integrator: every speed component
@@ -344,7 +375,7 @@ class SafeController:
                   or A.flags.writeable or B.flags.writeable):
             p[lay["A"]], p[lay["B"]] = A.reshape(-1), B.reshape(-1)
             c.faces = (A, B)
-        p[lay["grow"]], p[lay["wsteps"]] = grow, self._w
+        p[lay["grow"]], p[lay["wsteps"]], p[lay["vcap"]] = grow, self._w, self._vcap
         try:
             c.eval()
         except RuntimeError as exc:                               # a plugin that throws

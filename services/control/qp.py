@@ -52,9 +52,10 @@ a property test compares both on random geometry.
 Parameter vector (``offsets``): x0, x_r, Q diag, F diag, U_prev (nu T), X_prev
 (nx (T+1)), warm (1: shift U_prev, X_prev; 0: the initial guess), A (P*F*2), B (P*F)
 (all faces of the P polygons of this frame, padded to F by repeating a face), grow (P: g
-per polygon), wsteps (T+1: w_t). The QP data function takes the inner vector
+per polygon), wsteps (T+1: w_t), vcap (1: a bound on each speed component at x[1], +inf
+but for the passive-safety creep). The QP data function takes the inner vector
 (``data_offsets``): x0, x_r, Q diag, F diag, ubar, a (P*T*2), b (P*T), hbar0 (P), grow (P),
-wsteps (T+1); its decision vector is (U, sigma). Outputs: U, X (stacked x[0..T]) and
+wsteps (T+1), vcap (1); its decision vector is (U, sigma). Outputs: U, X (stacked x[0..T]) and
 ``check`` = (constraint violation, number of finite entries of U and X, shortfall of the
 applied step, sigma).
 """
@@ -102,14 +103,15 @@ def _slices(sizes) -> dict[str, slice]:
 def _layout(nx: int, nU: int, P: int, T: int) -> dict[str, slice]:
     """Inner parameter vector of the QP data (faces already chosen)."""
     return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("ubar", nU),
-                    ("a", P * T * 2), ("b", P * T), ("hbar0", P), ("grow", P), ("wsteps", T + 1)])
+                    ("a", P * T * 2), ("b", P * T), ("hbar0", P), ("grow", P), ("wsteps", T + 1),
+                    ("vcap", 1)])
 
 
 def _outer_layout(nx: int, nU: int, P: int, F: int, T: int) -> dict[str, slice]:
     """Parameter vector of the whole solve (see the module doc)."""
     return _slices([("x0", nx), ("xr", nx), ("wq", nx), ("wf", nx), ("uprev", nU),
                     ("xprev", nx * (T + 1)), ("warm", 1), ("A", P * F * 2), ("B", P * F),
-                    ("grow", P), ("wsteps", T + 1)])
+                    ("grow", P), ("wsteps", T + 1), ("vcap", 1)])
 
 
 def initial_guess(cfg: MpcConfig, model) -> np.ndarray:
@@ -258,7 +260,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     ix, iy = model.pos
     lay = _layout(nx, nU, P, T)
     out_lay = _outer_layout(nx, nU, P, F, T)
-    n_param = out_lay["wsteps"].stop
+    n_param = out_lay["vcap"].stop
     data = _qp_data(cfg, model, P, lay)
     # the face choice and the applied-step check as SX functions of their own (the property
     # tests call them; the solve calls them symbolically, i.e. inlined)
@@ -273,7 +275,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
     x0 = po[out_lay["x0"]]
     uprev, xprev, warm = po[out_lay["uprev"]], po[out_lay["xprev"]], po[out_lay["warm"]]
     A_f, B_f, grow = po[out_lay["A"]], po[out_lay["B"]], po[out_lay["grow"]]
-    wsteps = po[out_lay["wsteps"]]
+    wsteps, vcap = po[out_lay["wsteps"]], po[out_lay["vcap"]]
     U_sh = ca.vertcat(uprev[nu:], uprev[nU - nu:])                 # shifted previous input
     if not model.linear:                       # linearisation point keeps |v| >= 1 (eq. 3)
         v = [ca.if_else(ca.fabs(U_sh[k]) < 1.0, ca.if_else(U_sh[k] < 0.0, -1.0, 1.0), U_sh[k])
@@ -287,7 +289,7 @@ def build(cfg: MpcConfig, n_polygons: int) -> QpFunction:
                                                  xprev[min(t + 1, T) * nx + iy]), s_x0)
                      for t in range(1, T + 1)]
     a_sel, b_sel, hbar0 = sel(ca.horzcat(*cols), A_f, B_f)
-    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0, grow, wsteps)
+    inner = ca.vertcat(po[:out_lay["uprev"].start], ubar, a_sel, b_sel, hbar0, grow, wsteps, vcap)
     prep = ca.Function("prep", [po], [inner])
 
     # --- post: exact rollout, violation, applied-step shortfall (step_shortfall) -----------
@@ -337,11 +339,11 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
     """Inner parameter vector (faces chosen) -> (H, g, A, lba, uba) of the condensed QP."""
     nx, nu, T = model.nx, model.nu, cfg.horizon
     nU, g1 = nu * T, 1.0 - float(cfg.gamma)
-    p = ca.SX.sym("p", lay["wsteps"].stop)
+    p = ca.SX.sym("p", lay["vcap"].stop)
     x0, xr, wq, wf = (p[lay[k]] for k in ("x0", "xr", "wq", "wf"))
     ubar = ca.SX.zeros(nU) if model.linear else p[lay["ubar"]]
     a = ca.reshape(p[lay["a"]], 2, P * T)          # column (pp * T + t)
-    b, hbar0, grow, w = p[lay["b"]], p[lay["hbar0"]], p[lay["grow"]], p[lay["wsteps"]]
+    b, hbar0, grow, wst = p[lay["b"]], p[lay["hbar0"]], p[lay["grow"]], p[lay["wsteps"]]
     _, r_diag, _ = cfg.weights()
     x_lo, x_hi = (np.asarray(v) for v in cfg.state_bounds)
 
@@ -373,11 +375,15 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
 
     rows, lba, uba, sig_col = [], [], [], []
     comp = [j for j in range(nx) if np.isfinite(x_lo[j]) or np.isfinite(x_hi[j])]
+    vcap = p[lay["vcap"]]            # |speed component| at x[1] (the passive-safety creep)
     for t in range(1, T + 1):
         for j in comp:
+            lo, hi = x_lo[j], x_hi[j]
+            if t == 1 and model.linear and j in (2, 3):
+                lo, hi = ca.fmax(lo, -vcap), ca.fmin(hi, vcap)
             rows.append(gam[t][j, :])
-            lba.append(x_lo[j] - cvec[t][j])
-            uba.append(x_hi[j] - cvec[t][j])
+            lba.append(lo - cvec[t][j])
+            uba.append(hi - cvec[t][j])
             sig_col.append(0.0)                        # the state bounds X stay hard
     m = moving_mask(grow)
     ix, iy = model.pos
@@ -386,13 +392,13 @@ def _qp_data(cfg: MpcConfig, model, P: int, lay: dict[str, slice]) -> ca.Functio
             k = pp * T + t
             ak, bk = a[:, k], b[k]
             hn_row = ak[0] * gam[t + 1][ix, :] + ak[1] * gam[t + 1][iy, :]
-            hn_c = ak[0] * cvec[t + 1][ix] + ak[1] * cvec[t + 1][iy] + bk - w[t + 1] * grow[pp]
+            hn_c = ak[0] * cvec[t + 1][ix] + ak[1] * cvec[t + 1][iy] + bk - wst[t + 1] * grow[pp]
             if t == 0:
                 rows.append(hn_row)
                 lba.append(g1 * hbar0[pp] - hn_c)
             else:
                 h_row = ak[0] * gam[t][ix, :] + ak[1] * gam[t][iy, :]
-                h_c = ak[0] * cvec[t][ix] + ak[1] * cvec[t][iy] + bk - w[t] * grow[pp]
+                h_c = ak[0] * cvec[t][ix] + ak[1] * cvec[t][iy] + bk - wst[t] * grow[pp]
                 rows.append(hn_row - g1 * h_row)
                 lba.append(g1 * h_c - hn_c)
                 rows.append(h_row)

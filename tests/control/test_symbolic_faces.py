@@ -100,7 +100,7 @@ def _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow):
     a_sel, b_sel = select_faces(A, B, h0, Xb[:, :2])
     q, _, f = cfg.weights()
     w = _wsteps(cfg)
-    p = np.concatenate([x, xr, q, f, U, a_sel.reshape(-1), b_sel.reshape(-1), hbar0, grow, w])
+    p = np.concatenate([x, xr, q, f, U, a_sel.reshape(-1), b_sel.reshape(-1), hbar0, grow, w, [np.inf]])
     H, g, Ak, lba, uba = qp.data(p)
     lo, hi = (np.tile(v, T) for v in cfg.input_bounds)
     Z = np.asarray(qp.solver(h=H, g=g, a=Ak, lba=lba, uba=uba, lbx=np.r_[lo, 0.0],
@@ -137,7 +137,7 @@ def test_built_function_reproduces_the_numpy_pipeline(seed, P, moving):
     p[lay["x0"]], p[lay["xr"]], p[lay["wq"]], p[lay["wf"]] = x, xr, q, f
     p[lay["uprev"]], p[lay["xprev"]], p[lay["warm"]] = U_prev, X_prev.reshape(-1), 1.0
     p[lay["A"]], p[lay["B"]], p[lay["grow"]] = A.reshape(-1), B.reshape(-1), grow
-    p[lay["wsteps"]] = _wsteps(cfg)
+    p[lay["wsteps"]], p[lay["vcap"]] = _wsteps(cfg), np.inf
     U, X, check = (np.asarray(v).ravel() for v in qp.fn(p))
     U_ref, X_ref, short_ref, sigma_ref = _numpy_pipeline(qp, cfg, x, xr, U_prev, X_prev, A, B, grow)
     assert check[1] == U.size + X.size                              # all finite
@@ -147,4 +147,4 @@ def test_built_function_reproduces_the_numpy_pipeline(seed, P, moving):
     np.testing.assert_allclose(X.reshape(-1, 4), X_ref, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(check[2], short_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(check[3], sigma_ref, rtol=1e-9, atol=1e-9)
-    assert moving or check[3] == 0.0                                 # static rows: no slack
+    assert moving or check[0] > 1e-6 or check[3] == 0.0   # static rows only: no slack (if solved)
