@@ -215,12 +215,13 @@ class SafeController:
         if not fail and grow.any() and self._stoppable(x):
             # passive safety: the content may walk for as long as the car takes to stop; a car
             # that can be, and stays, at rest-able speed after this step (every speed component
-            # within one step's input bound at x[1]) needs one step of growth only. Both plans
-            # are safe on their terms; the one of lower cost (eq. 5's, plus rho sigma) is taken
+            # within one step's input bound at x[1]) needs one step of growth only. If that keeps
+            # the bound (sigma = 0), both plans are safe on their terms; the cheaper is taken
             self._w, self._vcap = self._w_one, float(self._u_lim.max())
             U_p, X_p, fail_p, note_p = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-            if not fail_p and (self._cost(U_p, X_p, xr, wq, wf, self._sigma)
-                               < self._cost(U_new, X_new, xr, wq, wf, sigma)):
+            ok_p = not fail_p and self._sigma <= self.config.feasibility_tol   # bound kept
+            if ok_p and (self._cost(U_p, X_p, xr, wq, wf, 0.0)
+                         < self._cost(U_new, X_new, xr, wq, wf, sigma)):
                 U_new, X_new, note, sigma = U_p, X_p, note_p + " (creeping: passive safety)", self._sigma
             self._w, self._vcap = self._w_full, np.inf
         if grow.any() and not fail:
