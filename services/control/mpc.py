@@ -40,12 +40,17 @@ t is taken against the reachable set of that step (:mod:`services.control.qp`):
 
 Passive safety (a collision, if any, happens with the car at rest: safety against a
 pedestrian walking into a car at rest is not claimed, no control of the ego gives it) fixes
-how long the growth counts: for as long as the car takes to stop. N = 1 when the car can be
-at rest after one step (:meth:`SafeController._stoppable`: every speed component within one
-step's input bound), else N = tau / dt with tau = ``MpcConfig.obstacle_lookahead_s`` (the
-double integrator's braking time from its speed bound). Near a moving polygon the car thus
-either keeps the braking-time distance c (age_s + tau) or creeps at a speed it can shed in
-one step.
+how long the growth counts: for as long as the car takes to stop. The plan is solved with
+N = tau / dt, tau = ``MpcConfig.obstacle_lookahead_s`` (the double integrator's braking time
+from its speed bound). A car that can be at rest after one step (:meth:`SafeController.
+_stoppable`: every speed component within one step's input bound) gets a second candidate,
+the creep: N = 1 and every speed component at x[1] within that bound too (``vcap``), so it
+stays stoppable; the cheaper of the two (eq. 5's cost plus rho sigma, sigma below) is
+applied. Near a moving polygon the car thus either keeps the braking-time distance
+c (age_s + tau) or creeps at a speed it can shed in one step. At rest next to the margin a
+creeping car needs h >= c dt / gamma (one step of growth under eq. 5). What the creep does
+not give: a pedestrian walking at 1.4 m/s straight at a car that stands 0.1 m outside its
+margin reaches into that margin (the car creeps back at 0.3 m/s) -- the case not claimed.
 
 Least violation. The DCBF rows of the moving polygons are relaxed by one slack sigma >= 0
 with an exact penalty (cost rho sigma + sigma^2, rho = ``qp.SLACK_WEIGHT`` far above the
@@ -60,14 +65,17 @@ map's walls and the state bounds X stay hard; the result says "walking-speed bou
 by sigma m"; the applied step is checked against eq. 5 relaxed by the same sigma.
 
 Hold. Escaping at full effort is right for a car in motion, not for one that can be at rest
-after this step (passive safety: it may stop instead). Then, and while held, the lookahead's
-growth is held as a static margin (eq. 5 on the polygon grown by c (age_s + tau), no growth
-within the horizon) with a depth floor that ratchets (:meth:`SafeController._hold`): the
-car may leave the margin, but neither drive deeper nor stay while a polygon that comes
-closer pushes it deeper; then the hold does not solve and the least-violation input stands
-(the car backs off as fast as the content actually approaches). A car put inside the margin
-by a polygon that appeared around it (the observed polygon already within the ego radius
-when the hold starts) holds its depth as for static polygons. c = 0 is the paper's model.
+after this step (passive safety: it may stop instead). When the bound cannot be kept and
+the car is stoppable (or was held the step before), the lookahead's growth is held as a
+static margin (eq. 5 on the polygon grown by c (age_s + tau), no growth within the horizon)
+with a depth floor F (:meth:`SafeController._hold`, :meth:`SafeController._track_floor`):
+the depth D <= 0 in that margin, certified as F = D on every step where the bound is kept
+and only rising (F = max(F, D)) while it is not. The car may leave the margin, but neither
+drive deeper nor stay while a polygon that comes closer pushes it deeper: then the hold does
+not solve and the least-violation input stands (the car backs off as fast as the content
+actually approaches). A car put inside the margin (the observed polygon itself within the
+ego radius when F was certified: one that appeared around the car, or FDII's jitter) holds
+whatever depth it has, as for static polygons. c = 0 is the paper's static model.
 """
 
 from __future__ import annotations
@@ -215,13 +223,12 @@ class SafeController:
         if not fail and grow.any() and self._stoppable(x):
             # passive safety: the content may walk for as long as the car takes to stop; a car
             # that can be, and stays, at rest-able speed after this step (every speed component
-            # within one step's input bound at x[1]) needs one step of growth only. If that keeps
-            # the bound (sigma = 0), both plans are safe on their terms; the cheaper is taken
+            # within one step's input bound at x[1]) needs one step of growth only. Each plan is
+            # judged on its own terms; the cheaper (eq. 5's cost plus rho sigma) is taken
             self._w, self._vcap = self._w_one, float(self._u_lim.max())
             U_p, X_p, fail_p, note_p = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-            ok_p = not fail_p and self._sigma <= self.config.feasibility_tol   # bound kept
-            if ok_p and (self._cost(U_p, X_p, xr, wq, wf, 0.0)
-                         < self._cost(U_new, X_new, xr, wq, wf, sigma)):
+            if not fail_p and (self._cost(U_p, X_p, xr, wq, wf, self._sigma)
+                               < self._cost(U_new, X_new, xr, wq, wf, sigma)):
                 U_new, X_new, note, sigma = U_p, X_p, note_p + " (creeping: passive safety)", self._sigma
             self._w, self._vcap = self._w_full, np.inf
         if grow.any() and not fail:
