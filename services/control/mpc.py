@@ -262,8 +262,8 @@ class SafeController:
         drive deeper nor stay while a polygon that comes closer pushes it deeper. A car put
         there (the observed polygon itself within the ego radius when the floor was last
         certified: one that appeared around the car, or FDII's jitter) holds whatever depth
-        it has each step, as for static polygons (F = -inf). (U, X, note), or None if that does not solve: then
-        the least-violation solution stands."""
+        it has each step, as for static polygons (F = -inf). (U, X, note), or None if that
+        does not solve: then the least-violation solution stands."""
         Bs = B - (grow * self.config.growth_steps)[:, None]
         hbar0s = (A @ s0 + Bs).max(axis=1)
         if not len(hbar0s) or hbar0s.min() < -self.config.ego_radius_m:

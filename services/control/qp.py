@@ -17,8 +17,8 @@ with h_l(s, t) = a_l . s + b_l - g w_t: a polygon whose content may move at up t
 (``MpcConfig.obstacle_speed_mps``; g = c dt per step, 0 for a static one) grows by g per
 step while the car may still be moving, w_t = min(t, N) a parameter of each solve
 (``wsteps``, set by the controller: the lookahead's steps, or N = 1 for the passive-safety
-creep of a car that can stop in one step), so the barrier at step t is the one of the polygon's step-t reachable
-set, grown by g w_t (faces moved out).
+creep of a car that can stop in one step), so the barrier at step t is the one of the
+polygon's step-t reachable set, grown by g w_t (faces moved out).
 
 Least violation: the rows (R1, R2) of the moving polygons (g > 0) carry a slack sigma >= 0,
 

@@ -86,14 +86,14 @@ def test_config_rejects_a_negative_speed_bound():
         MpcConfig(obstacle_lookahead_s=float("nan"))
 
 
-def approaching(ctrl, speed_mps: float, steps: int = 150):
-    """A car at rest 1.2 m (plus its radius) below a pedestrian disc that walks straight at it
-    (-y) at ``speed_mps``, observed once per 100 ms frame; the goal is where the car stands.
+def approaching(ctrl, speed_mps: float, gap_m: float, steps: int = 150):
+    """A car at rest ``gap_m`` (plus its radius) below a pedestrian disc that walks straight at
+    it (-y) at ``speed_mps``, observed once per 100 ms frame; the goal is where the car stands.
     Returns the smallest distance between the car's disc and the true pedestrian."""
     model = double_integrator(DT)
     r = ctrl.config.ego_radius_m
     x = np.array([0.0, 0.0, 0.0, 0.0])
-    start = np.array([0.0, r + 0.3 + 1.2])
+    start = np.array([0.0, r + 0.3 + gap_m])
     worst = np.inf
     for k in range(steps):
         t = k * DT
@@ -106,12 +106,14 @@ def approaching(ctrl, speed_mps: float, steps: int = 150):
     return worst
 
 
-def test_a_waiting_car_backs_off_a_pedestrian_walking_at_it():
-    """The car stands where it wants to be and a pedestrian walks straight at it: it is not
-    held at its depth (the former static-margin fallback re-based the margin every step, so
-    the pedestrian could walk into the car): it backs off, and the pedestrian never reaches it."""
-    ctrl = SafeController(MpcConfig(prebuild=False, ego_radius_m=1.0))
-    assert approaching(ctrl, 1.0) > 0.0
+@pytest.mark.parametrize("speed", [0.8, 1.2])
+def test_a_waiting_car_backs_off_a_pedestrian_walking_at_it(speed):
+    """The car stands where it wants to be, 0.3 m outside its margin, and a pedestrian walks
+    straight at it: it is not held at its depth (the former static-margin fallback re-based
+    the margin every step and the pedestrian walked 2.5 m deep into the car's disc): it backs
+    off, and the pedestrian never reaches the disc."""
+    ctrl = SafeController(MpcConfig(prebuild=False, ego_radius_m=2.5))
+    assert approaching(ctrl, speed, 0.3) > 0.0
 
 
 def test_slack_is_zero_when_the_walking_speed_bound_can_be_kept():
@@ -120,8 +122,8 @@ def test_slack_is_zero_when_the_walking_speed_bound_can_be_kept():
     cannot keep the bound: it is relaxed (least violation), not braked."""
     cfg = MpcConfig(prebuild=False, ego_radius_m=1.0)
     square = poly.regular_polygon((0.0, 0.0), 0.5, 4, np.pi / 4)
-    far = SafeController(cfg).step(np.array([-8.0, 0.0, 1.0, 0.0]), [square], np.array([-12.0, 0.0]),
-                                   [True], 0.05)
+    far = SafeController(cfg).step(np.array([-8.0, 0.0, 1.0, 0.0]), [square],
+                                   np.array([-12.0, 0.0]), [True], 0.05)
     assert not far.degraded and far.reason == ""
     near = SafeController(cfg).step(np.array([-2.7, 0.0, 3.0, 0.0]), [square], np.array([5.0, 0.0]),
                                     [True], 0.05)
