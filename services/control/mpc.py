@@ -32,15 +32,50 @@ the caller marks as ``moving`` (FDII's unsafe region: it may hold a walking pede
 the map's walls) holds its content at the LiDAR stamp; ``age_s`` later that content lies
 within the polygon grown by c age_s (every face moved out by it: b_l - c age_s; c =
 ``MpcConfig.obstacle_speed_mps``), whichever way it walks at speed <= c, and t steps later
-within the polygon grown by c (age_s + t dt). The controller uses that barrier over the
-lookahead tau = ``MpcConfig.obstacle_lookahead_s`` (N = tau / dt steps, default the double
-integrator's braking time): h_l(s, t) = a_l . s + b_l - c age_s - c dt min(t, N)
-(:mod:`services.control.qp`), so the applied step meets eq. 5, and its segment check,
-against any motion within the bound. Where that growing barrier cannot be kept (a car at
-rest closer than c dt / gamma to a polygon cannot back off fast enough), the polygon grown
-by the whole lookahead is held as a static margin instead, and the result says so. c = 0
-is the paper's static model. Safety against a pedestrian walking into a car at rest is not
-claimed: no control of the ego gives it.
+within its reachable set, the polygon grown by c (age_s + t dt). The DCBF of predicted step
+t is taken against the reachable set of that step (:mod:`services.control.qp`):
+
+  h_l(s, t) = a_l . s + b_l - c age_s - c dt w_t,      w_t = min(t, N)
+  h(x[t+1], t+1) >= (1 - gamma) h(x[t], t)             (eq. 5 on the growing set)
+
+Passive safety (a collision, if any, happens with the car at rest: safety against a
+pedestrian walking into a car at rest is not claimed, no control of the ego gives it) fixes
+how long the growth counts: for as long as the car takes to stop. The plan is solved with
+N = tau / dt, tau = ``MpcConfig.obstacle_lookahead_s`` (the double integrator's braking time
+from its speed bound). A car that can be at rest after one step (:meth:`SafeController.
+_stoppable`: every speed component within one step's input bound) gets a second candidate,
+the creep: N = 1 and every speed component at x[1] within that bound too (``vcap``), so it
+stays stoppable; the cheaper of the two (eq. 5's cost plus rho sigma, sigma below) is
+applied. Near a moving polygon the car thus either keeps the braking-time distance
+c (age_s + tau) or creeps at a speed it can shed in one step. At rest next to the margin a
+creeping car needs h >= c dt / gamma (one step of growth under eq. 5). What the creep does
+not give: a pedestrian walking at 1.4 m/s straight at a car that stands 0.1 m outside its
+margin reaches into that margin (the car creeps back at 0.3 m/s) -- the case not claimed.
+
+Least violation. The DCBF rows of the moving polygons are relaxed by one slack sigma >= 0
+with an exact penalty (cost rho sigma + sigma^2, rho = ``qp.SLACK_WEIGHT`` far above the
+multipliers of the hard problem): sigma = 0 and the solution is the hard one whenever that
+is feasible. When it is not (the walking-speed bound closes in faster than the car can back
+off), the car takes the input that minimises the worst shortfall of the bound, i.e. the
+best escape its input bounds allow, instead of braking, which in front of a walking
+pedestrian leaves the car in its path (issue 9: the former fallback, the lookahead held as
+a static margin re-based at the current depth every step, let a car at 1.5 m/s drive across
+a pedestrian's path while the pedestrian closed in, and it walked into the car's flank). The
+map's walls and the state bounds X stay hard; the result says "walking-speed bound relaxed
+by sigma m"; the applied step is checked against eq. 5 relaxed by the same sigma.
+
+Hold. Escaping at full effort is right for a car in motion, not for one that can be at rest
+after this step (passive safety: it may stop instead). When the bound cannot be kept and
+the car is stoppable (or was held the step before), the lookahead's growth is held as a
+static margin (eq. 5 on the polygon grown by c (age_s + tau), no growth within the horizon)
+with a depth floor F (:meth:`SafeController._hold`, :meth:`SafeController._track_floor`):
+the depth D <= 0 in that margin, certified as F = D on every step where the bound is kept
+and only rising (F = max(F, D)) while it is not. The car may leave the margin, but neither
+drive deeper nor stay while a polygon that comes closer pushes it deeper: then the hold does
+not solve and the least-violation input stands (the car backs off as fast as the content
+actually approaches). A car put inside the margin (the observed polygon itself within the
+ego radius when F was certified: one that appeared around the car, or FDII's jitter) holds
+whatever depth it has, as for static polygons. c = 0 is the paper's static model.
 """
 
 from __future__ import annotations
@@ -83,7 +118,7 @@ class _Compiled:
     def __init__(self, qp, nU: int, nX: int) -> None:
         self.qp, self.lay = qp, qp.offsets
         self.p, self.U, self.X, self.check = (np.zeros(qp.n_param), np.zeros(nU),
-                                              np.zeros(nX), np.zeros(3))
+                                              np.zeros(nX), np.zeros(4))
         self.n_out = nU + nX
         self.warm = self.lay["warm"].start
         self.faces: tuple | None = None
@@ -112,8 +147,8 @@ class SafeController:
         self._u_lo, self._u_hi = (np.asarray(v, dtype=float) for v in config.input_bounds)
         self._u_lim = np.maximum(np.abs(self._u_lo), np.abs(self._u_hi))
         self._x_lo, self._x_hi = config.state_bounds
-        q, _, f = config.weights()
-        self._q, self._f = np.asarray(q), np.asarray(f)
+        q, r, f = config.weights()
+        self._q, self._r, self._f = np.asarray(q), np.asarray(r), np.asarray(f)
         i = self.model.pos[0]
         if list(self.model.pos) != [i, i + 1]:
             raise ValueError("the model's position (x, y) must be adjacent state components")
@@ -121,6 +156,9 @@ class SafeController:
         self._reach = self.config.horizon + 1.0 / self.config.gamma + 1.0   # _reachable
         self._g1 = 1.0 - float(config.gamma)
         self._faces = FaceCache(config.max_polygons, config.max_faces, config.ego_radius_m)
+        steps = np.arange(config.horizon + 1)
+        self._w_full = np.minimum(steps, config.growth_steps).astype(float)   # w_t, N = tau/dt
+        self._w_one = np.minimum(steps, 1).astype(float)                      # N = 1
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
         self._plan_faces: tuple = (None, None)      # (FaceCache's B, B grown by c tau)
         self.reset()
@@ -133,6 +171,12 @@ class SafeController:
         """Forget the warm start (the next step starts from the initial guess)."""
         self._U: np.ndarray | None = None
         self._X: np.ndarray | None = None
+        self._sigma = 0.0
+        self._held = False
+        self._floor: float | None = None
+        self._rebase = False
+        self._w = self._w_full
+        self._vcap = np.inf
 
     # --- the controller -------------------------------------------------------------------
     def step(self, x, polygons, reference, moving=None, age_s: float = 0.0) -> ControlResult:
@@ -150,7 +194,7 @@ class SafeController:
             return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
         s0 = x[self._s]
         try:
-            A, B, counts, grow, B_plan = self._motion(polygons, s0, moving, age_s)
+            A, B, counts, grow, B_plan = self._motion(polygons, x, moving, age_s)
             h0 = A @ s0 + B                                       # h_l(s0)  (n, F)
             hbar0 = h0.max(axis=1)
             r = np.asarray(reference, dtype=float).reshape(-1)
@@ -173,26 +217,102 @@ class SafeController:
                 return self._brake(x, t0, f"inside unsafe polygon {k} (raw polygon entered, "
                                    f"hbar={min_hbar:.3f} m)", min_hbar)
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
+        self._w, self._vcap = self._w_full, np.inf
         U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-        if fail and grow.any():
-            # the growing barrier cannot be kept from here (a polygon that may close in at
-            # c faster than the car can back off, e.g. the car at rest within c dt / gamma of
-            # it): hold the lookahead's growth as a static margin instead (eq. 5 on the
-            # polygon grown by c (age + tau), no growth within the horizon)
-            Bs = B - (grow * self.config.growth_steps)[:, None]
-            h0s = A @ s0 + Bs
-            hbar0s = h0s.max(axis=1)
-            if hbar0s.min() >= -r_ego:
-                U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, Bs, h0s, hbar0s,
-                                                         np.zeros_like(grow))
-                note = " (moving-obstacle DCBF infeasible: lookahead held as a static margin)" + note
+        sigma, held = self._sigma, False
+        if not fail and grow.any() and self._stoppable(x):
+            # passive safety: the content may walk for as long as the car takes to stop; a car
+            # that can be, and stays, at rest-able speed after this step (every speed component
+            # within one step's input bound at x[1]) needs one step of growth only. Each plan is
+            # judged on its own terms; the cheaper (eq. 5's cost plus rho sigma) is taken
+            self._w, self._vcap = self._w_one, float(self._u_lim.max())
+            U_p, X_p, fail_p, note_p = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
+            if not fail_p and (self._cost(U_p, X_p, xr, wq, wf, self._sigma)
+                               < self._cost(U_new, X_new, xr, wq, wf, sigma)):
+                U_new, X_new, note, sigma = U_p, X_p, note_p + " (creeping: passive safety)", self._sigma
+            self._w, self._vcap = self._w_full, np.inf
+        if grow.any() and not fail:
+            self._track_floor(hbar0, grow, age_s, sigma)
+        if not fail and sigma > self.config.feasibility_tol:
+            note += f" (walking-speed bound relaxed by {sigma:.3f} m: least violation)"
+            if self._held or self._stoppable(x):
+                held_try = self._hold(x, xr, wq, wf, A, B, s0, grow, age_s)
+                if held_try is not None:
+                    U_new, X_new, note_h = held_try
+                    held = True
+                    note = (" (walking-speed bound not keepable, car stoppable: lookahead held "
+                            "as a static margin, depth " + note_h + ")")
         if fail:
             return self._brake(x, t0, fail, min_hbar)
+        self._held = held
         self._U, self._X = U_new, X_new
         return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=(reason + note).strip(),
                              solve_ms=(time.perf_counter() - t0) * 1e3,
                              predicted_states=X_new, min_hbar=min_hbar,
                              reference_point=xr[self._s].copy())
+
+    def _hold(self, x, xr, wq, wf, A, B, s0, grow, age_s):
+        """The hold (module doc): eq. 5 on the polygons grown by the lookahead as a static
+        margin, B_s = B - g N (no growth within the horizon), with a margin depth that does not
+        grow while the walking-speed bound cannot be kept: the floor F <= 0 of
+        :meth:`_track_floor`. Polygon l's rows are re-based by
+        shift_l = max(min(hbar_l(s0), 0), F - c_l age_s): shallower than the floor it keeps its
+        current depth (the rows of eq. 5 demand no recovery that a car at rest cannot give in
+        one step), at the floor it must recover, so the car may leave the margin but neither
+        drive deeper nor stay while a polygon that comes closer pushes it deeper. A car put
+        there (the observed polygon itself within the ego radius when the floor was last
+        certified: one that appeared around the car, or FDII's jitter) holds whatever depth
+        it has each step, as for static polygons (F = -inf). (U, X, note), or None if that
+        does not solve: then the least-violation solution stands."""
+        Bs = B - (grow * self.config.growth_steps)[:, None]
+        hbar0s = (A @ s0 + Bs).max(axis=1)
+        if not len(hbar0s) or hbar0s.min() < -self.config.ego_radius_m:
+            return None
+        aged = grow / float(self.config.dt) * max(float(age_s), 0.0)      # c_l age_s
+        depth = min(float((hbar0s + aged).min()), 0.0)
+        floor = -np.inf if self._rebase else self._floor
+        shift = np.maximum(np.minimum(hbar0s, 0.0), floor - aged)
+        Bh = Bs - shift[:, None]
+        h0h = A @ s0 + Bh
+        hbar0h = h0h.max(axis=1)
+        w, self._w = self._w, np.zeros_like(self._w)
+        U, X, fail = self._solve(x, xr, wq, wf, A, Bh, h0h, hbar0h, hbar0h.tolist(),
+                                 np.zeros_like(grow))
+        self._w = w
+        if fail:
+            return None
+        return U, X, (f"{-depth:.3f} m held" if self._rebase
+                      else f"{-depth:.3f} m, floor {-floor:.3f} m")
+
+    def _track_floor(self, hbar0, grow, age_s, sigma) -> None:
+        """The hold's depth floor F (:meth:`_hold`): the depth D <= 0 of the car in the margin of
+        the polygons grown by c tau (measured without the age growth). Certified afresh,
+        F = D, on every step where the walking-speed bound is kept (sigma = 0); while it is
+        not, F = max(F, D): it only rises, so stopping and starting again does not reset it.
+        Whether the car was put there (:meth:`_hold`) is decided at the same certification."""
+        aged = grow / float(self.config.dt) * max(float(age_s), 0.0)
+        D = min(float((hbar0 - grow * self.config.growth_steps + aged).min()), 0.0)
+        if sigma <= self.config.feasibility_tol or self._floor is None:
+            self._floor = D
+            # put there: the observed polygon itself within the ego radius when certified
+            self._rebase = bool(float((hbar0 + aged).min()) < 0.0)
+        else:
+            self._floor = max(self._floor, D)
+
+    def _cost(self, U, X, xr, wq, wf, sigma) -> float:
+        """Eq. 5's cost of a plan (stage weights wq, terminal wf, R) plus rho sigma."""
+        from .qp import SLACK_WEIGHT
+
+        e = X[1:] - xr
+        q = (e[:-1] ** 2 @ wq).sum() + e[-1] ** 2 @ wf
+        return float(q + (U.reshape(-1, self.model.nu) ** 2 @ self._r).sum() + SLACK_WEIGHT * sigma)
+
+    def _stoppable(self, x) -> bool:
+        """Can the car be at rest after one step? (double integrator: every speed component
+        within one step's input bound; bicycle: v is an input, so always.)"""
+        if not self.model.linear:
+            return True
+        return bool((np.abs(x[2:4]) <= self._u_lim + 1e-12).all())
 
     def _attempt(self, x, xr, wq, wf, A, B, h0, hbar0, grow):
         """:meth:`_solve`, and if that fails inside a margin, once more with the margin
@@ -212,11 +332,14 @@ class SafeController:
             return U_new, X_new, fail, " (exact recovery infeasible, margin re-based: depth held)"
         return U_new, X_new, fail, ""
 
-    def _motion(self, polygons, s0, moving, age_s):
+    def _motion(self, polygons, x, moving, age_s):
         """(A, B, counts, g, B_plan): the inflated faces of the polygons, a moving one grown by
         c age_s (B - c age_s, module doc); g = c dt, its growth per step of the lookahead; and
         the faces the reference planner routes around: grown by c tau, once per FaceCache
-        rebuild, so the planner's graph stays cached between LiDAR frames (liveness only)."""
+        rebuild, so the planner's graph stays cached between LiDAR frames (liveness only).
+        More polygons than ``max_polygons``: those the car cannot reach within the horizon
+        (the bound of :meth:`_reachable` with the largest step d over the horizon) are dropped
+        before any are merged (:class:`services.control.faces.FaceCache`)."""
         age = float(age_s)
         if not math.isfinite(age):
             raise ValueError(f"age_s must be finite, got {age_s!r}")
@@ -226,7 +349,12 @@ class SafeController:
             if m.shape != (len(polygons),):
                 raise ValueError(f"moving must hold one flag per polygon ({len(polygons)}), got {m.shape}")
             speeds = np.where(m, float(self.config.obstacle_speed_mps), 0.0)
-        A, B0, counts, c = self._faces(polygons, s0, speeds)
+        reach = None
+        if len(polygons) > self.config.max_polygons:
+            cs = np.zeros(len(polygons)) if speeds is None else speeds
+            d = self.model.max_step_m(x, self._u_lim, self._x_lo, self._x_hi)
+            reach = self._reach * (d + cs * float(self.config.dt)) + cs * max(age, 0.0)
+        A, B0, counts, c = self._faces(polygons, x[self._s], speeds, reach)
         if not c.any():
             return A, B0, counts, c, B0
         if self._plan_faces[0] is not B0:
@@ -255,12 +383,12 @@ class SafeController:
                   or A.flags.writeable or B.flags.writeable):
             p[lay["A"]], p[lay["B"]] = A.reshape(-1), B.reshape(-1)
             c.faces = (A, B)
-        p[lay["grow"]] = grow
+        p[lay["grow"]], p[lay["wsteps"]], p[lay["vcap"]] = grow, self._w, self._vcap
         try:
             c.eval()
         except RuntimeError as exc:                               # a plugin that throws
             return None, None, f"{self.config.solver} failed: " + str(exc).splitlines()[0]
-        viol, n_finite, short = c.check.tolist()
+        viol, n_finite, short, self._sigma = c.check.tolist()
         if n_finite != c.n_out:
             return None, None, f"{self.config.solver} returned non-finite values"
         if not viol <= self.config.feasibility_tol:                # NaN fails too
@@ -270,7 +398,8 @@ class SafeController:
         if n and not short <= self.config.feasibility_tol:         # NaN fails too
             if self.model.linear:
                 return None, None, f"applied step misses the DCBF by {short:.2e} m"
-            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short, grow_all)
+            relaxed = grow_all * self._w[1] - self._sigma * (grow_all > 0.0)
+            return self._shorten(x, U_new, X_new, A_all, B_all, h0_all, hbar0_all, short, relaxed)
         return U_new, X_new, ""
 
     def _shorten(self, x, U, X, A, B, h0, hbar0, short, grow):
