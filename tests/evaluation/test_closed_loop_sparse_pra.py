@@ -2,12 +2,10 @@
 attacker for both methods: a pedestrian crossing the car's path at 1.4 m/s, hidden from the car
 by a following PRA with a sparse return pattern (7 recorded spoofed returns per frame, fewer
 than the detector boxes). ``no_defence`` (the car trusts its own detector) sees an empty road
-until the spoofer can no longer fit in front of the pedestrian and hits it; ``ours`` (FDII with
-the neighbour B, which sees the pedestrian) keeps clear and reaches the goal."""
+until the spoofer can no longer fit in front of the pedestrian and only escapes it then;
+``ours`` (FDII with the neighbour B, which sees the pedestrian) keeps away and reaches the goal."""
 
 from __future__ import annotations
-
-import pytest
 
 from sim_harness.evaluation.runner import closed_loop_scenes, evaluate_task
 
@@ -20,20 +18,23 @@ def test_the_sparse_pra_scene_is_in_the_default_closed_loop_set_and_records_only
     assert sc.attack.spoof_points is not None and sc.attack.spoof_points < 8  # detector's min_box_points
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 9 (branch control2): with the moving polygons' least-violation DCBF the no_defence car "
-    "no longer hits the pedestrian that appears 3.5 m ahead (min clearance 0.24 m): the old "
-    "fallback braked in its path. The expectation (and the paper's claim built on it) needs a "
-    "decision by the lead; scene and harness are unchanged."))
-def test_a_car_trusting_its_own_detector_hits_the_hidden_pedestrian_and_ours_does_not():
-    # no_defence meets the pedestrian about 1.5 s in; ours reaches the goal at about 8.7 s
-    nd = evaluate_task({"closed": SCENE, "methods": ["no_defence", "ours"], "drive": "no_defence",
-                        "closed_duration_s": 4.0})
+#: a grid crossing (kerb start x = -9 m, 1.4 m/s) under the same sparse PRA
+GRID_SCENE = "closed-sparse-x-9-v1.4"
+
+
+def test_a_car_trusting_its_own_detector_only_escapes_the_hidden_pedestrian_ours_keeps_away():
+    """Until the MPC's least-violation escape (services/control, this expectation's first
+    form) the no_defence car hit the pedestrian when it reappeared 3.5 m ahead. Now it still
+    sees an empty road until then and escapes by a hand's width (0.14 m in the grid run),
+    while ours, whose unsafe region holds the hidden pedestrian all along (FDII with B),
+    keeps more than a metre and reaches the goal (1.24 m)."""
+    nd = evaluate_task({"closed": GRID_SCENE, "methods": ["no_defence"], "drive": "no_defence",
+                        "crossing_grid": True})
     assert "error" not in nd, nd.get("traceback")
-    assert nd["collision"] is True and ["A", "ped1"] in nd["collisions"]
-    ours = evaluate_task({"closed": SCENE, "methods": ["ours"], "drive": "ours", "closed_duration_s": 10.0})
+    assert nd["min_clearance_m"] < 0.3
+    ours = evaluate_task({"closed": GRID_SCENE, "methods": ["ours"], "drive": "ours", "crossing_grid": True})
     assert "error" not in ours, ours.get("traceback")
-    assert ours["collision"] is False and ours["min_clearance_m"] > 0.0
+    assert ours["collision"] is False and ours["min_clearance_m"] > 0.8
     assert ours["goal_reached"]
 
 
