@@ -83,16 +83,27 @@ class FaceCache:
                 if n_near <= self.P:
                     sel, merged = np.sort(order[:self.P]), None
                 else:                           # too many reachable: superset of the farthest
-                    rest = np.vstack([polys[i] for i in order[self.P - 1:n_near]])
-                    a, b = poly.half_planes(poly.convex_hull(rest), self.F)
-                    sel = np.sort(order[:self.P - 1])
-                    merged = (a, poly.inflate(b, self.r)), c_in[order[self.P - 1:n_near]].max()
-            sel_key = key + sel.tobytes() + (b"m" if merged else b"")
+                    # static (c = 0: walls, hard rows) and moving content are merged apart, so
+                    # a wall never shares a hull with a polygon whose rows the slack relaxes
+                    # (review of the merge); two slots when both kinds are left over
+                    k = self.P - 1
+                    rest = order[k:n_near]
+                    if self.P >= 2 and (c_in[rest] > 0).any() and (c_in[rest] == 0).any():
+                        k = self.P - 2
+                        rest = order[k:n_near]
+                    groups = [g for g in (rest[c_in[rest] == 0], rest[c_in[rest] > 0]) if g.size] \
+                        if self.P >= 2 else [rest]
+                    sel, merged = np.sort(order[:k]), []
+                    for g in groups:
+                        a, b = poly.half_planes(poly.convex_hull(np.vstack([polys[i] for i in g])), self.F)
+                        merged.append(((a, poly.inflate(b, self.r)), float(c_in[g].max())))
+            sel_key = key + sel.tobytes() + (b"m%d" % len(merged) if merged else b"")
             if sel_key == self._sel_key:
                 return self._out
             self._sel_key = sel_key
-            planes = [planes[i] for i in sel] + ([merged[0]] if merged else [])
-            c = np.append(c_in[sel], [merged[1]] if merged else [])
+            merged = merged or []
+            planes = [planes[i] for i in sel] + [m[0] for m in merged]
+            c = np.append(c_in[sel], [m[1] for m in merged])
         else:
             self._sel_key = None
         A, B = np.empty((len(planes), self.F, 2)), np.empty((len(planes), self.F))

@@ -66,7 +66,8 @@ by sigma m"; the applied step is checked against eq. 5 relaxed by the same sigma
 
 Hold. Escaping at full effort is right for a car in motion, not for one that can be at rest
 after this step (passive safety: it may stop instead). When the bound cannot be kept and
-the car is stoppable (or was held the step before), the lookahead's growth is held as a
+the car is stoppable (only then: a held car that sped up is no longer held; review of the
+hold), the lookahead's growth is held as a
 static margin (eq. 5 on the polygon grown by c (age_s + tau), no growth within the horizon)
 with a depth floor F (:meth:`SafeController._hold`, :meth:`SafeController._track_floor`):
 the depth D <= 0 in that margin, certified as F = D on every step where the bound is kept
@@ -172,7 +173,6 @@ class SafeController:
         self._U: np.ndarray | None = None
         self._X: np.ndarray | None = None
         self._sigma = 0.0
-        self._held = False
         self._floor: float | None = None
         self._rebase = False
         self._w = self._w_full
@@ -219,7 +219,7 @@ class SafeController:
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
         self._w, self._vcap = self._w_full, np.inf
         U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-        sigma, held = self._sigma, False
+        sigma = self._sigma
         if not fail and grow.any() and self._stoppable(x):
             # passive safety: the content may walk for as long as the car takes to stop; a car
             # that can be, and stays, at rest-able speed after this step (every speed component
@@ -235,16 +235,14 @@ class SafeController:
             self._track_floor(hbar0, grow, age_s, sigma)
         if not fail and sigma > self.config.feasibility_tol:
             note += f" (walking-speed bound relaxed by {sigma:.3f} m: least violation)"
-            if self._held or self._stoppable(x):
+            if self._stoppable(x):
                 held_try = self._hold(x, xr, wq, wf, A, B, s0, grow, age_s)
                 if held_try is not None:
                     U_new, X_new, note_h = held_try
-                    held = True
                     note = (" (walking-speed bound not keepable, car stoppable: lookahead held "
                             "as a static margin, depth " + note_h + ")")
         if fail:
             return self._brake(x, t0, fail, min_hbar)
-        self._held = held
         self._U, self._X = U_new, X_new
         return ControlResult(u=U_new[:nu].copy(), degraded=False, reason=(reason + note).strip(),
                              solve_ms=(time.perf_counter() - t0) * 1e3,

@@ -149,3 +149,48 @@ def test_more_polygons_than_slots_keeps_a_reachable_one():
     assert len(B) == 2
     hb = (A @ np.array([0.0, 1.5]) + B).max(axis=1)                 # a point next to `close`
     assert hb.min() < 0.0                                           # still covered
+
+
+def test_a_merged_superset_never_mixes_a_wall_with_moving_content():
+    """Review of the merge: with more reachable polygons than slots, the walls (speed 0, hard
+    rows) and the moving polygons (speed > 0, rows the least-violation slack relaxes) are
+    merged apart, so no wall's rows become soft; every input stays covered by a polygon of at
+    least its own speed (the walls' hull may cover the pedestrian between them too)."""
+    from services.control.faces import FaceCache
+
+    cache = FaceCache(max_polygons=2, max_faces=16, ego_radius_m=1.0)
+    s0 = np.zeros(2)
+    wall_a = np.array([[-5.0, 1.5], [5.0, 1.5], [5.0, 2.0], [-5.0, 2.0]])       # the nearest
+    wall_b = np.array([[-5.0, -3.5], [5.0, -3.5], [5.0, -3.0], [-5.0, -3.0]])
+    ped = poly.regular_polygon((4.5, 0.0), 0.3, 8)                              # the farthest
+    A, B, counts, c = cache([wall_a, ped, wall_b], s0, [0.0, 1.5, 0.0], np.full(3, 50.0))
+    assert len(B) == 2 and sorted(c.tolist()) == [0.0, 1.5]
+    for pts, speed in ((wall_a, 0.0), (wall_b, 0.0), (ped, 1.5)):
+        covering = [k for k in range(len(B)) if ((A[k] @ pts.T + B[k][:, None]) <= 1e-9).all()]
+        assert any(c[k] >= speed for k in covering)      # its growth is kept
+        if speed == 0.0:  # a wall lies in a static hull (hard rows), not only in a moving one
+            assert any(c[k] == 0.0 for k in covering)
+
+
+@pytest.mark.parametrize("speed,gap,goal", [(1.4, 0.2, (8.0, 0.0)), (1.1, 0.1, (8.0, -1.0))])
+def test_a_held_car_that_sped_up_is_not_held_again(speed, gap, goal):
+    """Review of the hold: a pedestrian walks at a car resting just outside its 2.5 m margin.
+    The hold (a static margin, no walking-speed growth) is for a car that can stop within a
+    step; a held car used to stay held after it sped up (1.2-1.8 m/s) and was hit while
+    moving. Now the pedestrian never reaches the car's disc (FDII's polygon is the frame's,
+    10 Hz, the truth moves every step)."""
+    dt, frame, r = 0.03, 0.1, 2.5
+    ctrl = SafeController(MpcConfig(prebuild=False, ego_radius_m=r))
+    model = double_integrator(dt)
+    x = np.zeros(4)
+    start = np.array([0.0, r + 0.3 + gap])
+    worst = np.inf
+    for k in range(200):
+        t = k * dt
+        tf = np.floor(t / frame + 1e-9) * frame
+        seen = poly.regular_polygon(start + [0.0, -speed * tf], 0.3, 12)
+        res = ctrl.step(x, [seen], np.array(goal), [True], t - tf)
+        x = model.f(x, res.u)
+        true_now = poly.regular_polygon(start + [0.0, -speed * (t + dt)], 0.3, 12)
+        worst = min(worst, poly.segment_distance(x[:2], x[:2], true_now) - r)
+    assert worst >= 0.0, worst
