@@ -674,14 +674,15 @@ def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wa
         return none
     q, n = tree_w.data[jj], target_wall_normals[jj]
     w, vecs = np.linalg.eigh(n.T @ n)
-    az = np.sort(np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0]))
-    order = np.argsort(np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0]), kind="stable")
+    bearing = np.arctan2(q[:, 1] - sxy[1], q[:, 0] - sxy[0])
+    order = np.argsort(bearing, kind="stable")
+    az = bearing[order]
     win = math.radians(cfg.spoof_window_deg)
     az2 = np.concatenate([az, az + 2.0 * math.pi])
     ends = np.searchsorted(az2, az + win, side="right")     # window [az_i, az_i + win]
     # the residuals of j's matched wall returns against the victim's, along each normal
-    r = ((source_wall_xy[ok] - tree_w.data[j[ok]]) * target_wall_normals[j[ok]]).sum(axis=1)
     n_src = target_wall_normals[j[ok]]
+    r = ((source_wall_xy[ok] - tree_w.data[j[ok]]) * n_src).sum(axis=1)
     out = []
     for i in range(2):
         v = vecs[:, i]
