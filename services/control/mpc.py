@@ -219,8 +219,8 @@ class SafeController:
             reason = f"recovering: inside inflated margin of polygon {k} by {-min_hbar:.3f} m"
         self._w, self._vcap = self._w_full, np.inf
         U_new, X_new, fail, note = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-        sigma = self._sigma
-        if not fail and grow.any() and self._stoppable(x):
+        sigma, stoppable = self._sigma, self._stoppable(x)
+        if not fail and grow.any() and stoppable:
             # passive safety: the content may walk for as long as the car takes to stop; a car
             # that can be, and stays, at rest-able speed after this step (every speed component
             # within one step's input bound at x[1]) needs one step of growth only. Each plan is
@@ -235,7 +235,7 @@ class SafeController:
             self._track_floor(hbar0, grow, age_s, sigma)
         if not fail and sigma > self.config.feasibility_tol:
             note += f" (walking-speed bound relaxed by {sigma:.3f} m: least violation)"
-            if self._stoppable(x):
+            if stoppable:
                 held_try = self._hold(x, xr, wq, wf, A, B, s0, grow, age_s)
                 if held_try is not None:
                     U_new, X_new, note_h = held_try
