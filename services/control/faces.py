@@ -33,7 +33,8 @@ class FaceCache:
     can be constrained, see ``SafeController._reachable``), the first P are kept (dropping the
     rest changes no constraint of the QP); otherwise the unreachable ones are dropped and, if
     still more than P remain, the nearest P-1 are kept and the rest merged into their convex
-    hull (a superset, moving at the largest speed of the polygons merged). Without ``reach``
+    hull (a superset, moving at the largest speed of the polygons merged; static and moving
+    polygons merged apart, into two hulls, when both are left over). Without ``reach``
     every polygon counts as reachable. The choice depends on the ego position; it is made per
     call and the arrays are kept while it is the same.
     """
@@ -76,12 +77,12 @@ class FaceCache:
             if far[self.P:].all():
                 # what lies beyond the first P (the caller's order, nearest first) cannot
                 # constrain any step of the horizon: keep the first P, drop the rest (exact)
-                sel, merged = np.arange(self.P), None
+                sel, merged = np.arange(self.P), []
             else:
                 order = np.argsort(np.where(far, np.inf, hb), kind="stable")
                 n_near = int((~far).sum())
                 if n_near <= self.P:
-                    sel, merged = np.sort(order[:self.P]), None
+                    sel, merged = np.sort(order[:self.P]), []
                 else:                           # too many reachable: superset of the farthest
                     # static (c = 0: walls, hard rows) and moving content are merged apart, so
                     # a wall never shares a hull with a polygon whose rows the slack relaxes
@@ -101,7 +102,6 @@ class FaceCache:
             if sel_key == self._sel_key:
                 return self._out
             self._sel_key = sel_key
-            merged = merged or []
             planes = [planes[i] for i in sel] + [m[0] for m in merged]
             c = np.append(c_in[sel], [m[1] for m in merged])
         else:
