@@ -402,10 +402,10 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
                 gate = max(cfg.final_gate_m, gate * 0.7)
             elif small:
                 break
-        po = rel_o @ _rot(th).T + c + t
-        pinned = wall_pins(tree_w, tw_n, rel_w @ _rot(th).T + c + t, target_sensor_xy, cfg)
-        off, margin = translation_peak(to, po, prior_position_m, cfg,
-                                       (nrm_o, s_nrm @ _rot(th).T) if orient else None, pinned)
+        R = _rot(th)
+        po, pn = rel_o @ R.T + c + t, s_nrm @ R.T   # the source at the estimate (kept on break)
+        pinned = wall_pins(tree_w, tw_n, rel_w @ R.T + c + t, target_sensor_xy, cfg)
+        off, margin = translation_peak(to, po, prior_position_m, cfg, (nrm_o, pn) if orient else None, pinned)
         if margin < cfg.min_peak_margin:
             return Registration(False, f"ambiguous translation (peak margin {margin:.1f} < {cfg.min_peak_margin})")
         if float(np.hypot(*off)) <= 1.5 * cfg.cell_m:
@@ -414,8 +414,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     else:
         return Registration(False, "the translation peak and the ICP estimate do not agree")
     if orient and cfg.min_body_support > 0:
-        body = body_support(tree_o, nrm_o, n_free, rel_o @ _rot(th).T + c + t, s_nrm @ _rot(th).T, ns_free,
-                            cfg.final_gate_m)
+        body = body_support(tree_o, nrm_o, n_free, po, pn, ns_free, cfg.final_gate_m)
         if body < cfg.min_body_support:
             return Registration(False, f"the vehicles' bodies support it with {body} returns "
                                        f"(< {cfg.min_body_support})")
@@ -423,8 +422,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         # LiDAR is honest, the outline exact in the victim's frame); they must be there and
         # pin the translation in every direction (a compromised victim LiDAR can copy its
         # other returns elsewhere, never j's returns on the victim's car)
-        count, pin, share = anchor_support(to[n_free:], nrm_o[n_free:], rel_o[:ns_free] @ _rot(th).T + c + t,
-                                           s_nrm[:ns_free] @ _rot(th).T, cfg.final_gate_m,
+        count, pin, share = anchor_support(to[n_free:], nrm_o[n_free:], po[:ns_free], pn[:ns_free], cfg.final_gate_m,
                                            prior_position_m + cfg.final_gate_m, pinned,
                                            math.radians(cfg.max_anchor_face_deg))
         if count < cfg.min_anchor_returns or pin < cfg.min_anchor_pin or share < cfg.min_anchor_share:
