@@ -12,6 +12,7 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, body_point_mask
 from services.perception.cluster import grid_components, split_labels
 from services.perception.config import PerceptionConfig
+from services.perception.front_bound import front_range_bound
 from services.perception.geometry import halfplanes, hbar
 from services.perception.observation import observe_above
 from services.perception.occupied_area import Area, occupied_areas_many, zeta_pose
@@ -137,7 +138,8 @@ class _Groups:
     sensor_xyz: np.ndarray
     ranges_m: np.ndarray
     free: FreeSpace
-    groups: list[tuple[np.ndarray, np.ndarray, str, int]]
+    groups: list[tuple[np.ndarray, np.ndarray, str, int, np.ndarray]]
+    """(points, full-scan columns, tag, index, front_bound.front_range_bound per point)."""
     n_body: int
     n_box: int
     n_points: int
@@ -162,8 +164,9 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
         replace(s, pose_position_stddev_m=nb.map_pose_stddev[0], pose_yaw_stddev_rad=nb.map_pose_stddev[1])
     on_map = map_mask_bounded(obs.points_m, static_map, sensor_xyz, s_map, config.map_margin_m, config.k_sigma)
     pts, col = obs.points_m[~on_map], obs.column[~on_map]
+    front = front_range_bound(r, s, nb.column_start, obs.channel[~on_map], col, float(sensor_xyz[2]), config.zeta_z_m)
     free = np.ones(pts.shape[0], dtype=bool)
-    groups: list[tuple[np.ndarray, np.ndarray, str, int]] = []
+    groups: list[tuple[np.ndarray, np.ndarray, str, int, np.ndarray]] = []
     for i, kb in enumerate(known_bodies):
         if kb.vehicle_id == nb.vehicle_id:
             continue
@@ -172,9 +175,9 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
         m = np.nonzero(body_point_mask(pts, kb, body_tolerance_m(pts, kb, s, sensor_xyz, config), free))[0]
         if m.size:
             free[m] = False
-            groups.append((pts[m], col[m], "body", i))
+            groups.append((pts[m], col[m], "body", i, front[m]))
     n_body = len(groups)
-    rest, rest_col = pts[free], col[free]
+    rest, rest_col, rest_front = pts[free], col[free], front[free]
     labels, k = grid_components(rest[:, :2], config.cluster_cell_m) if rest.shape[0] else (np.zeros(0, int), 0)
     clusters = split_labels(labels, k)
     owner = match_clusters(rest[:, :2], clusters, victim, s, sensor_xyz, config, box_planes)
@@ -183,9 +186,10 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
         claimed[cis] = True
     for bi, cis in owner.items():
         ix = np.concatenate([clusters[c] for c in cis])
-        groups.append((rest[ix], rest_col[ix], "obstacle", bi))
+        groups.append((rest[ix], rest_col[ix], "obstacle", bi, rest_front[ix]))
     n_box = len(groups)
-    groups += [(rest[c], rest_col[c], "residual", ci) for ci, c in enumerate(clusters) if not claimed[ci]]
+    groups += [(rest[c], rest_col[c], "residual", ci, rest_front[c]) for ci, c in enumerate(clusters)
+               if not claimed[ci]]
     return _Groups(sensor_xyz, r, fs, groups, n_body, n_box, int(pts.shape[0]), rest[:, :2])
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from proto.scan import SensorModel
 from services.perception.geometry import (EMPTY, clip_convex, convex_hull, convex_hull_many, halfplanes,
                                           halfplanes_many, inflate, inflate_many, point_distance, regular_polygon)
+from services.perception.front_bound import front_candidates
 from services.perception.oblique_projection import oblique_projection, vertical_projection
 from services.perception.simplify import simplify_outer, simplify_outer_many
 
@@ -155,18 +156,23 @@ def _hull_candidates_by_column(p: np.ndarray, s: np.ndarray, max_range_m: float,
 
 def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, source_vehicle: str,
                   tag: str, index: int, k_sigma: float, with_pose: bool = True,
-                  extra_inflation_m: float = 0.0, columns: np.ndarray | None = None) -> Area:
+                  extra_inflation_m: float = 0.0, columns: np.ndarray | None = None,
+                  front_m: np.ndarray | None = None) -> Area:
     """U_jk: convex hull of P(O^b_k) cup O^p_k, inflated by zeta_h (Lemma 1 contains the footprint).
 
     The hull is first replaced by a conservative outer approximation within SIMPLIFY_M of it
     (a superset, so Lemma 1 still holds; far fewer half-planes for the scan match and clips).
     ``columns`` (each point's full-scan column, -1 off-grid) lets the hull skip the points
-    that lie between others on their beam's ray (radial_extremes).
+    that lie between others on their beam's ray (radial_extremes). ``front_m`` (each point's
+    front_bound.front_range_bound) adds the vertical beam gap's candidates
+    (front_bound.front_candidates), without which Lemma 1 needs two rings on the obstacle.
     """
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     if p.shape[0] == 0:
         return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
     cand, z = _hull_input(p, sensor_xyz, sensor, k_sigma, with_pose, columns)
+    if front_m is not None:
+        cand = np.concatenate([cand, front_candidates(p, front_m, sensor_xyz, z)])
     hull = simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6)
     z += extra_inflation_m
     poly = inflate(hull, max(z, 1e-3))
@@ -194,10 +200,11 @@ def _hull_input(p: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_si
     return cand, zeta_h(p, s, sensor, k_sigma, with_pose)
 
 
-def occupied_areas(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor_xyz: np.ndarray,
+def occupied_areas(groups: list[tuple], sensor_xyz: np.ndarray,
                    sensor: SensorModel, source_vehicle: str, k_sigma: float) -> list[Area]:
     """occupied_area for several obstacles of one sensor at once: ``groups`` of (points,
-    full-scan columns, tag, index). The same areas as one call each.
+    full-scan columns, tag, index[, front_m]). The same areas as one call each (``front_m``,
+    if given and not None, is occupied_area's).
 
     Groups with at least 16 on-grid points get their hull candidates (radial_extremes) and
     zeta_h in one vectorised pass over all of them, keyed by (group, column); the rest, and
@@ -221,15 +228,30 @@ def occupied_areas_many(batches: list[tuple[list, np.ndarray, SensorModel, str]]
     return outs
 
 
-def _hull_inputs_many(groups: list[tuple[np.ndarray, np.ndarray, str, int]], sensor_xyz: np.ndarray,
+def _hull_inputs_many(groups: list[tuple], sensor_xyz: np.ndarray,
                       sensor: SensorModel, source_vehicle: str, k_sigma: float
                       ) -> tuple[list[Area | None], dict[int, tuple[np.ndarray, float]]]:
-    """occupied_areas up to the hull: (the areas of empty groups, {group: (hull candidates, zeta_h)})."""
+    """occupied_areas up to the hull: (the areas of empty groups, {group: (hull candidates, zeta_h)}),
+    the candidates with the vertical gap's (front_bound) of the groups that carry ``front_m``."""
+    out, hull_in = _hull_inputs_plain(groups, sensor_xyz, sensor, source_vehicle, k_sigma)
+    for g, (cand, z) in hull_in.items():
+        bound = groups[g][4] if len(groups[g]) > 4 else None
+        if bound is not None:
+            front = front_candidates(groups[g][0], bound, sensor_xyz, z)
+            if front.shape[0]:
+                hull_in[g] = (np.concatenate([cand, front]), z)
+    return out, hull_in
+
+
+def _hull_inputs_plain(groups: list[tuple], sensor_xyz: np.ndarray,
+                       sensor: SensorModel, source_vehicle: str, k_sigma: float
+                       ) -> tuple[list[Area | None], dict[int, tuple[np.ndarray, float]]]:
+    """_hull_inputs_many without the vertical gap's candidates."""
     s = np.asarray(sensor_xyz, dtype=np.float64)
     out: list[Area | None] = [None] * len(groups)
     hull_in: dict[int, tuple[np.ndarray, float]] = {}
     fast, small = [], []
-    for g, (pts, cols, tag, index) in enumerate(groups):
+    for g, (pts, cols, tag, index, *_) in enumerate(groups):
         cols = np.asarray(cols)
         n_on = int((cols >= 0).sum())
         if pts.shape[0] and n_on >= 16 and cols.max() < sensor.columns:
@@ -329,7 +351,7 @@ def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, 
     zs = [hull_in[g][1] for g in gs]
     polys = inflate_many(hulls, [max(z, 1e-3) for z in zs])
     for (bi, g), z, poly, (a, b) in zip(gs, zs, polys, halfplanes_many(polys)):
-        _, _, tag, index = groups[bi][g]
+        tag, index = groups[bi][g][2], groups[bi][g][3]
         out[bi][g] = Area(poly, a, b, source_vehicle[bi], tag, index, float(z))
 
 

@@ -11,6 +11,7 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, as_known_bodies, body_point_mask
 from services.perception.config import PerceptionConfig
 from services.perception.detector import Box, Detector, detect_with_fits, fit_box, geometric_detector
+from services.perception.front_bound import front_range_bound
 from services.perception.geometry import hbar
 from services.perception.observation import Observation, observe, observe_above
 from services.perception.occupied_area import occupied_area, occupied_areas, zeta_pose, zeta_r
@@ -42,6 +43,10 @@ class Perception:
     known_bodies: tuple[KnownBody, ...] = field(default_factory=tuple)
     box_areas_m: dict = field(default_factory=dict, repr=False)
     """U_Ak already built from box k's final points (by absorb_fragments), by (box index, k_sigma)."""
+    front_m: np.ndarray | None = field(default=None, repr=False)
+    """Per point of ``points_m``, front_bound.front_range_bound: how near the sensor the
+    obstacle holding it may begin, from the beams below it in its column (+inf: no bound).
+    The occupied areas use it to hold an obstacle's front across the vertical beam gap (Lemma 1)."""
 
     @property
     def sensor_xyz(self) -> np.ndarray:
@@ -69,7 +74,8 @@ def body_tolerance_m(points_m: np.ndarray, body: KnownBody, sensor: SensorModel,
 
 def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[np.ndarray], sensor: SensorModel,
                      sensor_xyz: np.ndarray, config: PerceptionConfig, columns: np.ndarray | None = None,
-                     built: dict | None = None, grown: set | None = None) -> list[np.ndarray]:
+                     built: dict | None = None, grown: set | None = None, front_m: np.ndarray | None = None
+                     ) -> list[np.ndarray]:
     """Merge residual fragments lying in a box's own occupied area U_Ak into that box (in place).
 
     Far objects are sampled more sparsely than the grid cell, so a car's far roof edge can
@@ -77,7 +83,7 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
     occupy or shadow (U_Ak from this sensor), so they belong to that obstacle.
     Returns the residual clusters left. ``built``, if given, receives {k: U_Ak} for the boxes
     whose area was built here and that absorbed nothing (their final U_Ak); ``grown`` the
-    indices of the boxes that absorbed a fragment.
+    indices of the boxes that absorbed a fragment. ``front_m``: per point, occupied_area's.
     """
     if not box_idx or not res_idx:
         return res_idx
@@ -95,8 +101,8 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
               | (np.array(b_hi)[:, None, :] < np.array(c_lo)[None, :, :] - 3.0).any(axis=2))
     need = np.nonzero(reach.any(axis=1))[0].tolist()
     areas: dict[int, object] = dict(zip(need, occupied_areas(
-        [(pts[box_idx[k]], columns[box_idx[k]], "obstacle", k) for k in need], sensor_xyz, sensor, "self",
-        config.k_sigma)))
+        [(pts[box_idx[k]], columns[box_idx[k]], "obstacle", k, None if front_m is None else front_m[box_idx[k]])
+         for k in need], sensor_xyz, sensor, "self", config.k_sigma)))
     left: list[np.ndarray] = []
     for c, lo, hi in zip(res_idx, c_lo, c_hi):
         q = pts[c]
@@ -105,7 +111,8 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
                 continue
             if k not in areas:
                 areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k,
-                                         config.k_sigma, columns=columns[bi])
+                                         config.k_sigma, columns=columns[bi],
+                                         front_m=None if front_m is None else front_m[bi])
             # points_in_convex(q, U_Ak, cell) with U_Ak's own half-planes (halfplanes_many: the same values)
             if (hbar(q[:, :2], areas[k].a_l, areas[k].b_l) <= config.cluster_cell_m).all():
                 box_idx[k] = np.concatenate([box_idx[k], c])
@@ -163,6 +170,7 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     n_ground = _valid_returns(up.ranges_m, extra_points_m, sensor) - pts.shape[0]
     keep = np.nonzero(~w)[0]
     pts, ch, col = pts[keep], ch[keep], col[keep]
+    front = front_range_bound(up.ranges_m, sensor, column_start, ch, col, float(up.sensor_xyz[2]), config.zeta_z_m)
     kbs = list(as_known_bodies(known_bodies))
     own_mask = np.zeros(pts.shape[0], dtype=bool)
     if body_pose is not None and body is not None:
@@ -192,7 +200,7 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     built: dict = {}
     grown: set = set()
     res_idx = absorb_fragments(pts, box_idx, [rest[c] for c in res_cl], sensor, obs.sensor_xyz, config, col,
-                               built, grown)
+                               built, grown, front)
     # B_k of a box that absorbed nothing is the detector's fit of the same points
     boxes = [replace(f, indices=i) if f is not None and k not in grown else fit_box(pts[i], i)
              for k, (i, f) in enumerate(zip(box_idx, fits))]
@@ -201,7 +209,8 @@ def perceive(ranges_m: np.ndarray, extra_points_m: np.ndarray | None, sensor: Se
     small = [c for c in res_cl if c.size < config.min_residual_points]
     clutter = np.concatenate(small) if small else np.zeros(0, np.int64)
     return Perception(obs, sensor, pose, pts, ch, col, boxes, bodies, residual, clutter,
-                      int(n_ground), int(w.sum()), tuple(kbs), {(k, config.k_sigma): a for k, a in built.items()})
+                      int(n_ground), int(w.sum()), tuple(kbs), {(k, config.k_sigma): a for k, a in built.items()},
+                      front)
 
 
 def _valid_returns(r: np.ndarray, extra_points_m: np.ndarray | None, sensor: SensorModel) -> int:

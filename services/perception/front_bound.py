@@ -1,0 +1,95 @@
+"""Lemma 1 across the vertical beam gap: how far toward the sensor an obstacle can begin.
+
+Lemma 1's inflation zeta_r = d * (angular step) bounds the gap between neighbouring samples
+on a surface facing the sensor. Along a near-horizontal surface (the top of a low box hit by
+one ring) the gap between two rings is not d * dEl but grows like d / tan(grazing angle):
+the ring below may pass in front of the obstacle and meet the ground metres short of it, so
+the obstacle's front can lie anywhere between that ground return and the first ring that
+hit it, and hull(P(O) cup O^p) + zeta_h does not contain it.
+
+The bound used here, for an obstacle that is a vertical prism (a convex footprint, extruded
+from the ground to at least the height of every return on it): let point o lie on it at
+horizontal distance d from the sensor, returned by beam c, and let beam b be any beam of the
+same column below c that returned at horizontal range r_b (the beam next below c is used). At the obstacle's front x_f < d,
+beam b is below beam c, and beam c is above o's height only if it descends (then b either
+hits the front face, r_b <= x_f, or passes over the front edge and meets the obstacle's top,
+which is an obstacle return of the same object nearer than d, bounded in turn by its own
+lower beams); a rising beam c is below o's height at x_f and so is b, which then hits the
+face. So the front is at least min(d, r_b) from the sensor, and the candidate point at range
+r_b on o's ray makes the hull contain the footprint's near part (zeta_r still covers the
+columns either side).
+
+Where beam b was stopped by something above zeta^z (another object X in front), the stretch
+of b's ray behind X down to the ground, out to b's ground reach G_b = z_s / tan(-phi_b), is
+X's shadow, which X's own area holds (its oblique projections, Lemma 1 for X); only what
+lies beyond G_b is o's to hold, so the bound there is G_b (none if G_b >= d, or b does not
+descend). Reaching for r_b instead would join o's area to X's across X's shadow and mix
+their evidence in the scan match.
+
+Where the beam next below c has no return, no bound is taken: a descending beam without a
+return is a drop-out or a return an attacker removed (PRA), not an observation of free
+space, and reaching past it to a lower beam would stretch the area over the removed beams
+(the scan match judges those); the area is then the paper's hull + zeta_h. For the lowest
+channel nothing in the scan bounds the front either: the sensor's blind zone under its
+lowest beam is outside Lemma 1's claim, here as in the paper.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from proto.scan import SensorModel
+
+
+def front_range_bound(ranges_m: np.ndarray, sensor: SensorModel, column_start: int, channel: np.ndarray,
+                       column: np.ndarray, sensor_z_m: float, zeta_z_m: float) -> np.ndarray:
+    """The front bound per point (module docstring): from the beam b next below the point's
+    beam (by elevation) in the same column, returned at horizontal range r_b and height z_b:
+    r_b if z_b <= zeta^z (the ground, or what reads as ground), else b's ground reach G_b
+    (+inf for a beam that does not descend); +inf where b has no return or there is no b.
+
+    ``ranges_m`` is the (channels x width) image the points came from, its first column the
+    full-scan column ``column_start``; ``channel``/``column`` each point's beam (full-scan
+    column; -1 for off-grid points, which get +inf); ``sensor_z_m`` the sensor's height.
+    """
+    r = np.asarray(ranges_m, dtype=np.float64)
+    ch = np.asarray(channel, dtype=np.intp)
+    col = np.asarray(column, dtype=np.intp)
+    out = np.full(ch.shape[0], np.inf)
+    if r.ndim != 2 or r.shape[1] == 0 or ch.size == 0:
+        return out
+    el = np.asarray(sensor.elevation_rad, dtype=np.float64)
+    order = np.argsort(el, kind="stable")  # rank k = k-th lowest beam
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    rs = r[order]
+    es = el[order]
+    valid = (rs > 0) & (rs <= sensor.max_range_m)  # NaN compares False: no return
+    with np.errstate(invalid="ignore"):
+        horiz = rs * np.cos(es)[:, None]
+        low = sensor_z_m + rs * np.sin(es)[:, None] <= zeta_z_m
+    with np.errstate(divide="ignore"):
+        reach = np.where(es < 0, sensor_z_m / np.tan(-es), np.inf)
+    bound = np.where(valid, np.where(low, horiz, reach[:, None]), np.inf)
+    w = (col - column_start) % sensor.columns
+    on = (ch >= 0) & (col >= 0) & (w < r.shape[1])
+    on[on] = rank[ch[on]] > 0
+    out[on] = bound[rank[ch[on]] - 1, w[on]]
+    return out
+
+
+def front_candidates(points_m: np.ndarray, front_m: np.ndarray, sensor_xyz: np.ndarray, zeta_h_m: float
+                     ) -> np.ndarray:
+    """The hull candidates of the vertical gap (module docstring): for every point o at
+    horizontal distance d whose lower beam returned at r_b < d - zeta_h, the point at range
+    r_b on o's ray (x, y). Points with d - r_b <= zeta_h need none: the inflation by zeta_h
+    around o already covers that stretch of the ray."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    lo = np.asarray(front_m, dtype=np.float64)
+    s = np.asarray(sensor_xyz, dtype=np.float64)
+    dxy = p[:, :2] - s[:2]
+    d = np.hypot(dxy[:, 0], dxy[:, 1])
+    m = lo < d - zeta_h_m
+    if not m.any():
+        return np.zeros((0, 2))
+    return s[:2] + dxy[m] * (lo[m] / d[m])[:, None]
