@@ -999,7 +999,9 @@ def cleared_by_free_space(centres_m: np.ndarray, half_diag_m: np.ndarray, fs: Fr
 def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo: np.ndarray, h_hi: np.ndarray
                     ) -> bool:
     """Whether the obstacle of j's area u lies in the victim's view (I_A): every return of
-    j inside u lies inside some victim area (``holders``, with bounding boxes h_lo / h_hi).
+    j inside u lies inside some victim area (``holders``, with bounding boxes h_lo / h_hi),
+    in the part of it the victim has a view of (Area.seen_planes: not its reach across the
+    vertical beam gap, which holds what may be there, not what the victim saw).
 
     Then the victim saw it or has it in a shadow of its own, Theorem 1 applies and
     regions_for_areas keeps U_Ak cap U_jm (and more where no neighbour's rays pass); u adds
@@ -1019,7 +1021,7 @@ def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo:
                           & (q_lo[1] <= h_hi[:, 1]))
     held = np.zeros(q.shape[0], dtype=bool)
     for i in near.tolist():
-        held[~held] = hbar(q[~held], holders[i].a_l, holders[i].b_l) <= 0.0
+        held[~held] = hbar(q[~held], *holders[i].seen_planes) <= 0.0
         if held.all():
             return True
     return False

@@ -24,6 +24,9 @@ class Area:
 
     ``tag`` as in proto.occupied (obstacle / residual / body); ``index`` is the box or
     cluster it belongs to in the source's perception; ``inflation_m`` the zeta_h applied.
+    ``seen_a_l``/``seen_b_l``: where the area reaches across the vertical beam gap
+    (front_bound), the half-planes of the area without that reach: what the returns and
+    their shadows occupy, the part the source has a view of (None: the whole area).
     """
 
     polygon_m: np.ndarray
@@ -33,6 +36,15 @@ class Area:
     tag: str
     index: int
     inflation_m: float
+    seen_a_l: np.ndarray | None = None
+    seen_b_l: np.ndarray | None = None
+
+    @property
+    def seen_planes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a_l, b_l) of the part of the area its source has a view of (see the class)."""
+        if self.seen_a_l is None:
+            return self.a_l, self.b_l
+        return self.seen_a_l, self.seen_b_l
 
     @property
     def empty(self) -> bool:
@@ -171,13 +183,17 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
     if p.shape[0] == 0:
         return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
     cand, z = _hull_input(p, sensor_xyz, sensor, k_sigma, with_pose, columns)
-    if front_m is not None:
-        cand = np.concatenate([cand, front_candidates(p, front_m, sensor_xyz, z)])
-    hull = simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6)
+    front = np.zeros((0, 2)) if front_m is None else front_candidates(p, front_m, sensor_xyz, z, columns)
+    hull = simplify_outer(convex_hull(np.concatenate([cand, front]) if front.shape[0] else cand), SIMPLIFY_M,
+                          max_vertices=12, max_rounds=6)
     z += extra_inflation_m
     poly = inflate(hull, max(z, 1e-3))
     a, b = halfplanes(poly)
-    return Area(poly, a, b, source_vehicle, tag, index, float(z))
+    seen = (None, None)
+    if front.shape[0]:
+        seen = halfplanes(inflate(simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6),
+                                  max(z, 1e-3)))
+    return Area(poly, a, b, source_vehicle, tag, index, float(z), *seen)
 
 
 def _hull_input(p: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorModel, k_sigma: float, with_pose: bool,
@@ -231,15 +247,16 @@ def occupied_areas_many(batches: list[tuple[list, np.ndarray, SensorModel, str]]
 def _hull_inputs_many(groups: list[tuple], sensor_xyz: np.ndarray,
                       sensor: SensorModel, source_vehicle: str, k_sigma: float
                       ) -> tuple[list[Area | None], dict[int, tuple[np.ndarray, float]]]:
-    """occupied_areas up to the hull: (the areas of empty groups, {group: (hull candidates, zeta_h)}),
-    the candidates with the vertical gap's (front_bound) of the groups that carry ``front_m``."""
-    out, hull_in = _hull_inputs_plain(groups, sensor_xyz, sensor, source_vehicle, k_sigma)
-    for g, (cand, z) in hull_in.items():
+    """occupied_areas up to the hull: (the areas of empty groups, {group: (hull candidates, zeta_h,
+    the candidates without the vertical gap's or None)}): the groups that carry ``front_m``
+    get the vertical gap's candidates (front_bound) too."""
+    out, plain = _hull_inputs_plain(groups, sensor_xyz, sensor, source_vehicle, k_sigma)
+    hull_in: dict[int, tuple[np.ndarray, float, np.ndarray | None]] = {}
+    for g, (cand, z) in plain.items():
         bound = groups[g][4] if len(groups[g]) > 4 else None
-        if bound is not None:
-            front = front_candidates(groups[g][0], bound, sensor_xyz, z)
-            if front.shape[0]:
-                hull_in[g] = (np.concatenate([cand, front]), z)
+        front = np.zeros((0, 2)) if bound is None else front_candidates(groups[g][0], bound, sensor_xyz, z,
+                                                                         groups[g][1])
+        hull_in[g] = (np.concatenate([cand, front]), z, cand) if front.shape[0] else (cand, z, None)
     return out, hull_in
 
 
@@ -346,13 +363,19 @@ def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, 
     gs = sorted(hull_in)
     if not gs:
         return
-    hulls = simplify_outer_many(convex_hull_many([hull_in[g][0] for g in gs]), SIMPLIFY_M, max_vertices=12,
-                                max_rounds=6)
+    # the areas, then (for the groups that reach across the vertical gap) the areas without
+    # that reach, all in one batch
+    wide = [g for g in gs if len(hull_in[g]) > 2 and hull_in[g][2] is not None]
+    hulls = simplify_outer_many(convex_hull_many([hull_in[g][0] for g in gs] + [hull_in[g][2] for g in wide]),
+                                SIMPLIFY_M, max_vertices=12, max_rounds=6)
     zs = [hull_in[g][1] for g in gs]
-    polys = inflate_many(hulls, [max(z, 1e-3) for z in zs])
-    for (bi, g), z, poly, (a, b) in zip(gs, zs, polys, halfplanes_many(polys)):
+    zs_all = zs + [hull_in[g][1] for g in wide]
+    polys = inflate_many(hulls, [max(z, 1e-3) for z in zs_all])
+    planes = halfplanes_many(polys)
+    seen = dict(zip(wide, planes[len(gs):]))
+    for (bi, g), z, poly, (a, b) in zip(gs, zs, polys[:len(gs)], planes[:len(gs)]):
         tag, index = groups[bi][g][2], groups[bi][g][3]
-        out[bi][g] = Area(poly, a, b, source_vehicle[bi], tag, index, float(z))
+        out[bi][g] = Area(poly, a, b, source_vehicle[bi], tag, index, float(z), *seen.get((bi, g), (None, None)))
 
 
 def body_area(footprint_m: np.ndarray, source_vehicle: str, index: int, margin_m: float) -> Area:

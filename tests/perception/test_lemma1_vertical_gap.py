@@ -2,8 +2,11 @@
 
 Without the two-rings assumption of test_lemma1: a low obstacle far out may be hit by one
 ring only, on its top, while the ring below meets the ground metres short of it. The
-occupied area built with each point's lower return (Perception.front_m) still contains the
-footprint of any vertical-prism obstacle the LiDAR sees; without it, it does not.
+occupied area built with each point's bound from the beam below (Perception.front_m) still
+contains the footprint of any vertical-prism obstacle the LiDAR sees (every column across
+it has a return on it above zeta^z; the casts here have no drop-outs, which front_bound
+does not claim). Random scenes meet the gap rarely (the paper's area failed 13 of 2205 that
+meet the premise, the new one none): the @example and the unit test below pin one.
 """
 
 import math
@@ -168,3 +171,38 @@ def test_an_obstacle_behind_another_stays_in_the_areas(channels, dist, bearing, 
     for a in areas:
         held |= points_in_convex(q, a.polygon_m, 1e-9)
     assert held.all()
+
+
+def test_front_range_bound_follows_elevation_not_channel_order_and_wraps():
+    # channels listed out of elevation order, and a window wrapping past the last column
+    el_sorted = np.deg2rad([10.0, -3.3, -16.7, -30.0])
+    perm = np.array([2, 0, 3, 1])  # channel i has elevation el_sorted[perm[i]]
+    from proto.scan import SensorModel
+
+    s = SensorModel(el_sorted[perm], -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06)
+    z_s, zeta_z = 1.8, 0.2
+    r = np.full((4, 4), np.nan, np.float32)  # window of columns 6, 7, 0, 1
+    ch_of = {int(perm[i]): i for i in range(4)}  # sorted rank -> channel
+    r[ch_of[3], 3] = 3.4                           # the lowest beam, full-scan column 1: ground (0.1 m)
+    r[ch_of[2], 3] = 6.0                           # -16.7 deg at 6 m: 0.08 m, ground too
+    got = front_range_bound(r, s, 6, np.array([ch_of[2], ch_of[1], ch_of[3]]), np.array([1, 1, 1]), z_s, zeta_z)
+    el2 = el_sorted[3]
+    assert np.allclose(got, [3.4 * math.cos(el2), 6.0 * math.cos(el_sorted[2]), math.inf])
+
+
+def test_batched_areas_equal_one_call_each_with_the_gap_bound():
+    from services.perception.occupied_area import occupied_areas
+
+    s, fp, seen, p = _scene("cylinder", 64, 38.19305053862597, 0.2828585601489344, 1.8791919110643798, 1.0,
+                            0.4206624883895298, 0.0, 0.0, 95)
+    n = p.points_m.shape[0]
+    halves = [np.arange(n)[: n // 2], np.arange(n)[n // 2:], np.arange(n)]
+    groups = [(p.points_m[i], p.column[i], "obstacle", k, p.front_m[i]) for k, i in enumerate(halves)]
+    batch = occupied_areas(groups, p.sensor_xyz, s, "A", 3.0)
+    for (pts, cols, _, k, fm), a in zip(groups, batch):
+        one = occupied_area(pts, p.sensor_xyz, s, "A", "obstacle", k, 3.0, columns=cols, front_m=fm)
+        assert np.array_equal(one.polygon_m, a.polygon_m)
+        assert (one.seen_a_l is None) == (a.seen_a_l is None)
+        if one.seen_a_l is not None:
+            assert np.array_equal(one.seen_a_l, a.seen_a_l) and np.array_equal(one.seen_b_l, a.seen_b_l)
+    assert batch[2].seen_a_l is not None  # the whole cylinder reaches across the gap
