@@ -175,6 +175,9 @@ class Registration:
         return Pose(float(x), float(y), pose.z_m, pose.yaw_rad + self.theta_rad)
 
 
+#: No points (n, 2 empty): _rows without point targets.
+_NO_XY = np.zeros((0, 2))
+
 #: thin's cell key is i_x * _KEY_STRIDE + i_y (cells ordered by i_x, then i_y).
 _KEY_STRIDE = 4_000_003
 
@@ -365,16 +368,23 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         R = _rot(th)
         po = rel_o @ R.T + c + t
         d, j = tree_o.query(po, distance_upper_bound=gate_m)
-        ok = np.isfinite(d)
+        # the matched source points (in order) and their targets, gathered once
+        hit = np.flatnonzero(np.isfinite(d))
+        jo = j[hit]
         if orient:
-            ok[ok] = _dot(nrm_o[j[ok]], s_nrm[ok] @ R.T) > 0.0
-        J, r = _rows(po[ok], to[j[ok]], nrm_o[j[ok]], line_o[j[ok]], c + t)
-        n_ok = int(ok.sum())
+            face = _dot(nrm_o[jo], s_nrm[hit] @ R.T) > 0.0
+            hit, jo = hit[face], jo[face]
+        n_ok = int(hit.size)
+        ln = line_o[jo]
+        pt = ~ln
+        jl, jp = jo[ln], jo[pt]
+        J, r = _rows(po[hit[ln]], to[jl], nrm_o[jl], po[hit[pt]], to[jp], c + t)
         if tree_w is not None and rel_w.shape[0]:
             pw = rel_w @ R.T + c + t
             d, j = tree_w.query(pw, distance_upper_bound=gate_m)
             okw = np.isfinite(d)
-            Jw, rw = _rows(pw[okw], tw_pts[j[okw]], tw_n[j[okw]], None, c + t)
+            jw = j[okw]
+            Jw, rw = _rows(pw[okw], tw_pts[jw], tw_n[jw], _NO_XY, _NO_XY, c + t)
             J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())
         return J, r, n_ok
 
@@ -389,7 +399,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             if n_ok < cfg.min_inliers:
                 return Registration(False, f"{n_ok} correspondences within {gate:.2f} m")
             s_h = gate / 3.0  # Huber weights at a third of the gate
-            w = np.where(np.abs(r) <= s_h, 1.0, s_h / np.maximum(np.abs(r), 1e-12))
+            ar = np.abs(r)
+            w = np.where(ar <= s_h, 1.0, s_h / np.maximum(ar, 1e-12))
             try:
                 step = -np.linalg.solve(J.T @ (J * w[:, None]) + prior_info, J.T @ (w * r) + prior_info @ [*t, th])
             except np.linalg.LinAlgError:
@@ -756,19 +767,12 @@ def _facing(normals: np.ndarray, points_xy: np.ndarray, sensor_xy: np.ndarray) -
     return out
 
 
-def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray | None, pivot: np.ndarray
+def _rows(pl: np.ndarray, ql: np.ndarray, nl: np.ndarray, pp: np.ndarray, qp: np.ndarray, pivot: np.ndarray
           ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian rows d r / d (t_x, t_y, theta) and residuals r: one row n . (p - q) per line
-    target, two rows (x and y of p - q) per point target (all the x rows, then all the y
-    rows); theta about the moved pivot, d(R p)/d theta = perp = (-(p_y - c_y), p_x - c_x).
-    ``line`` None: every target is a line target."""
-    if line is None:
-        pl, ql, nl = p, q, n
-        pp = qp = np.zeros((0, 2))
-    else:
-        pl, ql, nl = p[line], q[line], n[line]
-        pt = ~line
-        pp, qp = p[pt], q[pt]
+    target (source ``pl`` on target ``ql`` with normal ``nl``), two rows (x and y of p - q)
+    per point target (``pp`` on ``qp``; all the x rows, then all the y rows); theta about the
+    moved pivot, d(R p)/d theta = perp = (-(p_y - c_y), p_x - c_x)."""
     m, k = pl.shape[0], pp.shape[0]
     J = np.empty((m + 2 * k, 3))
     r = np.empty(m + 2 * k)
