@@ -55,6 +55,7 @@ every direction, as before the walls' part; about half the registrations are los
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 
@@ -188,6 +189,63 @@ def _kd_tree(points_xy: np.ndarray) -> cKDTree:
     nearest points and distances as with the default tree (only which of two points at
     exactly the same distance comes first could differ)."""
     return cKDTree(points_xy, leafsize=8, balanced_tree=False)
+
+
+class MovingNearest:
+    """Nearest target point within a gate of source points that move a little between calls
+    (the ICP iterations of :func:`register`): :meth:`query` gives what
+    ``tree.query(p, distance_upper_bound=gate)`` gives of them, the mask of finite distances
+    and, there, the nearest index (elsewhere ``tree.n``), re-querying only the points whose
+    answer the motion could have changed (a Verlet list).
+
+    Each point keeps the place it was last queried at (two nearest targets, d1 <= d2, within
+    the gate then plus ``slack_m``; the bound itself where fewer). Moved by m since, every
+    distance changed by at most m (triangle inequality): the nearest is still the same
+    target, inside the gate, while d1 + m < gate and d2 - m > d1 + m (the kd-tree is exact,
+    so it returns that unique nearest), and no target is inside while d1 - m > gate; both
+    tested with ``_TOL_M`` to spare for rounding. Any other point is queried again (two
+    nearest); a requeried point whose two nearest nearly tie or whose nearest lies at the
+    gate within ``_TOL_M`` is answered by the plain query itself."""
+
+    def __init__(self, tree: cKDTree, slack_m: float = 0.1) -> None:
+        self.tree, self.slack_m = tree, slack_m
+        self.ref: np.ndarray | None = None
+
+    def query(self, p: np.ndarray, gate_m: float) -> tuple[np.ndarray, np.ndarray]:
+        if self.ref is None:
+            n = p.shape[0]
+            self.ref, self.j, self.d1, self.d2 = p.copy(), np.zeros(n, np.int64), np.zeros(n), np.zeros(n)
+            todo = np.arange(n)
+        else:
+            m = np.hypot(p[:, 0] - self.ref[:, 0], p[:, 1] - self.ref[:, 1]) + _TOL_M
+            inside = (self.d1 + m < gate_m - _TOL_M) & (self.d2 - m > self.d1 + m + _TOL_M)
+            outside = self.d1 - m > gate_m + _TOL_M
+            todo = np.flatnonzero(~(inside | outside))
+        plain, plain_ok = todo[:0], np.zeros(0, bool)
+        if todo.size:
+            bound = gate_m + self.slack_m
+            q = p[todo]
+            d, j = self.tree.query(q, k=2, distance_upper_bound=bound)
+            self.ref[todo] = q
+            self.j[todo] = j[:, 0]
+            d1, d2 = np.minimum(d[:, 0], bound), np.minimum(d[:, 1], bound)
+            # at the gate or a near tie: the plain query's own answer (asked again next time:
+            # d1 = d2 = -1 settles nothing)
+            at = (np.abs(d1 - gate_m) <= _TOL_M) | ((d1 < gate_m) & (d2 - d1 <= _TOL_M))
+            if at.any():
+                plain = todo[at]
+                dp, jp = self.tree.query(q[at], distance_upper_bound=gate_m)
+                plain_ok = np.isfinite(dp)
+                self.j[plain] = jp
+                d1[at] = d2[at] = -1.0
+            self.d1[todo], self.d2[todo] = d1, d2
+        ok = self.d1 < gate_m
+        ok[plain] = plain_ok
+        return ok, np.where(ok, self.j, self.tree.n)
+
+
+#: MovingNearest's allowance for rounding in the distances it compares [m].
+_TOL_M = 1e-9
 
 
 def thin(points_xy: np.ndarray, cell_m: float) -> np.ndarray:
@@ -363,13 +421,15 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     d_max = float(np.hypot(*(np.concatenate([so, s_w]) - c).T).max())
     gate = min(max(prior_position_m + prior_yaw_rad * d_max, cfg.final_gate_m), 3.0)
     rel_o, rel_w = so - c, s_w - c
+    # the iterations' nearest targets, re-queried only where the source moved enough to change them
+    near_o, near_w = MovingNearest(tree_o), None if tree_w is None else MovingNearest(tree_w)
 
     def system(t: np.ndarray, th: float, gate_m: float) -> tuple[np.ndarray, np.ndarray, int]:
         R = _rot(th)
         po = rel_o @ R.T + c + t
-        d, j = tree_o.query(po, distance_upper_bound=gate_m)
+        ok, j = near_o.query(po, gate_m)
         # the matched source points (in order) and their targets, gathered once
-        hit = np.flatnonzero(np.isfinite(d))
+        hit = np.flatnonzero(ok)
         jo = j[hit]
         if orient:
             face = _dot(nrm_o[jo], s_nrm[hit] @ R.T) > 0.0
@@ -381,8 +441,7 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         J, r = _rows(po[hit[ln]], to[jl], nrm_o[jl], po[hit[pt]], to[jp], c + t)
         if tree_w is not None and rel_w.shape[0]:
             pw = rel_w @ R.T + c + t
-            d, j = tree_w.query(pw, distance_upper_bound=gate_m)
-            okw = np.isfinite(d)
+            okw, j = near_w.query(pw, gate_m)
             jw = j[okw]
             Jw, rw = _rows(pw[okw], tw_pts[jw], tw_n[jw], _NO_XY, _NO_XY, c + t)
             J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())
@@ -558,10 +617,13 @@ def _landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> 
     sum over the source cells ``si``, in their order, of exp(-0.5 (d / g)^2), d = g times the
     distance [cells] from the moved cell to its nearest target cell (``near``: the feature
     transform). d has distance_transform_edt's floats: the squared distance summed in
-    integers is the float sum of the same integer squares (exact below 2^53). Evaluated at
-    the cells the window reads while they are at most _READ_CELLS times the grid's cells,
-    else over the whole grid once (the same floats either way)."""
+    integers is the float sum of the same integer squares (exact below 2^53), so the term is
+    a function of that integer s alone, read from :func:`_landscape_terms` (the same floats).
+    Evaluated at the cells the window reads while they are at most _READ_CELLS times the
+    grid's cells, else over the whole grid once (the same floats either way)."""
     m, shape = offs.size, near.shape[1:]
+    terms = _landscape_terms(g)
+    top = terms.size - 1  # every larger s has the term 0.0, as the last
     score = np.empty((m, m))
     if si.shape[0] * m * m <= _READ_CELLS * shape[0] * shape[1]:
         near_x, near_y = near[0].ravel(), near[1].ravel()  # by flat cell index x * shape[1] + y
@@ -570,16 +632,33 @@ def _landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> 
         for a, ox in enumerate(offs):
             cx, at = si[:, 0:1] + ox, flat_y + ox * shape[1]
             dx, dy = near_x.take(at) - cx, near_y.take(at) - cy
-            d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
-            score[a] = np.exp(-0.5 * (d / g) ** 2).sum(axis=0)
+            sq = dx * dx
+            sq += dy * dy
+            np.minimum(sq, top, out=sq)
+            score[a] = terms.take(sq).sum(axis=0)
         return score
     dx = near[0] - np.arange(shape[0], dtype=np.int64)[:, None]
     dy = near[1] - np.arange(shape[1], dtype=np.int64)[None, :]
-    d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
-    L = np.exp(-0.5 * (d / g) ** 2)
+    L = terms.take(np.minimum(dx * dx + dy * dy, top))
     for a, ox in enumerate(offs):
         score[a] = L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0)
     return score
+
+
+@functools.lru_cache(maxsize=8)
+def _landscape_terms(g: float) -> np.ndarray:
+    """exp(-0.5 (d / g)^2) with d = sqrt(s) g for the squared cell distances s = 0, 1, ...
+    (read-only): the landscape's term of a cell, as the same float operations give it,
+    up to the first s where it is 0.0 (exp underflows near s = 1491; the term does not grow
+    with s, so it is 0.0 for every s from there on)."""
+    n = 2048
+    while True:
+        d = np.sqrt(np.arange(n).astype(np.float64)) * g
+        t = np.exp(-0.5 * (d / g) ** 2)
+        if t[-1] == 0.0:
+            t.flags.writeable = False
+            return t
+        n *= 2
 
 
 #: _landscape reads the cells one by one while they are at most this many times the grid's
@@ -678,7 +757,8 @@ def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wa
     ok = np.isfinite(d)
     if not ok.any():
         return none
-    jj = np.unique(j[ok])
+    jo = j[ok]
+    jj = np.flatnonzero(np.bincount(jo))  # the distinct matched targets, sorted (np.unique's)
     if jj.size < cfg.min_wall_pin:
         return none
     q, n = tree_w.data[jj], target_wall_normals[jj]
@@ -690,8 +770,8 @@ def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wa
     az2 = np.concatenate([az, az + 2.0 * math.pi])
     ends = np.searchsorted(az2, az + win, side="right")     # window [az_i, az_i + win]
     # the residuals of j's matched wall returns against the victim's, along each normal
-    n_src = target_wall_normals[j[ok]]
-    r = ((source_wall_xy[ok] - tree_w.data[j[ok]]) * n_src).sum(axis=1)
+    n_src = target_wall_normals[jo]
+    r = ((source_wall_xy[ok] - tree_w.data[jo]) * n_src).sum(axis=1)
     out = []
     for i in range(2):
         v = vecs[:, i]
