@@ -191,63 +191,6 @@ def _kd_tree(points_xy: np.ndarray) -> cKDTree:
     return cKDTree(points_xy, leafsize=8, balanced_tree=False)
 
 
-class MovingNearest:
-    """Nearest target point within a gate of source points that move a little between calls
-    (the ICP iterations of :func:`register`): :meth:`query` gives what
-    ``tree.query(p, distance_upper_bound=gate)`` gives of them, the mask of finite distances
-    and, there, the nearest index (elsewhere ``tree.n``), re-querying only the points whose
-    answer the motion could have changed (a Verlet list).
-
-    Each point keeps the place it was last queried at (two nearest targets, d1 <= d2, within
-    the gate then plus ``slack_m``; the bound itself where fewer). Moved by m since, every
-    distance changed by at most m (triangle inequality): the nearest is still the same
-    target, inside the gate, while d1 + m < gate and d2 - m > d1 + m (the kd-tree is exact,
-    so it returns that unique nearest), and no target is inside while d1 - m > gate; both
-    tested with ``_TOL_M`` to spare for rounding. Any other point is queried again (two
-    nearest); a requeried point whose two nearest nearly tie or whose nearest lies at the
-    gate within ``_TOL_M`` is answered by the plain query itself."""
-
-    def __init__(self, tree: cKDTree, slack_m: float = 0.1) -> None:
-        self.tree, self.slack_m = tree, slack_m
-        self.ref: np.ndarray | None = None
-
-    def query(self, p: np.ndarray, gate_m: float) -> tuple[np.ndarray, np.ndarray]:
-        if self.ref is None:
-            n = p.shape[0]
-            self.ref, self.j, self.d1, self.d2 = p.copy(), np.zeros(n, np.int64), np.zeros(n), np.zeros(n)
-            todo = np.arange(n)
-        else:
-            m = np.hypot(p[:, 0] - self.ref[:, 0], p[:, 1] - self.ref[:, 1]) + _TOL_M
-            inside = (self.d1 + m < gate_m - _TOL_M) & (self.d2 - m > self.d1 + m + _TOL_M)
-            outside = self.d1 - m > gate_m + _TOL_M
-            todo = np.flatnonzero(~(inside | outside))
-        plain, plain_ok = todo[:0], np.zeros(0, bool)
-        if todo.size:
-            bound = gate_m + self.slack_m
-            q = p[todo]
-            d, j = self.tree.query(q, k=2, distance_upper_bound=bound)
-            self.ref[todo] = q
-            self.j[todo] = j[:, 0]
-            d1, d2 = np.minimum(d[:, 0], bound), np.minimum(d[:, 1], bound)
-            # at the gate or a near tie: the plain query's own answer (asked again next time:
-            # d1 = d2 = -1 settles nothing)
-            at = (np.abs(d1 - gate_m) <= _TOL_M) | ((d1 < gate_m) & (d2 - d1 <= _TOL_M))
-            if at.any():
-                plain = todo[at]
-                dp, jp = self.tree.query(q[at], distance_upper_bound=gate_m)
-                plain_ok = np.isfinite(dp)
-                self.j[plain] = jp
-                d1[at] = d2[at] = -1.0
-            self.d1[todo], self.d2[todo] = d1, d2
-        ok = self.d1 < gate_m
-        ok[plain] = plain_ok
-        return ok, np.where(ok, self.j, self.tree.n)
-
-
-#: MovingNearest's allowance for rounding in the distances it compares [m].
-_TOL_M = 1e-9
-
-
 def thin(points_xy: np.ndarray, cell_m: float) -> np.ndarray:
     """One mean point per occupied ``cell_m`` grid cell (the bird's-eye view, evenly weighted),
     the cells in the order of their key i_x * 4000003 + i_y (i = floor(p / cell_m)).
@@ -421,15 +364,13 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
     d_max = float(np.hypot(*(np.concatenate([so, s_w]) - c).T).max())
     gate = min(max(prior_position_m + prior_yaw_rad * d_max, cfg.final_gate_m), 3.0)
     rel_o, rel_w = so - c, s_w - c
-    # the iterations' nearest targets, re-queried only where the source moved enough to change them
-    near_o, near_w = MovingNearest(tree_o), None if tree_w is None else MovingNearest(tree_w)
 
     def system(t: np.ndarray, th: float, gate_m: float) -> tuple[np.ndarray, np.ndarray, int]:
         R = _rot(th)
         po = rel_o @ R.T + c + t
-        ok, j = near_o.query(po, gate_m)
+        d, j = tree_o.query(po, distance_upper_bound=gate_m)
         # the matched source points (in order) and their targets, gathered once
-        hit = np.flatnonzero(ok)
+        hit = np.flatnonzero(np.isfinite(d))
         jo = j[hit]
         if orient:
             face = _dot(nrm_o[jo], s_nrm[hit] @ R.T) > 0.0
@@ -441,7 +382,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         J, r = _rows(po[hit[ln]], to[jl], nrm_o[jl], po[hit[pt]], to[jp], c + t)
         if tree_w is not None and rel_w.shape[0]:
             pw = rel_w @ R.T + c + t
-            okw, j = near_w.query(pw, gate_m)
+            d, j = tree_w.query(pw, distance_upper_bound=gate_m)
+            okw = np.isfinite(d)
             jw = j[okw]
             Jw, rw = _rows(pw[okw], tw_pts[jw], tw_n[jw], _NO_XY, _NO_XY, c + t)
             J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())

@@ -3,58 +3,17 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import example, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.ndimage import distance_transform_edt
 
-from services.fdii.registration import MovingNearest, _kd_tree, _landscape
+from services.fdii.registration import _landscape
 from services.fdii.neighbour import area_bounds
 from services.fdii.unsafe_region import _sorted_by_x, in_victims_view
 from services.perception.geometry import convex_hull
 from services.perception.occupied_area import body_area
 
 seeds = st.integers(0, 2**32 - 1)
-
-
-def _targets(rng: np.random.Generator) -> np.ndarray:
-    """Thinned-cloud-like targets: lattice points along lines (ties), noise, duplicates."""
-    n = int(rng.integers(1, 300))
-    kind = int(rng.integers(0, 3))
-    if kind == 0:  # on a 0.1 m lattice: many exact ties
-        return np.round(rng.uniform(-3, 3, (n, 2)) / 0.1) * 0.1
-    pts = rng.uniform(-3, 3, (n, 2))
-    if kind == 1:
-        pts = np.concatenate([pts, pts[: max(n // 4, 1)]])  # exact duplicates
-    return pts
-
-
-@settings(max_examples=200, deadline=None)
-@given(seeds)
-@example(0)
-def test_moving_nearest_matches_the_plain_query(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    tgt = _targets(rng)
-    tree = _kd_tree(tgt)
-    src = rng.uniform(-3.5, 3.5, (int(rng.integers(1, 200)), 2))
-    if rng.random() < 0.3:  # some sources exactly on targets or half-way between two
-        k = min(src.shape[0], tgt.shape[0])
-        src[:k] = tgt[:k] if rng.random() < 0.5 else 0.5 * (tgt[:k] + tgt[::-1][:k])
-    near = MovingNearest(tree, float(rng.choice([0.0, 0.05, 0.1, 0.5])))
-    c = src.mean(axis=0)
-    t, th = np.zeros(2), 0.0
-    for _ in range(12):
-        scale = float(rng.choice([0.0, 1e-12, 1e-4, 1e-2, 0.2]))
-        t = t + rng.normal(size=2) * scale
-        th += float(rng.normal()) * scale * 0.1
-        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        p = (src - c) @ R.T + c + t
-        gate = float(rng.choice([0.05, 0.1, 0.3, rng.uniform(0.01, 2.0)]))
-        ok, j = near.query(p, gate)
-        d_ref, j_ref = tree.query(p, distance_upper_bound=gate)
-        ok_ref = np.isfinite(d_ref)
-        assert np.array_equal(ok, ok_ref)
-        assert np.array_equal(j[ok], j_ref[ok_ref])
-        assert (j[~ok] == tree.n).all()
 
 
 def _ref_landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> np.ndarray:
