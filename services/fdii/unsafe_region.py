@@ -996,30 +996,20 @@ def cleared_by_free_space(centres_m: np.ndarray, half_diag_m: np.ndarray, fs: Fr
     return out
 
 
-def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo: np.ndarray, h_hi: np.ndarray,
-                    by_x: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
+def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo: np.ndarray, h_hi: np.ndarray
+                    ) -> bool:
     """Whether the obstacle of j's area u lies in the victim's view (I_A): every return of
     j inside u lies inside some victim area (``holders``, with bounding boxes h_lo / h_hi).
 
     Then the victim saw it or has it in a shadow of its own, Theorem 1 applies and
     regions_for_areas keeps U_Ak cap U_jm (and more where no neighbour's rays pass); u adds
     nothing the victim could not check. One return of j outside every victim area (or no
-    return of j in u at all: nothing to check it by) and u is j's report.
-
-    ``by_x``: (order, x) of ``obstacle_xy`` sorted by x (:func:`_sorted_by_x`), if built: the
-    returns in u's x range are then found by bisection, and taken in their own order (the
-    same returns as the box test over all of them)."""
+    return of j in u at all: nothing to check it by) and u is j's report."""
     if not holders or obstacle_xy.shape[0] == 0:
         return False
     lo, hi = u.polygon_m.min(axis=0), u.polygon_m.max(axis=0)
-    if by_x is None:
-        ox, oy = obstacle_xy[:, 0], obstacle_xy[:, 1]
-        q = obstacle_xy[(ox >= lo[0]) & (ox <= hi[0]) & (oy >= lo[1]) & (oy <= hi[1])]
-    else:
-        order, xs = by_x
-        idx = np.sort(order[np.searchsorted(xs, lo[0], "left"):np.searchsorted(xs, hi[0], "right")])
-        oy = obstacle_xy[idx, 1]
-        q = obstacle_xy[idx[(oy >= lo[1]) & (oy <= hi[1])]]
+    ox, oy = obstacle_xy[:, 0], obstacle_xy[:, 1]
+    q = obstacle_xy[(ox >= lo[0]) & (ox <= hi[0]) & (oy >= lo[1]) & (oy <= hi[1])]
     q = q[hbar(q, u.a_l, u.b_l) <= 0.0] if q.shape[0] else q
     if q.shape[0] == 0:
         return False
@@ -1033,13 +1023,6 @@ def in_victims_view(u: Area, obstacle_xy: np.ndarray, holders: list[Area], h_lo:
         if held.all():
             return True
     return False
-
-
-def _sorted_by_x(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(order, x): the indices of the points ``xy`` by increasing x (NaN last) and their x in
-    that order, for in_victims_view's bisection."""
-    order = np.argsort(xy[:, 0], kind="stable")
-    return order, xy[order, 0]
 
 
 def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace], victim_areas: list[Area],
@@ -1077,10 +1060,9 @@ def reported_pieces(neighbours: list[NeighbourData], free_spaces: list[FreeSpace
     h_lo, h_hi = area_bounds(holders)
     areas, viewed = [], []
     for nb in neighbours:
-        us = [u for u in (*nb.box_areas.values(), *nb.residual_areas) if not u.empty]
-        by_x = _sorted_by_x(nb.obstacle_xy) if len(us) > 1 and holders else None
-        for u in us:
-            (viewed if in_victims_view(u, nb.obstacle_xy, holders, h_lo, h_hi, by_x) else areas).append(u)
+        for u in (*nb.box_areas.values(), *nb.residual_areas):
+            if not u.empty:
+                (viewed if in_victims_view(u, nb.obstacle_xy, holders, h_lo, h_hi) else areas).append(u)
     beyond = [] if range_disc is None else beyond_disc_pieces(viewed, *range_disc)
     if not areas:
         return beyond
