@@ -443,8 +443,19 @@ def hbar(points_xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if a.shape[0] == 0:
         return np.full(pts.shape[0], np.inf)
     h = pts @ a.T
-    h += b[None, :]  # in place: the same sums, one temporary fewer
-    return h.max(axis=1)
+    if h.size > _ROW_MAX_CELLS:
+        h += b[None, :]  # in place: the same sums, one temporary fewer
+        return h.max(axis=1)
+    # h_l + b_l written transposed, max_l down the columns: the same sums and the same (exact)
+    # maxima; numpy's max along a short row is several times slower than across rows
+    t = np.empty((h.shape[1], h.shape[0]))
+    np.add(h.T, b[:, None], out=t)
+    return t.max(axis=0)
+
+
+#: hbar takes the row-wise max in place above this many h_l values (measured: the transposed
+#: copy stops paying at about 7000 points x 20 planes).
+_ROW_MAX_CELLS = 1 << 17
 
 
 def points_in_convex(points_xy: np.ndarray, poly: np.ndarray, tol_m: float = 0.0) -> np.ndarray:
