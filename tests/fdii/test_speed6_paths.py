@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from scipy.ndimage import distance_transform_edt
 
 from services.fdii.registration import _landscape
+from services.perception.geometry import hbar
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -42,3 +43,23 @@ def test_landscape_matches_the_direct_formula(seed: int) -> None:
     offs = np.arange(-k, k + 1)
     g = float(rng.choice([0.1, 0.05, rng.uniform(0.01, 1.0)]))
     assert _landscape(near, si, offs, g).tobytes() == _ref_landscape(near, si, offs, g).tobytes()
+
+
+def _ref_hbar(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """geometry.hbar before the transposed max: the row-wise max of x a^T + b."""
+    h = pts @ a.T
+    h += b[None, :]
+    return h.max(axis=1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seeds, st.sampled_from([0, 1, 2, 7, 300, 5000, 9000]), st.integers(1, 40))
+def test_hbar_matches_the_row_max(seed: int, n: int, m: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 2)) * rng.uniform(0.1, 100.0)
+    if n > 2 and rng.random() < 0.3:
+        pts[rng.integers(0, n, 2)] = np.nan
+    a = rng.normal(size=(m, 2))
+    a /= np.hypot(a[:, 0], a[:, 1])[:, None]
+    b = rng.normal(size=m) * 10.0
+    assert hbar(pts, a, b).tobytes() == _ref_hbar(pts, a, b).tobytes()
