@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.perception.geometry import hbar, rings
+from services.perception.geometry import rings
 
 
 def _nxt(x: np.ndarray) -> np.ndarray:
@@ -37,11 +37,11 @@ def simplify_outer(poly: np.ndarray, eps_m: float, max_vertices: int = 3, max_ro
     ok = norm > 1e-12
     a0 = n0[ok] / norm[ok, None]
     b0 = -np.einsum("ij,ij->i", a0, p[ok])
-    return _rounds(p, a0, b0, eps_m, max(3, max_vertices), max_rounds)
+    return _rounds(p, a0.T, b0[None, :], eps_m, max(3, max_vertices), max_rounds)
 
 
-def _rounds(p: np.ndarray, a: np.ndarray, b: np.ndarray, eps_m: float, n_min: int, rounds: int) -> np.ndarray:
-    """simplify_outer's rounds on polygon ``p`` against the original half-planes (a, b)."""
+def _rounds(p: np.ndarray, at: np.ndarray, bt: np.ndarray, eps_m: float, n_min: int, rounds: int) -> np.ndarray:
+    """simplify_outer's rounds on polygon ``p`` against the original half-planes (at = a.T, bt = b[None, :])."""
     for _ in range(rounds):
         n = p.shape[0]
         if n <= n_min:
@@ -55,7 +55,7 @@ def _rounds(p: np.ndarray, a: np.ndarray, b: np.ndarray, eps_m: float, n_min: in
             s = np.where(valid, num / den, -1.0)
         valid &= s >= 0
         x = p + np.where(valid, s, 0.0)[:, None] * ep
-        h = np.where(valid, hbar(x, a, b), np.inf)  # max_l h_l(X): x a^T + b, as before
+        h = np.where(valid, (x @ at + bt).max(axis=1), np.inf)
         cand = h <= eps_m
         if not cand.any():
             break
@@ -95,9 +95,9 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
     ok = norm > 1e-12
     a0 = n0[ok] / norm[ok, None]
     b0 = -np.einsum("ij,ij->i", a0, p[ok])
-    # the original half-planes h_l of each polygon, as simplify_outer uses them
+    # the original half-planes h_l of each polygon, as simplify_outer uses them (a.T, b[None, :])
     m_end = np.cumsum(np.add.reduceat(ok.astype(np.int64), starts)).tolist()
-    planes = [(a0[m0:m1], b0[m0:m1]) for m0, m1 in zip([0] + m_end[:-1], m_end)]
+    planes = [(a0[m0:m1].T, b0[m0:m1][None, :]) for m0, m1 in zip([0] + m_end[:-1], m_end)]
     active = np.ones(n_g, dtype=bool)
     done: dict[int, np.ndarray] = {}
     for r in range(max_rounds):
@@ -124,7 +124,7 @@ def simplify_outer_many(polys: list[np.ndarray], eps_m: float, max_vertices: int
         h = np.full(p.shape[0], np.inf)
         for g in np.nonzero(active)[0].tolist():
             s0, s1 = int(starts[g]), int(starts[g]) + int(counts[g])
-            h[s0:s1] = hbar(x[s0:s1], *planes[g])
+            h[s0:s1] = (x[s0:s1] @ planes[g][0] + planes[g][1]).max(axis=1)
         h = np.where(valid, h, np.inf)
         cand = h <= eps_m
         sel = cand & (h < h[prv]) & (h <= h[nxt])
