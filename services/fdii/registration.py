@@ -55,6 +55,7 @@ every direction, as before the walls' part; about half the registrations are los
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 
@@ -174,6 +175,9 @@ class Registration:
         x, y = self.apply_xy(np.array([[pose.x_m, pose.y_m]]))[0]
         return Pose(float(x), float(y), pose.z_m, pose.yaw_rad + self.theta_rad)
 
+
+#: No points (n, 2 empty): _rows without point targets.
+_NO_XY = np.zeros((0, 2))
 
 #: thin's cell key is i_x * _KEY_STRIDE + i_y (cells ordered by i_x, then i_y).
 _KEY_STRIDE = 4_000_003
@@ -365,16 +369,23 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
         R = _rot(th)
         po = rel_o @ R.T + c + t
         d, j = tree_o.query(po, distance_upper_bound=gate_m)
-        ok = np.isfinite(d)
+        # the matched source points (in order) and their targets, gathered once
+        hit = np.flatnonzero(np.isfinite(d))
+        jo = j[hit]
         if orient:
-            ok[ok] = _dot(nrm_o[j[ok]], s_nrm[ok] @ R.T) > 0.0
-        J, r = _rows(po[ok], to[j[ok]], nrm_o[j[ok]], line_o[j[ok]], c + t)
-        n_ok = int(ok.sum())
+            face = _dot(nrm_o[jo], s_nrm[hit] @ R.T) > 0.0
+            hit, jo = hit[face], jo[face]
+        n_ok = int(hit.size)
+        ln = line_o[jo]
+        pt = ~ln
+        jl, jp = jo[ln], jo[pt]
+        J, r = _rows(po[hit[ln]], to[jl], nrm_o[jl], po[hit[pt]], to[jp], c + t)
         if tree_w is not None and rel_w.shape[0]:
             pw = rel_w @ R.T + c + t
             d, j = tree_w.query(pw, distance_upper_bound=gate_m)
             okw = np.isfinite(d)
-            Jw, rw = _rows(pw[okw], tw_pts[j[okw]], tw_n[j[okw]], None, c + t)
+            jw = j[okw]
+            Jw, rw = _rows(pw[okw], tw_pts[jw], tw_n[jw], _NO_XY, _NO_XY, c + t)
             J, r, n_ok = np.concatenate([J, Jw]), np.concatenate([r, rw]), n_ok + int(okw.sum())
         return J, r, n_ok
 
@@ -389,7 +400,8 @@ def register(target_xy: np.ndarray, source_xy: np.ndarray, pivot_xy: np.ndarray,
             if n_ok < cfg.min_inliers:
                 return Registration(False, f"{n_ok} correspondences within {gate:.2f} m")
             s_h = gate / 3.0  # Huber weights at a third of the gate
-            w = np.where(np.abs(r) <= s_h, 1.0, s_h / np.maximum(np.abs(r), 1e-12))
+            ar = np.abs(r)
+            w = np.where(ar <= s_h, 1.0, s_h / np.maximum(ar, 1e-12))
             try:
                 step = -np.linalg.solve(J.T @ (J * w[:, None]) + prior_info, J.T @ (w * r) + prior_info @ [*t, th])
             except np.linalg.LinAlgError:
@@ -547,10 +559,13 @@ def _landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> 
     sum over the source cells ``si``, in their order, of exp(-0.5 (d / g)^2), d = g times the
     distance [cells] from the moved cell to its nearest target cell (``near``: the feature
     transform). d has distance_transform_edt's floats: the squared distance summed in
-    integers is the float sum of the same integer squares (exact below 2^53). Evaluated at
-    the cells the window reads while they are at most _READ_CELLS times the grid's cells,
-    else over the whole grid once (the same floats either way)."""
+    integers is the float sum of the same integer squares (exact below 2^53), so the term is
+    a function of that integer s alone, read from :func:`_landscape_terms` (the same floats).
+    Evaluated at the cells the window reads while they are at most _READ_CELLS times the
+    grid's cells, else over the whole grid once (the same floats either way)."""
     m, shape = offs.size, near.shape[1:]
+    terms = _landscape_terms(g)
+    top = terms.size - 1  # every larger s has the term 0.0, as the last
     score = np.empty((m, m))
     if si.shape[0] * m * m <= _READ_CELLS * shape[0] * shape[1]:
         near_x, near_y = near[0].ravel(), near[1].ravel()  # by flat cell index x * shape[1] + y
@@ -559,16 +574,33 @@ def _landscape(near: np.ndarray, si: np.ndarray, offs: np.ndarray, g: float) -> 
         for a, ox in enumerate(offs):
             cx, at = si[:, 0:1] + ox, flat_y + ox * shape[1]
             dx, dy = near_x.take(at) - cx, near_y.take(at) - cy
-            d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
-            score[a] = np.exp(-0.5 * (d / g) ** 2).sum(axis=0)
+            sq = dx * dx
+            sq += dy * dy
+            np.minimum(sq, top, out=sq)
+            score[a] = terms.take(sq).sum(axis=0)
         return score
     dx = near[0] - np.arange(shape[0], dtype=np.int64)[:, None]
     dy = near[1] - np.arange(shape[1], dtype=np.int64)[None, :]
-    d = np.sqrt((dx * dx + dy * dy).astype(np.float64)) * g
-    L = np.exp(-0.5 * (d / g) ** 2)
+    L = terms.take(np.minimum(dx * dx + dy * dy, top))
     for a, ox in enumerate(offs):
         score[a] = L[si[:, 0:1] + ox, si[:, 1:2] + offs[None, :]].sum(axis=0)
     return score
+
+
+@functools.lru_cache(maxsize=8)
+def _landscape_terms(g: float) -> np.ndarray:
+    """exp(-0.5 (d / g)^2) with d = sqrt(s) g for the squared cell distances s = 0, 1, ...
+    (read-only): the landscape's term of a cell, as the same float operations give it,
+    up to the first s where it is 0.0 (exp underflows near s = 1491; the term does not grow
+    with s, so it is 0.0 for every s from there on)."""
+    n = 2048
+    while True:
+        d = np.sqrt(np.arange(n).astype(np.float64)) * g
+        t = np.exp(-0.5 * (d / g) ** 2)
+        if t[-1] == 0.0:
+            t.flags.writeable = False
+            return t
+        n *= 2
 
 
 #: _landscape reads the cells one by one while they are at most this many times the grid's
@@ -667,7 +699,8 @@ def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wa
     ok = np.isfinite(d)
     if not ok.any():
         return none
-    jj = np.unique(j[ok])
+    jo = j[ok]
+    jj = np.flatnonzero(np.bincount(jo))  # the distinct matched targets, sorted (np.unique's)
     if jj.size < cfg.min_wall_pin:
         return none
     q, n = tree_w.data[jj], target_wall_normals[jj]
@@ -679,8 +712,8 @@ def wall_pins(tree_w: cKDTree | None, target_wall_normals: np.ndarray, source_wa
     az2 = np.concatenate([az, az + 2.0 * math.pi])
     ends = np.searchsorted(az2, az + win, side="right")     # window [az_i, az_i + win]
     # the residuals of j's matched wall returns against the victim's, along each normal
-    n_src = target_wall_normals[j[ok]]
-    r = ((source_wall_xy[ok] - tree_w.data[j[ok]]) * n_src).sum(axis=1)
+    n_src = target_wall_normals[jo]
+    r = ((source_wall_xy[ok] - tree_w.data[jo]) * n_src).sum(axis=1)
     out = []
     for i in range(2):
         v = vecs[:, i]
@@ -756,19 +789,12 @@ def _facing(normals: np.ndarray, points_xy: np.ndarray, sensor_xy: np.ndarray) -
     return out
 
 
-def _rows(p: np.ndarray, q: np.ndarray, n: np.ndarray, line: np.ndarray | None, pivot: np.ndarray
+def _rows(pl: np.ndarray, ql: np.ndarray, nl: np.ndarray, pp: np.ndarray, qp: np.ndarray, pivot: np.ndarray
           ) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian rows d r / d (t_x, t_y, theta) and residuals r: one row n . (p - q) per line
-    target, two rows (x and y of p - q) per point target (all the x rows, then all the y
-    rows); theta about the moved pivot, d(R p)/d theta = perp = (-(p_y - c_y), p_x - c_x).
-    ``line`` None: every target is a line target."""
-    if line is None:
-        pl, ql, nl = p, q, n
-        pp = qp = np.zeros((0, 2))
-    else:
-        pl, ql, nl = p[line], q[line], n[line]
-        pt = ~line
-        pp, qp = p[pt], q[pt]
+    target (source ``pl`` on target ``ql`` with normal ``nl``), two rows (x and y of p - q)
+    per point target (``pp`` on ``qp``; all the x rows, then all the y rows); theta about the
+    moved pivot, d(R p)/d theta = perp = (-(p_y - c_y), p_x - c_x)."""
     m, k = pl.shape[0], pp.shape[0]
     J = np.empty((m + 2 * k, 3))
     r = np.empty(m + 2 * k)
