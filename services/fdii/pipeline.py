@@ -276,11 +276,9 @@ def register_neighbours(victim: NeighbourView, neighbours: list[NeighbourView], 
     if not any(b > 0.0 for nb in neighbours for b in stated_bounds(victim.sensor, nb.sensor, pc.k_sigma)):
         return list(neighbours), {}
     on_wall = None
-    if victim.perception is not None:
-        pts = victim.perception.observation.points_m
-    elif pruned is not None:
+    if pruned is not None:
         pts, on_wall = pruned.above.points_m, pruned.on_map
-    else:
+    else:  # the returns above zeta^z only (victim_cloud keeps no others): not the whole observation
         pts = observe_above(victim.ranges_m, victim.extra_points_m, victim.sensor, victim.pose, pc.zeta_z_m,
                             victim.column_start).points_m
     cloud = victim_cloud(pts, victim, pc.zeta_z_m, pc.k_sigma, static_map, pc.map_margin_m, rc.cell_m, on_wall)
