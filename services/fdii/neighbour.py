@@ -154,7 +154,14 @@ def _neighbour_groups(nb: NeighbourView, victim: Perception, roi_polygons: list[
     pose = nb.pose
     sensor_xyz = np.array([pose.x_m, pose.y_m, pose.z_m])
     r = np.asarray(nb.ranges_m, dtype=np.float32)
-    cols_full = angular_columns(s, sensor_xyz, pose.yaw_rad, roi_polygons)
+    # j's columns toward the box around the victim's areas (what the victim asked j about),
+    # not only toward the areas: an obstacle j sees there beside a victim area is j's report
+    polys = [q for q in roi_polygons if q.shape[0]]
+    if polys:
+        allp = np.concatenate(polys)
+        (x0, y0), (x1, y1) = allp.min(axis=0), allp.max(axis=0)
+        polys = [np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])]
+    cols_full = angular_columns(s, sensor_xyz, pose.yaw_rad, polys)
     win_cols = (nb.column_start + np.arange(r.shape[1] if r.ndim == 2 else 0)) % s.columns
     win_mask = cols_full[win_cols] if r.ndim == 2 else np.zeros(0, bool)
     obs = observe_above(r, nb.extra_points_m, s, pose, config.zeta_z_m, nb.column_start, win_mask)
