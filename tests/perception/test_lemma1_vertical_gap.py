@@ -12,7 +12,7 @@ meet the premise, the new one none): the @example and the unit test below pin on
 import math
 
 import numpy as np
-from hypothesis import assume, example, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, example, given, settings, strategies as st
 
 from proto.scan import Pose
 from services.perception import PerceptionConfig, occupied_area, perceive
@@ -54,7 +54,8 @@ def _scene(kind, channels, dist, bearing, size, aspect, height, yaw, sensor_yaw,
     return s, fp, _seen_above_ground_band(mesh, fp, s, sensor_yaw), perceive(ranges, None, s, Pose(sx, sy, sz, sensor_yaw), None, PerceptionConfig())
 
 
-@settings(max_examples=40, deadline=None)
+# the premise (the LiDAR sees the object) filters many draws out
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(kind=st.sampled_from(["cylinder", "box"]), channels=st.sampled_from([16, 32, 64]), dist=st.floats(5.0, 45.0),
        bearing=st.floats(-math.pi, math.pi), size=st.floats(0.3, 2.0), aspect=st.floats(1.0, 2.5),
        height=st.floats(0.3, 1.5), yaw=st.floats(-math.pi, math.pi), sensor_yaw=st.floats(-math.pi, math.pi),
@@ -125,7 +126,8 @@ def _dense(fp: np.ndarray, step_m: float = 0.05) -> np.ndarray:
     return np.concatenate(pts)
 
 
-@settings(max_examples=30, deadline=None)
+# the premise (every column across O has a return on O) filters most draws out
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(channels=st.sampled_from([16, 32, 64]), dist=st.floats(8.0, 35.0), bearing=st.floats(-math.pi, math.pi),
        gap=st.floats(0.5, 6.0), lateral=st.floats(-1.0, 1.0), front_h=st.floats(0.3, 1.2),
        back_h=st.floats(0.3, 0.8), back_w=st.floats(0.4, 2.0), yaw=st.floats(-math.pi, math.pi),
