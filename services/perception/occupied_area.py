@@ -8,9 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from proto.scan import SensorModel
+from services.perception.front_bound import front_candidates
 from services.perception.geometry import (EMPTY, clip_convex, convex_hull, convex_hull_many, halfplanes,
                                           halfplanes_many, inflate, inflate_many, point_distance, regular_polygon)
-from services.perception.front_bound import front_candidates
 from services.perception.oblique_projection import oblique_projection, vertical_projection
 from services.perception.simplify import simplify_outer, simplify_outer_many
 
@@ -246,7 +246,7 @@ def occupied_areas_many(batches: list[tuple[list, np.ndarray, SensorModel, str]]
 
 def _hull_inputs_many(groups: list[tuple], sensor_xyz: np.ndarray,
                       sensor: SensorModel, source_vehicle: str, k_sigma: float
-                      ) -> tuple[list[Area | None], dict[int, tuple[np.ndarray, float]]]:
+                      ) -> tuple[list[Area | None], dict[int, tuple[np.ndarray, float, np.ndarray | None]]]:
     """occupied_areas up to the hull: (the areas of empty groups, {group: (hull candidates, zeta_h,
     the candidates without the vertical gap's or None)}): the groups that carry ``front_m``
     get the vertical gap's candidates (front_bound) too."""
@@ -355,10 +355,11 @@ def _small_hull_inputs(ps: list[np.ndarray], keys: list[int], s: np.ndarray, sen
     return out
 
 
-def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, int], tuple[np.ndarray, float]],
+def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, int], tuple],
                   source_vehicle: list[str]) -> None:
     """occupied_area's last steps (hull, outer simplification, inflation by zeta_h, half-planes)
-    for the groups in ``hull_in`` ((batch, group) -> (hull candidates, zeta_h)), written into
+    for the groups in ``hull_in`` ((batch, group) -> (hull candidates, zeta_h[, the candidates
+    without the vertical gap's or None: then Area.seen_planes is that area's])), written into
     ``out[batch][group]``; the batched steps give the same polygons as one call each."""
     gs = sorted(hull_in)
     if not gs:
