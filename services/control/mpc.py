@@ -90,7 +90,7 @@ import numpy as np
 from .config import MpcConfig
 from .faces import FaceCache, largest_safe_scale, step_shortfall
 from .models import rollout
-from .qp import build, model_of
+from .qp import SLACK_WEIGHT, build, model_of
 from .reference import VisibilityPlanner
 
 
@@ -266,7 +266,7 @@ class SafeController:
         hbar0s = (A @ s0 + Bs).max(axis=1)
         if not len(hbar0s) or hbar0s.min() < -self.config.ego_radius_m:
             return None
-        aged = grow / float(self.config.dt) * max(float(age_s), 0.0)      # c_l age_s
+        aged = self._aged(grow, age_s)
         depth = min(float((hbar0s + aged).min()), 0.0)
         floor = -np.inf if self._rebase else self._floor
         shift = np.maximum(np.minimum(hbar0s, 0.0), floor - aged)
@@ -288,7 +288,7 @@ class SafeController:
         F = D, on every step where the walking-speed bound is kept (sigma = 0); while it is
         not, F = max(F, D): it only rises, so stopping and starting again does not reset it.
         Whether the car was put there (:meth:`_hold`) is decided at the same certification."""
-        aged = grow / float(self.config.dt) * max(float(age_s), 0.0)
+        aged = self._aged(grow, age_s)
         D = min(float((hbar0 - grow * self.config.growth_steps + aged).min()), 0.0)
         if sigma <= self.config.feasibility_tol or self._floor is None:
             self._floor = D
@@ -297,10 +297,12 @@ class SafeController:
         else:
             self._floor = max(self._floor, D)
 
+    def _aged(self, grow, age_s) -> np.ndarray:
+        """c_l age_s per polygon (grow = c_l dt): how far its content may have walked since the stamp."""
+        return grow / float(self.config.dt) * max(float(age_s), 0.0)
+
     def _cost(self, U, X, xr, wq, wf, sigma) -> float:
         """Eq. 5's cost of a plan (stage weights wq, terminal wf, R) plus rho sigma."""
-        from .qp import SLACK_WEIGHT
-
         e = X[1:] - xr
         q = (e[:-1] ** 2 @ wq).sum() + e[-1] ** 2 @ wf
         return float(q + (U.reshape(-1, self.model.nu) ** 2 @ self._r).sum() + SLACK_WEIGHT * sigma)

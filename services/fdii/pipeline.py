@@ -23,6 +23,7 @@ from services.fdii.unsafe_region import (Piece, area_cells_many, cell_evidence, 
 from services.perception.bodies import KnownBody
 from services.perception.geometry import halfplanes, subtract_convex
 from services.perception.cluster import grid_components, split_labels
+from services.perception.front_bound import front_of
 from services.perception.occupied_area import (Area, body_area, body_shadow_area, occupied_area, occupied_areas,
                                               wall_shadow)
 from services.perception.prune import wall_footprint
@@ -68,25 +69,22 @@ def victim_areas(p: Perception, vehicle_id: str, known: list[KnownBody], k_sigma
     todo = [i for i, b in enumerate(p.boxes)
             if (i, k_sigma) not in p.box_areas_m and b.indices.size == b.points_m.shape[0]]
     # the boxes still to build and every residual cluster U^u_A in one batch (the same areas)
-    lo = p.front_m
     built = occupied_areas([(p.boxes[i].points_m, p.column[p.boxes[i].indices], "obstacle", i,
-                             None if lo is None else lo[p.boxes[i].indices]) for i in todo]
-                           + [(p.points_m[c], p.column[c], "residual", i, None if lo is None else lo[c])
+                             front_of(p.front_m, p.boxes[i].indices)) for i in todo]
+                           + [(p.points_m[c], p.column[c], "residual", i, front_of(p.front_m, c))
                               for i, c in enumerate(p.residual_clusters)],
                            xyz, s, vehicle_id, k_sigma)
     batch = dict(zip(todo, built[:len(todo)]))
     res = built[len(todo):]
     boxes = [replace(p.box_areas_m[(i, k_sigma)], source_vehicle=vehicle_id) if (i, k_sigma) in p.box_areas_m else
-             batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma,
-                                                       front_m=None if lo is None or b.indices.size != b.points_m.shape[0]
-                                                       else lo[b.indices])
+             batch[i] if i in batch else occupied_area(b.points_m, xyz, s, vehicle_id, "obstacle", i, k_sigma)
              for i, b in enumerate(p.boxes)]
     bodies, shadows = _body_areas(p, vehicle_id, known, k_sigma, static_map)
     clutter = []
     if p.clutter_idx.size:
         labels, k = grid_components(p.points_m[p.clutter_idx, :2], cell_m)
         cl = [p.clutter_idx[c] for c in split_labels(labels, k)]
-        clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i, None if lo is None else lo[c])
+        clutter = occupied_areas([(p.points_m[c], p.column[c], "residual", -1 - i, front_of(p.front_m, c))
                                   for i, c in enumerate(cl)],
                                  xyz, s, vehicle_id, k_sigma)
     return VictimAreas(boxes, res, bodies, shadows, [a for a in clutter if not a.empty])

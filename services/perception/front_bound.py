@@ -62,7 +62,7 @@ def front_range_bound(ranges_m: np.ndarray, sensor: SensorModel, column_start: i
     full-scan column ``column_start``; ``channel``/``column`` each point's beam (full-scan
     column; -1 for off-grid points, which get +inf); ``sensor_z_m`` the sensor's height.
     """
-    r = np.asarray(ranges_m, dtype=np.float64)
+    r = np.asarray(ranges_m)
     ch = np.asarray(channel, dtype=np.intp)
     col = np.asarray(column, dtype=np.intp)
     out = np.full(ch.shape[0], np.inf)
@@ -72,20 +72,23 @@ def front_range_bound(ranges_m: np.ndarray, sensor: SensorModel, column_start: i
     order = np.argsort(el, kind="stable")  # rank k = k-th lowest beam
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
-    rs = r[order]
-    es = el[order]
-    valid = (rs > 0) & (rs <= sensor.max_range_m)  # NaN compares False: no return
-    with np.errstate(invalid="ignore"):
-        horiz = rs * np.cos(es)[:, None]
-        low = sensor_z_m + rs * np.sin(es)[:, None] <= zeta_z_m
-    with np.errstate(divide="ignore"):
-        reach = np.where(es < 0, sensor_z_m / np.tan(-es), np.inf)
-    bound = np.where(valid, np.where(low, horiz, reach[:, None]), np.inf)
     w = (col - column_start) % sensor.columns
     on = (ch >= 0) & (col >= 0) & (w < r.shape[1])
     on[on] = rank[ch[on]] > 0
-    out[on] = bound[rank[ch[on]] - 1, w[on]]
+    b = order[rank[ch[on]] - 1]                      # the beam next below, per point
+    rb = r[b, w[on]].astype(np.float64)
+    eb = el[b]
+    valid = (rb > 0) & (rb <= sensor.max_range_m)     # NaN compares False: no return
+    with np.errstate(invalid="ignore", divide="ignore"):
+        low = sensor_z_m + rb * np.sin(eb) <= zeta_z_m
+        reach = np.where(eb < 0, sensor_z_m / np.tan(-eb), np.inf)
+        out[on] = np.where(valid, np.where(low, rb * np.cos(eb), reach), np.inf)
     return out
+
+
+def front_of(front_m: np.ndarray | None, idx: np.ndarray) -> np.ndarray | None:
+    """The bounds (front_range_bound) of the points ``idx`` of a perception, or None if it has none."""
+    return None if front_m is None else front_m[idx]
 
 
 def front_candidates(points_m: np.ndarray, front_m: np.ndarray, sensor_xyz: np.ndarray, zeta_h_m: float,

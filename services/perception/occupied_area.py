@@ -184,15 +184,14 @@ def occupied_area(points_m: np.ndarray, sensor_xyz: np.ndarray, sensor: SensorMo
         return Area(EMPTY, np.zeros((0, 2)), np.zeros(0), source_vehicle, tag, index, 0.0)
     cand, z = _hull_input(p, sensor_xyz, sensor, k_sigma, with_pose, columns)
     front = np.zeros((0, 2)) if front_m is None else front_candidates(p, front_m, sensor_xyz, z, columns)
-    hull = simplify_outer(convex_hull(np.concatenate([cand, front]) if front.shape[0] else cand), SIMPLIFY_M,
-                          max_vertices=12, max_rounds=6)
     z += extra_inflation_m
-    poly = inflate(hull, max(z, 1e-3))
+
+    def outline(c: np.ndarray) -> np.ndarray:
+        return inflate(simplify_outer(convex_hull(c), SIMPLIFY_M, max_vertices=12, max_rounds=6), max(z, 1e-3))
+
+    poly = outline(np.concatenate([cand, front]) if front.shape[0] else cand)
     a, b = halfplanes(poly)
-    seen = (None, None)
-    if front.shape[0]:
-        seen = halfplanes(inflate(simplify_outer(convex_hull(cand), SIMPLIFY_M, max_vertices=12, max_rounds=6),
-                                  max(z, 1e-3)))
+    seen = halfplanes(outline(cand)) if front.shape[0] else (None, None)
     return Area(poly, a, b, source_vehicle, tag, index, float(z), *seen)
 
 
@@ -358,15 +357,15 @@ def _small_hull_inputs(ps: list[np.ndarray], keys: list[int], s: np.ndarray, sen
 def _finish_areas(groups: list[list], out: list[list], hull_in: dict[tuple[int, int], tuple],
                   source_vehicle: list[str]) -> None:
     """occupied_area's last steps (hull, outer simplification, inflation by zeta_h, half-planes)
-    for the groups in ``hull_in`` ((batch, group) -> (hull candidates, zeta_h[, the candidates
-    without the vertical gap's or None: then Area.seen_planes is that area's])), written into
+    for the groups in ``hull_in`` ((batch, group) -> (hull candidates, zeta_h, the candidates
+    without the vertical gap's or None: if given, Area.seen_planes is that area's)), written into
     ``out[batch][group]``; the batched steps give the same polygons as one call each."""
     gs = sorted(hull_in)
     if not gs:
         return
     # the areas, then (for the groups that reach across the vertical gap) the areas without
     # that reach, all in one batch
-    wide = [g for g in gs if len(hull_in[g]) > 2 and hull_in[g][2] is not None]
+    wide = [g for g in gs if hull_in[g][2] is not None]
     hulls = simplify_outer_many(convex_hull_many([hull_in[g][0] for g in gs] + [hull_in[g][2] for g in wide]),
                                 SIMPLIFY_M, max_vertices=12, max_rounds=6)
     zs = [hull_in[g][1] for g in gs]

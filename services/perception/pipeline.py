@@ -11,7 +11,7 @@ from proto.sim import SimMap
 from services.perception.bodies import KnownBody, as_known_bodies, body_point_mask
 from services.perception.config import PerceptionConfig
 from services.perception.detector import Box, Detector, detect_with_fits, fit_box, geometric_detector
-from services.perception.front_bound import front_range_bound
+from services.perception.front_bound import front_of, front_range_bound
 from services.perception.geometry import hbar
 from services.perception.observation import Observation, observe, observe_above
 from services.perception.occupied_area import occupied_area, occupied_areas, zeta_pose, zeta_r
@@ -101,8 +101,8 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
               | (np.array(b_hi)[:, None, :] < np.array(c_lo)[None, :, :] - 3.0).any(axis=2))
     need = np.nonzero(reach.any(axis=1))[0].tolist()
     areas: dict[int, object] = dict(zip(need, occupied_areas(
-        [(pts[box_idx[k]], columns[box_idx[k]], "obstacle", k, None if front_m is None else front_m[box_idx[k]])
-         for k in need], sensor_xyz, sensor, "self", config.k_sigma)))
+        [(pts[box_idx[k]], columns[box_idx[k]], "obstacle", k, front_of(front_m, box_idx[k])) for k in need],
+        sensor_xyz, sensor, "self", config.k_sigma)))
     left: list[np.ndarray] = []
     for c, lo, hi in zip(res_idx, c_lo, c_hi):
         q = pts[c]
@@ -112,7 +112,7 @@ def absorb_fragments(pts: np.ndarray, box_idx: list[np.ndarray], res_idx: list[n
             if k not in areas:
                 areas[k] = occupied_area(pts[bi], sensor_xyz, sensor, "self", "obstacle", k,
                                          config.k_sigma, columns=columns[bi],
-                                         front_m=None if front_m is None else front_m[bi])
+                                         front_m=front_of(front_m, bi))
             # points_in_convex(q, U_Ak, cell) with U_Ak's own half-planes (halfplanes_many: the same values)
             if (hbar(q[:, :2], areas[k].a_l, areas[k].b_l) <= config.cluster_cell_m).all():
                 box_idx[k] = np.concatenate([box_idx[k], c])
