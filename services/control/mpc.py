@@ -45,9 +45,12 @@ N = tau / dt, tau = ``MpcConfig.obstacle_lookahead_s`` (the double integrator's 
 from its speed bound). A car that can be at rest after one step (:meth:`SafeController.
 _stoppable`: every speed component within one step's input bound) gets a second candidate,
 the creep: N = 1 and every speed component at x[1] within that bound too (``vcap``), so it
-stays stoppable; the cheaper of the two (eq. 5's cost plus rho sigma, sigma below) is
-applied. Near a moving polygon the car thus either keeps the braking-time distance
-c (age_s + tau) or creeps at a speed it can shed in one step. At rest next to the margin a
+stays stoppable. The creep is applied if it keeps its one step of growth (sigma = 0, sigma
+below) and is the cheaper of the two (eq. 5's cost plus rho sigma); a creep that cannot
+keep even that step gives no passive safety, and the full plan's least violation stands (a
+car waiting in a pedestrian's path crept back at 0.3 m/s while it walked in, then escaped
+too late; issue 9). Near a moving polygon the car thus either keeps the braking-time
+distance c (age_s + tau) or creeps at a speed it can shed in one step. At rest next to the margin a
 creeping car needs h >= c dt / gamma (one step of growth under eq. 5). What the creep does
 not give: a pedestrian walking at 1.4 m/s straight at a car that stands 0.1 m outside its
 margin reaches into that margin (the car creeps back at 0.3 m/s) -- the case not claimed.
@@ -223,12 +226,16 @@ class SafeController:
         if not fail and grow.any() and stoppable:
             # passive safety: the content may walk for as long as the car takes to stop; a car
             # that can be, and stays, at rest-able speed after this step (every speed component
-            # within one step's input bound at x[1]) needs one step of growth only. Each plan is
-            # judged on its own terms; the cheaper (eq. 5's cost plus rho sigma) is taken
+            # within one step's input bound at x[1]) needs one step of growth only
             self._w, self._vcap = self._w_one, float(self._u_lim.max())
             U_p, X_p, fail_p, note_p = self._attempt(x, xr, wq, wf, A, B, h0, hbar0, grow)
-            if not fail_p and (self._cost(U_p, X_p, xr, wq, wf, self._sigma)
-                               < self._cost(U_new, X_new, xr, wq, wf, sigma)):
+            # the creep's case for itself is passive safety: with its one step of growth kept
+            # (sigma = 0). A creep that cannot keep even that gives no guarantee, and its
+            # one-step shortfall is no measure against the full plan's over the braking time:
+            # then the full plan's least violation (the best escape) stands. Otherwise the
+            # cheaper of the two (eq. 5's cost plus rho sigma) is taken
+            if not fail_p and self._sigma <= self.config.feasibility_tol and (
+                    self._cost(U_p, X_p, xr, wq, wf, self._sigma) < self._cost(U_new, X_new, xr, wq, wf, sigma)):
                 U_new, X_new, note, sigma = U_p, X_p, note_p + " (creeping: passive safety)", self._sigma
             self._w, self._vcap = self._w_full, np.inf
         if grow.any() and not fail:

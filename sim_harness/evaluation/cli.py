@@ -7,8 +7,8 @@ in-process pass of the same seeded scene. ``--inprocess``: everything in-process
 worker processes ('spawn'). ``--noise none,pose0.2_lat100`` runs every scene under each
 setting (``--noise-methods`` limits the methods for the non-default settings);
 ``--closed-loop`` adds the MPC scenes (paper control scene, with NEO and PRA, pedestrians
-crossing behind a dense and behind a sparse PRA: 8 scenes; ``--crossing-grid`` adds 13 more
-crossings under each PRA pattern: 34) for every method.
+crossing behind a dense and behind a sparse PRA: 8 scenes; ``--crossing-grid`` adds 28 more
+crossings under each PRA pattern: 64) for every method.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="closed-loop scene duration [s] (default: the paper control scene's 14 s)")
     p.add_argument("--crossing-grid", action="store_true",
                    help="with --closed-loop: also a grid of crossing pedestrians hidden by a following PRA, "
-                        "dense and sparse (3 kerb starts x 5 speeds, 0.6-1.4 m/s, minus the named scenes: "
-                        "26 more)")
+                        "dense and sparse (5 kerb starts, -6 to -9 m, x 6 speeds, 0.6-1.5 m/s, minus the named "
+                        "scenes: 56 more)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -102,8 +102,9 @@ def with_noise(sc: Scenario, setting: str) -> Scenario:
 
 # --- closed-loop scenes (MPC) -----------------------------------------------------------------
 #: the crossing grid (``closed_loop_scenes(crossing_grid=True)``): the pedestrian's kerb start x [m]
-#: and walking speed [m/s]
-CROSSING_GRID = ((-7.0, -8.0, -9.0), (0.6, 0.8, 1.0, 1.2, 1.4))
+#: and walking speed [m/s]; at -6.5 and -6 m the pedestrian walks through the car's goal pose, and
+#: 1.5 m/s is the controller's walking-speed bound (MpcConfig.obstacle_speed_mps)
+CROSSING_GRID = ((-6.0, -6.5, -7.0, -8.0, -9.0), (0.6, 0.8, 1.0, 1.2, 1.4, 1.5))
 #: the following PRA with a sparse return pattern (``attack.spoof_points``): a 0.3 m spoof
 #: cylinder (it still covers a 0.3 m pedestrian from 3.5 m ahead, and fits in front of it down
 #: to about 3.5 m) of which the victim records 7 returns per frame (the detector boxes 8 or more)
@@ -135,8 +136,8 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     longer fit between them (about 3.5 m) and the pedestrian walks into it; FDII keeps the few
     returns' areas (with their oblique shadows) where the neighbour B sees the pedestrian.
     ``crossing_grid``: also ``cross-x{X}-v{V}`` for every other kerb start X and speed V of
-    :data:`CROSSING_GRID` (13 more), and ``sparse-x{X}-v{V}`` the same grid under the sparse
-    PRA (13 more).
+    :data:`CROSSING_GRID` (28 more), and ``sparse-x{X}-v{V}`` the same grid under the sparse
+    PRA (28 more).
     Derived from scenarios/paper/control.yaml; ``expect`` dropped (labels come from the harness).
     """
     base = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
@@ -158,7 +159,7 @@ def closed_loop_scenes(duration_s: float = 14.0, crossing_grid: bool = False) ->
     if crossing_grid:
         for prefix, attack in (("cross", dense), ("sparse", SPARSE_PRA)):
             named = {(x, v) for _, x, v, a in crossings if a is attack}
-            crossings += [(f"{prefix}-x{x:.0f}-v{v:.1f}", x, v, attack) for x in CROSSING_GRID[0]
+            crossings += [(f"{prefix}-x{x:g}-v{v:.1f}", x, v, attack) for x in CROSSING_GRID[0]
                           for v in CROSSING_GRID[1] if (x, v) not in named]
     for name, x0, speed, attack in crossings:  # a pedestrian crossing A's path, kept hidden from A
         cross = copy.deepcopy({**base, "name": f"closed-{name}"})

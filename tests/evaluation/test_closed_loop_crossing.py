@@ -27,3 +27,19 @@ def test_sparse_crossing_that_walked_into_the_car_no_longer_does():
     assert "error" not in d, d.get("traceback")
     assert d["collision"] is False and d["min_clearance_m"] > 0.0
     assert d["goal_reached"]
+
+
+
+def test_a_car_waiting_in_the_path_of_a_walking_pedestrian_escapes_in_time():
+    """Issue 9: the sparse-PRA crossing from kerb x = -6 at 1.2 m/s, through the car's goal
+    pose. The car waited for the pedestrian to pass at about (-7, 140.7), in its path, and
+    the creep (N = 1, passive safety) was taken for 0.8 s although it could not keep even its
+    one step of growth (slack up to 0.65 m): the car crept back at 0.3 m/s while the
+    pedestrian closed in, set off at full effort too late and was walked into while moving.
+    A creep that cannot keep its bound is no longer taken; the full plan's least violation
+    backs the car out of the path (clearance 0.88 m) and it reaches the goal at about 9.8 s."""
+    d = evaluate_task({"closed": "closed-sparse-x-6-v1.2", "methods": ["ours"], "crossing_grid": True,
+                       "closed_duration_s": 11.0})
+    assert "error" not in d, d.get("traceback")
+    assert d["collision"] is False and d["min_clearance_m"] > 0.3
+    assert d["goal_reached"]
