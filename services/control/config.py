@@ -65,6 +65,13 @@ class MpcConfig:
     running person or a driving vehicle: anything faster needs a larger bound.
     ``obstacle_lookahead_s``: the time the car needs to stop when it cannot stop in one step;
     the default 0.3 s is the double integrator's (3 m/s shed at 0.3 m/s per 0.03 s step).
+    ``hold_jitter_m``: how much deeper than its floor the hold lets a stoppable car's depth in
+    a moving polygon's lookahead margin be before it counts as "the content came closer"
+    (:meth:`SafeController._hold`): FDII's polygon of a standing pedestrian moves by mm-cm
+    from frame to frame, and without the band every sample deeper than the shallowest one
+    seen sent the car off at full effort (least violation). A pedestrian walking at the
+    bound covers the default 5 cm in 33 ms (about one control step), so it delays the escape
+    by about that; 0 is the hold without a band.
     """
 
     model: str = "double_integrator"
@@ -91,6 +98,7 @@ class MpcConfig:
     waypoint_switch_m: float = 0.5
     obstacle_speed_mps: float = 1.5
     obstacle_lookahead_s: float = 0.3
+    hold_jitter_m: float = 0.05
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -110,7 +118,7 @@ class MpcConfig:
             if not (value > 0.0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be positive and finite, got {value!r}")
         for name in ("waypoint_clearance_m", "waypoint_switch_m", "obstacle_speed_mps",
-                     "obstacle_lookahead_s"):
+                     "obstacle_lookahead_s", "hold_jitter_m"):
             value = float(getattr(self, name))
             if not (value >= 0.0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")

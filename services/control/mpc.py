@@ -50,10 +50,11 @@ below) and is the cheaper of the two (eq. 5's cost plus rho sigma); a creep that
 keep even that step gives no passive safety, and the full plan's least violation stands (a
 car waiting in a pedestrian's path crept back at 0.3 m/s while it walked in, then escaped
 too late; issue 9). Near a moving polygon the car thus either keeps the braking-time
-distance c (age_s + tau) or creeps at a speed it can shed in one step. At rest next to the margin a
-creeping car needs h >= c dt / gamma (one step of growth under eq. 5). What the creep does
-not give: a pedestrian walking at 1.4 m/s straight at a car that stands 0.1 m outside its
-margin reaches into that margin (the car creeps back at 0.3 m/s) -- the case not claimed.
+distance c (age_s + tau) or creeps at a speed it can shed in one step. At rest next to the
+margin a creeping car needs h >= c dt / gamma (one step of growth under eq. 5). What is not
+given: a pedestrian walking at 1.4 m/s straight at a car that stands 0.1 m outside its
+margin reaches about 0.2 m into that margin before the car's escape (least violation, below)
+outruns it -- a pedestrian walking into a car at rest is the case not claimed.
 
 Least violation. The DCBF rows of the moving polygons are relaxed by one slack sigma >= 0
 with an exact penalty (cost rho sigma + sigma^2, rho = ``qp.SLACK_WEIGHT`` far above the
@@ -75,11 +76,15 @@ static margin (eq. 5 on the polygon grown by c (age_s + tau), no growth within t
 with a depth floor F (:meth:`SafeController._hold`, :meth:`SafeController._track_floor`):
 the depth D <= 0 in that margin, certified as F = D on every step where the bound is kept
 and only rising (F = max(F, D)) while it is not. The car may leave the margin, but neither
-drive deeper nor stay while a polygon that comes closer pushes it deeper: then the hold does
-not solve and the least-violation input stands (the car backs off as fast as the content
-actually approaches). A car put inside the margin (the observed polygon itself within the
-ego radius when F was certified: one that appeared around the car, or FDII's jitter) holds
-whatever depth it has, as for static polygons. c = 0 is the paper's static model.
+drive deeper nor stay while a polygon that comes closer pushes it deeper than F less a band
+of FDII's frame-to-frame jitter (``MpcConfig.hold_jitter_m``; without it every jitter
+sample deeper than the shallowest one seen sent a car at rest next to a standing
+pedestrian off at full effort): then the hold does not solve and the least-violation input
+stands (the car backs off as fast as the content actually approaches; it escapes at full
+effort, the creep is no way out once it cannot keep its step). A car put inside the margin
+(the observed polygon itself within the ego radius when F was certified: one that appeared
+around the car, or FDII's jitter) holds whatever depth it has, as for static polygons.
+c = 0 is the paper's static model.
 """
 
 from __future__ import annotations
@@ -165,6 +170,7 @@ class SafeController:
         self._w_one = np.minimum(steps, 1).astype(float)                      # N = 1
         self._planner = VisibilityPlanner(config.waypoint_clearance_m, config.waypoint_switch_m)
         self._plan_faces: tuple = (None, None)      # (FaceCache's B, B grown by c tau)
+        self.internal_errors = 0                    # step()s that braked on an unforeseen exception
         self.reset()
 
     def _compile(self, n: int) -> _Compiled:
@@ -188,13 +194,39 @@ class SafeController:
 
         ``moving`` (one bool per polygon, default all False): whose content may move at up to
         ``obstacle_speed_mps``; ``age_s``: time since the polygons were observed (the LiDAR
-        stamp of the FDII report; negative clock skew counts as 0). See the module doc."""
+        stamp of the FDII report; negative clock skew counts as 0). See the module doc.
+
+        Anything unforeseen inside (a bug, a solver plugin's own exception) also brakes, with
+        ``internal error: ...`` as the reason, and is counted in ``internal_errors``."""
         t0 = time.perf_counter()
-        nx, nu = self.model.nx, self.model.nu
-        x = np.asarray(x, dtype=float).reshape(-1)
+        try:
+            x = np.asarray(x, dtype=float).reshape(-1)
+        except (ValueError, TypeError):
+            x = np.zeros(0)
+        nx = self.model.nx
         if x.shape != (nx,) or not np.isfinite(x).all():
             x = np.zeros(nx) if x.shape != (nx,) else np.nan_to_num(x)
             return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
+        try:
+            return self._step(x, polygons, reference, moving, age_s, t0)
+        except Exception as exc:  # noqa: BLE001 -- the contract: a failure brakes, it never raises
+            self.internal_errors += 1
+            return self._brake(x, t0, f"internal error: {type(exc).__name__}: {exc}", np.nan)
+
+    def brake(self, x, reason: str) -> ControlResult:
+        """The degraded braking command for state ``x`` (for a caller whose own input to
+        :meth:`step`, e.g. the unsafe region, could not be built: no evidence never drives on)."""
+        try:
+            x = np.asarray(x, dtype=float).reshape(-1)
+        except (ValueError, TypeError):
+            x = np.zeros(0)
+        if x.shape != (self.model.nx,):
+            x = np.zeros(self.model.nx)
+        return self._brake(np.nan_to_num(x), time.perf_counter(), reason, np.nan)
+
+    def _step(self, x: np.ndarray, polygons, reference, moving, age_s, t0: float) -> ControlResult:
+        """:meth:`step` for a finite state of the model's size."""
+        nu = self.model.nu
         s0 = x[self._s]
         try:
             A, B, counts, grow, B_plan = self._motion(polygons, x, moving, age_s)
@@ -234,10 +266,12 @@ class SafeController:
             # one-step shortfall is no measure against the full plan's over the braking time:
             # then the full plan's least violation (the best escape) stands. Otherwise the
             # cheaper of the two (eq. 5's cost plus rho sigma) is taken
-            if not fail_p and self._sigma <= self.config.feasibility_tol and (
-                    self._cost(U_p, X_p, xr, wq, wf, self._sigma) < self._cost(U_new, X_new, xr, wq, wf, sigma)):
+            if not fail_p and self._sigma > self.config.feasibility_tol:
+                note += f" (creep rejected: its one step of growth short by {self._sigma:.3f} m)"
+            elif not fail_p and (self._cost(U_p, X_p, xr, wq, wf, self._sigma)
+                                 < self._cost(U_new, X_new, xr, wq, wf, sigma)):
                 U_new, X_new, note, sigma = U_p, X_p, note_p + " (creeping: passive safety)", self._sigma
-            self._w, self._vcap = self._w_full, np.inf
+            self._w, self._vcap, self._sigma = self._w_full, np.inf, sigma   # the applied plan's slack
         if grow.any() and not fail:
             self._track_floor(hbar0, grow, age_s, sigma)
         if not fail and sigma > self.config.feasibility_tol:
@@ -261,10 +295,11 @@ class SafeController:
         margin, B_s = B - g N (no growth within the horizon), with a margin depth that does not
         grow while the walking-speed bound cannot be kept: the floor F <= 0 of
         :meth:`_track_floor`. Polygon l's rows are re-based by
-        shift_l = max(min(hbar_l(s0), 0), F - c_l age_s): shallower than the floor it keeps its
-        current depth (the rows of eq. 5 demand no recovery that a car at rest cannot give in
-        one step), at the floor it must recover, so the car may leave the margin but neither
-        drive deeper nor stay while a polygon that comes closer pushes it deeper. A car put
+        shift_l = max(min(hbar_l(s0), 0), F - eps - c_l age_s), eps = ``hold_jitter_m``:
+        shallower than the floor less the band it keeps its current depth (the rows of eq. 5
+        demand no recovery that a car at rest cannot give in one step), deeper it must
+        recover, so the car may leave the margin but neither drive deeper nor stay while a
+        polygon that comes closer by more than FDII's frame-to-frame jitter pushes it deeper. A car put
         there (the observed polygon itself within the ego radius when the floor was last
         certified: one that appeared around the car, or FDII's jitter) holds whatever depth
         it has each step, as for static polygons (F = -inf). (U, X, note), or None if that
@@ -276,7 +311,7 @@ class SafeController:
         aged = self._aged(grow, age_s)
         depth = min(float((hbar0s + aged).min()), 0.0)
         floor = -np.inf if self._rebase else self._floor
-        shift = np.maximum(np.minimum(hbar0s, 0.0), floor - aged)
+        shift = np.maximum(np.minimum(hbar0s, 0.0), floor - aged - self.config.hold_jitter_m)
         Bh = Bs - shift[:, None]
         h0h = A @ s0 + Bh
         hbar0h = h0h.max(axis=1)

@@ -417,9 +417,14 @@ class VehicleBrain:
         else:
             ctrl = self._get_controller(model)
             report = self.last_report
-            polygons, moving = self.fdii.unsafe_polygons(report, st, self.static_map)
-            age_s = 0.0 if report is None else (st.stamp_ns - report.stamp_ns) * 1e-9
-            res = ctrl.step(st.x, polygons, st.goal_m, moving, age_s)
+            try:
+                polygons, moving = self.fdii.unsafe_polygons(report, st, self.static_map)
+            except Exception as exc:  # noqa: BLE001 -- fail safe: no unsafe region, no driving on
+                self.counters["control_input_error"] += 1
+                res = ctrl.brake(st.x, f"internal error building the unsafe region: {type(exc).__name__}: {exc}")
+            else:
+                age_s = 0.0 if report is None else (st.stamp_ns - report.stamp_ns) * 1e-9
+                res = ctrl.step(st.x, polygons, st.goal_m, moving, age_s)
             u, degraded, reason, solve_ms = res.u, res.degraded, res.reason, res.solve_ms
         cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, u, degraded, reason, solve_ms,
                              self.last_report.seq if self.last_report is not None else -1,

@@ -367,6 +367,10 @@ class VehicleNode:
                         self.stage_ms["command"].append((time.perf_counter() - t_replan) * 1e3)
             except WireError as e:
                 self.counters[f"bad_state_{e.cause}"] += 1
+            except Exception as e:  # noqa: BLE001 -- a failed tick is counted; the thread keeps going
+                self.counters["control_tick_error"] += 1
+                if self.counters["control_tick_error"] == 1:
+                    log.exception("%s: control tick failed: %s", self.brain.vehicle_id, e)
 
     def _dispatch(self, session, pub, item: tuple) -> None:
         kind = item[0]

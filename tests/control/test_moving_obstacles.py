@@ -84,6 +84,8 @@ def test_config_rejects_a_negative_speed_bound():
         MpcConfig(obstacle_speed_mps=-1.0)
     with pytest.raises(ValueError, match="obstacle_lookahead_s"):
         MpcConfig(obstacle_lookahead_s=float("nan"))
+    with pytest.raises(ValueError, match="hold_jitter_m"):
+        MpcConfig(hold_jitter_m=-0.01)
 
 
 def approaching(ctrl, speed_mps: float, gap_m: float, steps: int = 150):
@@ -194,3 +196,36 @@ def test_a_held_car_that_sped_up_is_not_held_again(speed, gap, goal):
         true_now = poly.regular_polygon(start + [0.0, -speed * (t + dt)], 0.3, 12)
         worst = min(worst, poly.segment_distance(x[:2], x[:2], true_now) - r)
     assert worst >= 0.0, worst
+
+
+def jittering(ctrl, gap_m: float, jitter_m: float, steps: int = 100, seed: int = 0):
+    """A car at rest ``gap_m`` outside its margin beside a standing pedestrian disc whose
+    polygon moves by up to ``jitter_m`` (each axis) from one 100 ms frame to the next, as
+    FDII's does; the goal is where the car stands. Returns the largest speed it reached."""
+    rng = np.random.default_rng(seed)
+    model = double_integrator(DT)
+    r = ctrl.config.ego_radius_m
+    x = np.array([0.3 + r + gap_m, 0.0, 0.0, 0.0])
+    goal, vmax, frame, off = x[:2].copy(), 0.0, -1, np.zeros(2)
+    for k in range(steps):
+        t = k * DT
+        t_frame = np.floor(t / FRAME + 1e-9) * FRAME
+        if int(round(t_frame / FRAME)) != frame:
+            frame, off = int(round(t_frame / FRAME)), rng.uniform(-jitter_m, jitter_m, 2)
+        res = ctrl.step(x, [poly.regular_polygon(tuple(off), 0.3, 12)], goal, [True], t - t_frame)
+        x = model.f(x, res.u)
+        vmax = max(vmax, float(np.hypot(*x[2:4])))
+    return vmax
+
+
+@pytest.mark.parametrize("gap, jitter", [(0.05, 0.005), (0.05, 0.02), (0.15, 0.02), (0.22, 0.005)])
+def test_a_car_at_rest_beside_a_standing_pedestrian_stays_put_through_polygon_jitter(gap, jitter):
+    """Review of the creep rule: with the creep no longer taken once it cannot keep its step,
+    a hold that failed on every jitter sample deeper than the shallowest one seen sent the
+    car off at full effort (up to 1.7 m/s at 5 mm of jitter). The hold's band
+    (MpcConfig.hold_jitter_m) keeps it stoppable: it never exceeds one step's speed change."""
+    ctrl = SafeController(MpcConfig(prebuild=False, ego_radius_m=1.0))
+    assert jittering(ctrl, gap, jitter) <= float(np.max(np.abs(ctrl.config.input_bounds))) + 1e-9
+    no_band = SafeController(MpcConfig(prebuild=False, ego_radius_m=1.0, hold_jitter_m=0.0))
+    if jitter > 0.0 and gap == 0.05:
+        assert jittering(no_band, gap, jitter) > 1.0          # what the band prevents

@@ -1,0 +1,50 @@
+"""The controller's contract: a failure never raises out of a control tick; it brakes, says
+why, and is counted (services.control.mpc.SafeController.step, services.node.brain.on_state)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from proto.envelope import encode
+from proto.sim import SimState
+from services.control import MpcConfig, SafeController, double_integrator
+from services.control import polygons as poly
+from services.node.brain import VehicleBrain, VehicleConfig
+
+GOAL = np.array([10.0, 0.0])
+X = np.array([0.0, 0.0, 2.0, 0.0])          # driving at 2 m/s toward the goal
+
+
+def _boom(*_a, **_k):
+    raise KeyError("a bug")
+
+
+def test_an_unforeseen_failure_inside_step_brakes_and_is_counted(monkeypatch):
+    ctrl = SafeController(MpcConfig(prebuild=False))
+    square = poly.regular_polygon((5.0, 3.0), 0.5, 4)
+    monkeypatch.setattr(ctrl, "_motion", _boom)
+    res = ctrl.step(X, [square], GOAL, [True], 0.0)
+    assert res.degraded and res.reason.startswith("internal error: KeyError")
+    assert ctrl.internal_errors == 1
+    x1 = double_integrator(ctrl.config.dt).f(X, res.u)
+    assert np.hypot(*x1[2:4]) < np.hypot(*X[2:4])                      # it brakes
+    monkeypatch.undo()
+    again = ctrl.step(X, [square], GOAL, [True], 0.0)                   # and recovers next tick
+    assert not again.degraded and ctrl.internal_errors == 1
+
+
+@pytest.mark.parametrize("bad", [None, "x", np.zeros(3), [np.nan] * 4])
+def test_brake_accepts_any_state(bad):
+    res = SafeController(MpcConfig(prebuild=False)).brake(bad, "no unsafe region")
+    assert res.degraded and res.reason == "no unsafe region" and np.isfinite(res.u).all()
+
+
+def test_a_tick_whose_unsafe_region_cannot_be_built_brakes(monkeypatch):
+    brain = VehicleBrain(VehicleConfig("A"))
+    monkeypatch.setattr(brain.fdii, "unsafe_polygons", _boom)
+    out = brain.on_state(encode(SimState("A", 7, 700_000_000, "double_integrator", X, GOAL, 3)))
+    assert out.msg.degraded and "internal error building the unsafe region" in out.msg.reason
+    assert brain.counters["control_input_error"] == 1
+    x1 = double_integrator(0.03).f(X, np.asarray(out.msg.u))
+    assert np.hypot(*x1[2:4]) < np.hypot(*X[2:4])
