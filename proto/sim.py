@@ -90,8 +90,11 @@ class SimLidar:
     ``pose`` is the sensor pose the vehicle believes (shared pose noise applied by the
     harness); ``body_pose`` the matching body pose. They are the localisation estimate for
     ``stamp_ns - pose_lag_ns`` (localisation has latency); ``odom_twist`` = (v_x, v_y, yaw
-    rate) [m/s, m/s, rad/s] in the world frame is the vehicle's odometry at ``stamp_ns``,
-    which the vehicle uses to bring the pose to the stamp (services.node.localisation).
+    rate) [m/s, m/s, rad/s] in the world frame is the vehicle's odometry at ``stamp_ns``;
+    ``odom_delta`` = (forward, left, yaw) [m, m, rad], when given, is the motion the odometry
+    integrated over the lag, in the body frame at ``stamp_ns - pose_lag_ns`` (what a stack
+    composes with its localisation estimate). The vehicle brings the pose to the stamp with
+    the delta, or with the twist when there is none (services.node.localisation).
     """
 
     KIND = "SimLidar"
@@ -106,9 +109,15 @@ class SimLidar:
     extra_points_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     pose_lag_ns: int = 0
     odom_twist: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    odom_delta: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         check_vehicle_id(self.vehicle_id)
+        if self.odom_delta is not None:
+            dl = tuple(float(v) for v in self.odom_delta)
+            if len(dl) != 3 or not all(math.isfinite(v) for v in dl):
+                raise ValueError(f"odom_delta must be 3 finite numbers or None, got {self.odom_delta!r}")
+            object.__setattr__(self, "odom_delta", dl)
         if not 0 <= int(self.pose_lag_ns) <= MAX_POSE_LAG_NS:
             raise ValueError(f"pose_lag_ns must be in [0, {MAX_POSE_LAG_NS}], got {self.pose_lag_ns}")
         tw = tuple(float(v) for v in self.odom_twist)
@@ -128,7 +137,10 @@ class SimLidar:
                 "body": self.body.to_body(), "sensor": self.sensor.to_body(),
                 "ranges_m": pack_array(self.ranges_m), "extra_points_m": pack_array(self.extra_points_m),
                 "pose_lag_ns": int(self.pose_lag_ns), "odom_vx_mps": self.odom_twist[0],
-                "odom_vy_mps": self.odom_twist[1], "odom_wz_radps": self.odom_twist[2]}
+                "odom_vy_mps": self.odom_twist[1], "odom_wz_radps": self.odom_twist[2],
+                **({} if self.odom_delta is None else
+                   {"odom_dx_m": self.odom_delta[0], "odom_dy_m": self.odom_delta[1],
+                    "odom_dyaw_rad": self.odom_delta[2]})}
 
     @classmethod
     def from_body(cls, r: Reader) -> "SimLidar":
@@ -146,7 +158,26 @@ class SimLidar:
                    r.int("pose_lag_ns", 0, MAX_POSE_LAG_NS, default=0),
                    (r.float("odom_vx_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
                     r.float("odom_vy_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
-                    r.float("odom_wz_radps", -MAX_YAW_RATE_RADPS, MAX_YAW_RATE_RADPS, default=0.0)))
+                    r.float("odom_wz_radps", -MAX_YAW_RATE_RADPS, MAX_YAW_RATE_RADPS, default=0.0)),
+                   _odom_delta(r))
+
+
+#: the largest odometry displacement over the largest pose lag [m]
+MAX_ODOM_DELTA_M = MAX_SPEED_MPS * MAX_POSE_LAG_NS * 1e-9
+
+
+def _odom_delta(r: Reader) -> tuple[float, float, float] | None:
+    """SimLidar's optional ``odom_delta``: all three keys, or none (then None)."""
+    vals = [r.float(k, -lim, lim, default=math.nan, allow_nan=True)
+            for k, lim in (("odom_dx_m", MAX_ODOM_DELTA_M), ("odom_dy_m", MAX_ODOM_DELTA_M),
+                           ("odom_dyaw_rad", math.pi))]
+    present = [not math.isnan(v) for v in vals]
+    if not any(present):
+        return None
+    if not all(present):
+        from proto.errors import WireError
+        raise WireError("SimLidar: odom_dx_m, odom_dy_m and odom_dyaw_rad come together", "params")
+    return vals[0], vals[1], vals[2]
 
 
 CONTROL_MODELS = ("none", "double_integrator", "bicycle")

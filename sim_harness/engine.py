@@ -148,6 +148,21 @@ class Simulation:
         dyaw = self.rng.normal(0.0, nz.pose_yaw_stddev) if nz.pose_yaw_stddev else 0.0
         return (pose[0] + dx, pose[1] + dy, pose[2] + dyaw), max(stamp - t_pose, 0)
 
+    def _odometry_delta(self, vid: str, lag_ns: int, now: tuple[float, float, float]
+                        ) -> tuple[float, float, float] | None:
+        """The vehicle's motion over the pose lag as its odometry integrates it (exact: wheel
+        odometry and the IMU drift by mm over 100 ms): (forward, left, yaw) in the body frame
+        of the true pose ``lag_ns`` before the current one ``now``; None without a lag."""
+        if lag_ns <= 0:
+            return None
+        t_pose, pose = self._history[0][0], self._history[0][1][vid]
+        for t, p in self._history:
+            if t <= self._history[-1][0] - lag_ns:
+                t_pose, pose = t, p[vid]
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        ex, ey = now[0] - pose[0], now[1] - pose[1]
+        return c * ex + s * ey, -s * ex + c * ey, float(wrap_angle(now[2] - pose[2]))
+
     def _odometry(self, vid: str) -> tuple[float, float, float]:
         """(v_x, v_y, yaw rate) over the last control step (what wheel odometry and the IMU
         measure, without latency); 0 before the second tick."""
@@ -203,7 +218,8 @@ class Simulation:
                 ranges, extra, mask = tp.ranges_m, tp.extra_points_m, tp.spoofed_mask
             (bx, by, byaw), lag_ns = self._shared_pose(v.id, stamp)
             msg = SimLidar(v.id, self.seq, stamp, Pose(bx, by, v.lidar.height, byaw), Pose(bx, by, 0.0, byaw),
-                           v.size, self._sensors[v.id], ranges, extra, lag_ns, self._odometry(v.id))
+                           v.size, self._sensors[v.id], ranges, extra, lag_ns, self._odometry(v.id),
+                           self._odometry_delta(v.id, lag_ns, poses[v.id]))
             lidar[v.id] = msg
             present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
             counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))

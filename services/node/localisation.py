@@ -5,15 +5,22 @@ The harness's ``SimLidar`` carries the estimate for ``stamp_ns - pose_lag_ns`` a
 odometry twist (v_x, v_y, yaw rate) at ``stamp_ns``. Over the lag L the vehicle moved by
 about (v_x L, v_y L, omega L) (constant twist, first order): the error left is a L^2 / 2 for
 an acceleration a (1.5 cm at 3 m/s^2 over 100 ms), against up to v L (0.96 m at 9.6 m/s)
-if the lagged pose were shared as it is. FDII's tolerances come from the stated pose
-uncertainty (``SensorModel.pose_position_stddev_m``), which covers the localisation noise,
-not a lag: without this step a 100 ms lag made neighbours see the victim's real obstacles
-in their free space (false NEO, and a NEO area is removed from the unsafe region).
+if the lagged pose were shared as it is. But a point-mass car's heading follows its
+velocity and swings at low speed (its yaw rate over the last control step is no rate over
+the lag): an MPC-driven car under a 100 ms lag read NEO on 92 of 140 attack-free frames of
+the paper's control scene, its parked neighbour on 80. So where the harness gives it, the
+odometry's own delta over the lag (``SimLidar.odom_delta``, body frame at the lagged pose)
+is composed with the estimate instead, as a stack does. FDII's tolerances come from the
+stated pose uncertainty (``SensorModel.pose_position_stddev_m``), which covers the
+localisation noise, not a lag: without this step a 100 ms lag made neighbours see the
+victim's real obstacles in their free space (false NEO, and a NEO area is removed from the
+unsafe region).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from proto.scan import Pose
 from proto.sim import SimLidar
@@ -23,11 +30,22 @@ def shift_pose(p: Pose, dx_m: float, dy_m: float, dyaw_rad: float) -> Pose:
     return Pose(p.x_m + dx_m, p.y_m + dy_m, p.z_m, p.yaw_rad + dyaw_rad)
 
 
+def compose_pose(p: Pose, forward_m: float, left_m: float, dyaw_rad: float) -> Pose:
+    """p followed by a motion given in p's own frame (the odometry's delta)."""
+    c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
+    return Pose(p.x_m + c * forward_m - s * left_m, p.y_m + s * forward_m + c * left_m, p.z_m, p.yaw_rad + dyaw_rad)
+
+
 def pose_at_stamp(lidar: SimLidar) -> SimLidar:
     """``lidar`` with ``pose`` and ``body_pose`` brought from ``stamp_ns - pose_lag_ns`` to
-    ``stamp_ns`` with the odometry twist (module doc); the same object when there is no lag."""
+    ``stamp_ns`` (module doc): composed with the odometry's delta over the lag where the
+    harness gives it, else with the twist at the stamp (constant twist, first order); the
+    same object when there is no lag."""
     if lidar.pose_lag_ns == 0:
         return lidar
+    if lidar.odom_delta is not None:
+        return dataclasses.replace(lidar, pose=compose_pose(lidar.pose, *lidar.odom_delta),
+                                   body_pose=compose_pose(lidar.body_pose, *lidar.odom_delta), pose_lag_ns=0)
     lag_s = lidar.pose_lag_ns * 1e-9
     vx, vy, wz = lidar.odom_twist
     d = (vx * lag_s, vy * lag_s, wz * lag_s)

@@ -4,6 +4,7 @@ beyond the stated uncertainty (it made false NEO on attack-free frames)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -19,12 +20,11 @@ from sim_harness.generator import generate
 from sim_harness.scenario import parse_scenario
 
 
-
-
-def _msg(lag_ns, twist, yaw=0.3):
+def _msg(lag_ns, twist, yaw=0.3, delta=None, x=1.0, y=2.0):
     sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06)
-    return SimLidar("A", 1, 10**9, Pose(1.0, 2.0, 1.8, yaw), Pose(1.0, 2.0, 0.0, yaw), BodySize(4.5, 1.8, 1.5),
-                    sensor, np.full((4, 8), np.nan, np.float32), pose_lag_ns=lag_ns, odom_twist=twist)
+    return SimLidar("A", 1, 10**9, Pose(x, y, 1.8, yaw), Pose(x, y, 0.0, yaw), BodySize(4.5, 1.8, 1.5),
+                    sensor, np.full((4, 8), np.nan, np.float32), pose_lag_ns=lag_ns, odom_twist=twist,
+                    odom_delta=delta)
 
 
 @settings(max_examples=50, deadline=None)
@@ -76,3 +76,75 @@ def test_no_false_neo_on_an_attack_free_street_with_100ms_pose_latency():
     res = run_inprocess(with_noise(parse_scenario(d, "gen"), "lat100"))
     classes = [r.attack_class for reps in res.reports.values() for r in reps]
     assert len(classes) >= 8 and set(classes) == {"NONE"}, classes
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi),
+       st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi))
+def test_the_odometry_delta_brings_any_lagged_pose_to_the_true_one(x0, y0, a0, x1, y1, a1):
+    """Whatever the car did over the lag (a point-mass car's heading may swing by pi near
+    rest), the lagged pose composed with the odometry's body-frame delta is the pose at the
+    stamp, where the twist's first-order step is not."""
+    c, s = math.cos(a0), math.sin(a0)
+    delta = (c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0), math.remainder(a1 - a0, math.tau))
+    out = pose_at_stamp(_msg(100_000_000, (0.0, 0.0, 0.0), yaw=a0, delta=delta, x=x0, y=y0))
+    for p in (out.pose, out.body_pose):
+        assert math.isclose(p.x_m, x1, abs_tol=1e-9) and math.isclose(p.y_m, y1, abs_tol=1e-9)
+        assert abs(math.remainder(p.yaw_rad - a1, math.tau)) < 1e-9
+    assert out.pose_lag_ns == 0
+
+
+def test_harness_gives_the_exact_delta_for_a_point_mass_car_that_swings():
+    """The paper's control scene with A driven by bang-bang inputs, as the MPC drives it
+    (its point-mass heading follows its velocity and swings near rest), under 100 ms latency:
+    composed with the harness's odometry delta, A's pose is the true one at every frame; the
+    twist's first-order step is off by decimetres or degrees (what made the false NEO of the
+    control scene)."""
+    from proto.control import ControlCommand
+    from sim_harness.evaluation.runner import REPO
+    import yaml
+
+    d = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
+    d["duration_s"] = 3.0
+    d.pop("expect", None)
+    sc = with_noise(parse_scenario(d, "control"), "lat100")
+    sim = Simulation(sc, np.random.default_rng(sc.seed))
+    rng = np.random.default_rng(3)
+    worst = worst_twist = 0.0
+    frames = 0
+    while not sim.done:
+        obs = sim.observe()
+        m = obs.lidar.get("A")
+        if m is not None:
+            true = sim.world.vehicles["A"]
+            tx, ty = true.xy
+            for fixed, which in ((pose_at_stamp(m), "delta"),
+                                 (pose_at_stamp(dataclasses.replace(m, odom_delta=None)), "twist")):
+                err = max(math.hypot(fixed.pose.x_m - tx, fixed.pose.y_m - ty),
+                          abs(math.remainder(fixed.pose.yaw_rad - true.yaw_rad, math.tau)) * 10.0)
+                if which == "delta":
+                    worst = max(worst, err)
+                else:
+                    worst_twist = max(worst_twist, err)
+            frames += 1
+        u = rng.choice([-0.3, 0.0, 0.3], size=2)
+        sim.step({"A": ControlCommand("A", obs.tick, obs.stamp_ns, "double_integrator", u)})
+    assert frames >= 20
+    assert worst < 1e-6
+    assert worst_twist > 0.1
+
+
+def test_no_false_attack_in_the_control_scene_with_100ms_pose_latency():
+    """The paper's control scene, closed loop (MPC), 100 ms localisation latency and no pose
+    noise: with the twist alone A read NEO on 92 and its parked neighbour B on 80 of 140
+    attack-free frames; with the odometry delta every frame of the first 4 s reads NONE."""
+    from services.inprocess import run_inprocess
+    from sim_harness.evaluation.runner import REPO
+    import yaml
+
+    d = yaml.safe_load((REPO / "scenarios" / "paper" / "control.yaml").read_text())
+    d["duration_s"] = 4.0
+    d.pop("expect", None)
+    res = run_inprocess(with_noise(parse_scenario(d, "control"), "lat100"))
+    classes = [r.attack_class for reps in res.reports.values() for r in reps]
+    assert len(classes) >= 70 and set(classes) == {"NONE"}, sorted(set(classes))

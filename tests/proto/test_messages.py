@@ -81,8 +81,9 @@ def sim_lidars(draw):
     extra = draw(hnp.arrays(np.float32, st.tuples(st.integers(0, 10), st.just(3)),
                             elements=st.floats(-2000, 2000, width=32)))
     twist = draw(st.tuples(st.floats(-200, 200), st.floats(-200, 200), st.floats(-1000, 1000)))
+    delta = draw(st.none() | st.tuples(st.floats(-2000, 2000), st.floats(-2000, 2000), st.floats(-3.14, 3.14)))
     return SimLidar(draw(ids), draw(u63), draw(u63), draw(poses), draw(poses), draw(bodies), s, ranges, extra,
-                    draw(st.integers(0, 10_000_000_000)), twist)
+                    draw(st.integers(0, 10_000_000_000)), twist, delta)
 
 
 walls = st.tuples(st.tuples(coord, coord), st.tuples(coord, coord)).filter(
