@@ -23,6 +23,8 @@ from proto.wire import Reader, pack_array
 MAX_POSE_LAG_NS = 10_000_000_000
 MAX_SPEED_MPS = 200.0
 MAX_YAW_RATE_RADPS = 1000.0
+#: the largest odometry displacement over the largest pose lag [m]
+MAX_ODOM_DELTA_M = MAX_SPEED_MPS * MAX_POSE_LAG_NS * 1e-9
 
 
 @dataclass(frozen=True)
@@ -162,22 +164,17 @@ class SimLidar:
                    _odom_delta(r))
 
 
-#: the largest odometry displacement over the largest pose lag [m]
-MAX_ODOM_DELTA_M = MAX_SPEED_MPS * MAX_POSE_LAG_NS * 1e-9
-
-
 def _odom_delta(r: Reader) -> tuple[float, float, float] | None:
     """SimLidar's optional ``odom_delta``: all three keys, or none (then None)."""
-    vals = [r.float(k, -lim, lim, default=math.nan, allow_nan=True)
-            for k, lim in (("odom_dx_m", MAX_ODOM_DELTA_M), ("odom_dy_m", MAX_ODOM_DELTA_M),
-                           ("odom_dyaw_rad", math.pi))]
-    present = [not math.isnan(v) for v in vals]
+    keys_lims = (("odom_dx_m", MAX_ODOM_DELTA_M), ("odom_dy_m", MAX_ODOM_DELTA_M), ("odom_dyaw_rad", math.pi))
+    present = [r.has(k) for k, _ in keys_lims]
     if not any(present):
         return None
     if not all(present):
         from proto.errors import WireError
         raise WireError("SimLidar: odom_dx_m, odom_dy_m and odom_dyaw_rad come together", "params")
-    return vals[0], vals[1], vals[2]
+    dx, dy, dyaw = (r.float(k, -lim, lim) for k, lim in keys_lims)
+    return dx, dy, dyaw
 
 
 CONTROL_MODELS = ("none", "double_integrator", "bicycle")

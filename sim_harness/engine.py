@@ -155,10 +155,10 @@ class Simulation:
         of the true pose ``lag_ns`` before the current one ``now``; None without a lag."""
         if lag_ns <= 0:
             return None
-        t_pose, pose = self._history[0][0], self._history[0][1][vid]
-        for t, p in self._history:
+        pose = self._history[0][1][vid]
+        for t, p in self._history:                 # the pose _shared_pose lagged (t = stamp - lag)
             if t <= self._history[-1][0] - lag_ns:
-                t_pose, pose = t, p[vid]
+                pose = p[vid]
         c, s = math.cos(pose[2]), math.sin(pose[2])
         ex, ey = now[0] - pose[0], now[1] - pose[1]
         return c * ex + s * ey, -s * ex + c * ey, float(wrap_angle(now[2] - pose[2]))

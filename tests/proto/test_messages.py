@@ -144,3 +144,22 @@ def test_signed_round_trip_keeps_signer_and_signature():
     env = open_envelope(encode(msg, signer="A", sign=signer.sign))
     assert env.signer == "A" and len(env.signature) == 64
     signer.public_key().verify(env.signature, env.body)
+
+
+
+@pytest.mark.parametrize("body, cause", [({"odom_dx_m": 0.1}, "params"),
+                                         ({"odom_dx_m": 0.1, "odom_dy_m": 0.0, "odom_dyaw_rad": float("nan")},
+                                          "non_finite"),
+                                         ({"odom_dx_m": 1e9, "odom_dy_m": 0.0, "odom_dyaw_rad": 0.0}, "range")])
+def test_a_bad_odometry_delta_is_refused_with_its_cause(body, cause):
+    """SimLidar's optional odometry delta: all three keys or none, finite, within bounds."""
+    from proto.errors import WireError
+    from proto.wire import Reader
+
+    sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06)
+    msg = SimLidar("A", 1, 10**9, Pose(1.0, 2.0, 1.8, 0.3), Pose(1.0, 2.0, 0.0, 0.3), BodySize(4.5, 1.8, 1.5),
+                   sensor, np.full((4, 8), np.nan, np.float32), pose_lag_ns=10**8)
+    assert SimLidar.from_body(Reader(msg.to_body(), "SimLidar")).odom_delta is None   # absent: None
+    with pytest.raises(WireError) as e:
+        SimLidar.from_body(Reader({**msg.to_body(), **body}, "SimLidar"))
+    assert e.value.cause == cause
