@@ -8,7 +8,9 @@ worker processes ('spawn'). ``--noise none,pose0.2_lat100`` runs every scene und
 setting (``--noise-methods`` limits the methods for the non-default settings);
 ``--closed-loop`` adds the MPC scenes (paper control scene, with NEO and PRA, pedestrians
 crossing behind a dense and behind a sparse PRA: 8 scenes; ``--crossing-grid`` adds 28 more
-crossings under each PRA pattern: 64) for every method.
+crossings under each PRA pattern: 64) for every method, under every ``--noise`` setting
+(the ``--noise-methods`` drive the non-default ones; the report has a closed-loop table per
+setting, and its headline closed loop is the noise-free one).
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-methods", default=None, help="methods for the non-'none' noise settings")
     p.add_argument("--noise-limit", type=int, default=0, help="per scene label, at most this many scenes get "
                    "the non-'none' noise settings (0: all)")
-    p.add_argument("--closed-loop", action="store_true", help="add the MPC closed-loop scenes for every method")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="add the MPC closed-loop scenes for every method, under every --noise setting")
     p.add_argument("--closed-duration", type=float, default=14.0,
                    help="closed-loop scene duration [s] (default: the paper control scene's 14 s)")
     p.add_argument("--crossing-grid", action="store_true",
@@ -94,11 +97,12 @@ def build_tasks(files: list[Path], args) -> list[dict]:
     if args.closed_loop:
         from sim_harness.evaluation.runner import closed_loop_scenes
 
-        for sc in closed_loop_scenes(args.closed_duration, args.crossing_grid):
-            for m in methods:
-                tasks.append({"closed": sc.name, "closed_duration_s": args.closed_duration,
-                              "crossing_grid": args.crossing_grid,
-                              "methods": sorted({"ours", m}), "drive": m, "noise": "none"})
+        for n in noise:  # every noise setting, as for the open-loop scenes (--noise-methods drive)
+            for sc in closed_loop_scenes(args.closed_duration, args.crossing_grid):
+                for m in (methods if n == "none" else nm):
+                    tasks.append({"closed": sc.name, "closed_duration_s": args.closed_duration,
+                                  "crossing_grid": args.crossing_grid,
+                                  "methods": sorted({"ours", m}), "drive": m, "noise": n})
     return tasks
 
 

@@ -36,18 +36,22 @@ def summarize(scenes: list[dict], methods: list[str], wall_s: float | None = Non
     per_method = {m: aggregate(base, m) for m in methods}
     per_method_noise = {n: {m: aggregate(ss, m) for m in methods if any(m in s.get("methods", {}) for s in ss)}
                         for n, ss in by_noise.items()}
-    cl = {}
+    cl_noise: dict[str, dict] = {}
     for s in closed:
-        cl.setdefault(s["name"], {})[s.get("drive", "ours")] = {
+        cl_noise.setdefault(s.get("noise", "none"), {}).setdefault(s["name"], {})[s.get("drive", "ours")] = {
             k: s.get(k) for k in ("collision", "min_clearance_m", "goal_reached", "time_to_goal_s", "phantom_stop",
                                   "collisions")} | {"coverage_min": s["methods"].get(s.get("drive", "ours"), {})
                                                     .get("coverage_min") if "methods" in s else None}
+    cl = cl_noise.get("none", {})  # the headline closed loop: noise-free, as the open-loop figures
     out = {"scenes": [_scene_brief(s) for s in scenes], "confusion": main["confusion"], "tpr": main["tpr"],
            "closed_loop_by_method": closed_loop_by_method(cl, methods),
            "fpr": main["fpr"], "coverage_min": main["coverage_min"],
-           "collisions": sum(bool(s.get("collision")) for s in scenes if s.get("drive", "ours") == primary),
+           "collisions": sum(bool(s.get("collision")) for s in scenes
+                             if s.get("drive", "ours") == primary and s.get("noise", "none") == "none"),
            "frames": main["frames"],
            "methods": per_method, "by_noise": per_method_noise, "closed_loop": cl,
+           "closed_loop_by_noise": {n: {"closed_loop": c, "closed_loop_by_method": closed_loop_by_method(c, methods)}
+                                    for n, c in cl_noise.items() if n != "none"},
            "errors": [{"name": s["name"], "error": s["error"]} for s in scenes if "error" in s],
            "failing": failing_scenes(open_loop), "wall_s": wall_s,
            "scene_wall_s_mean": (sum(s.get("wall_s", 0) for s in scenes) / len(scenes)) if scenes else None}
@@ -75,7 +79,8 @@ def closed_loop_by_method(cl: dict, methods: list[str]) -> dict:
 
 
 def closed_loop_table(summary: dict) -> str:
-    """Per method: collisions and phantom stops over the closed-loop scenes (with names)."""
+    """Per method: collisions and phantom stops over the closed-loop scenes (with names);
+    ``summary`` is summary.json or one of its ``closed_loop_by_noise`` entries."""
     by = summary.get("closed_loop_by_method") or {}
     lines = ["| method | scenes | collisions | phantom stops | goal reached | min clearance m | "
              "time to goal s (median) |", "|---|---|---|---|---|---|---|"]
@@ -172,14 +177,18 @@ def write_report(scenes: list[dict], out_dir: str | Path, methods: list[str], wa
           table(s), "", coverage_table(s), ""]
     for n in sorted(s["by_noise"]):
         md += [f"## noise setting `{n}`", "", table(s, n), ""]
-    if s["closed_loop"]:
-        md += ["## closed loop (MPC)", "", "Each method drives the car with its own unsafe region. collision: the car's "
+    loops = [("## closed loop (MPC)", s)] + [(f"## closed loop (MPC) under noise `{n}`", c)
+                                              for n, c in sorted(s.get("closed_loop_by_noise", {}).items())]
+    for title, c in loops:
+        if not c["closed_loop"]:
+            continue
+        md += [title, "", "Each method drives the car with its own unsafe region. collision: the car's "
                "footprint met another real footprint (harness, every control tick); phantom stop: goal not reached, "
-               "no collision, at rest at the end; min clearance: at LiDAR frames.", "", closed_loop_table(s), "",
+               "no collision, at rest at the end; min clearance: at LiDAR frames.", "", closed_loop_table(c), "",
                "| scene | method | collision | min clearance m | goal reached | time to goal s | phantom stop |",
                "|---|---|---|---|---|---|---|"]
         order = {m: i for i, m in enumerate(METHODS)}
-        for name, per in s["closed_loop"].items():
+        for name, per in c["closed_loop"].items():
             for m, r in sorted(per.items(), key=lambda kv: order.get(kv[0], len(order))):
                 coll = "**COLLISION**" if r["collision"] else "no"
                 ph = "**PHANTOM STOP**" if r["phantom_stop"] else "no"
