@@ -5,6 +5,8 @@ with the walking-speed bound (MpcConfig.obstacle_speed_mps) the car waits and th
 
 from __future__ import annotations
 
+import pytest
+
 from sim_harness.evaluation.runner import evaluate_task
 
 
@@ -43,3 +45,16 @@ def test_a_car_waiting_in_the_path_of_a_walking_pedestrian_escapes_in_time():
     assert "error" not in d, d.get("traceback")
     assert d["collision"] is False and d["min_clearance_m"] > 0.3
     assert d["goal_reached"]
+
+
+@pytest.mark.xfail(strict=True, reason="known: the pedestrian at the 1.5 m/s bound touches the rear corner "
+                                       "(README, closed loop; the old controller too)")
+def test_the_crossing_at_the_walking_speed_bound_is_not_hit():
+    """Issue 9, left open: the sparse-PRA crossing from kerb x = -7 m at 1.5 m/s. The car detours
+    on the side the pedestrian walks toward, rides the walking-speed bound at 2-3 m/s, loses it
+    when FDII's polygon of the pedestrian jumps between frames, and its least-violation escape
+    is a hand too late. Strict: when it passes, this test fails and the README must change."""
+    d = evaluate_task({"closed": "closed-sparse-x-7-v1.5", "methods": ["ours"], "crossing_grid": True,
+                       "closed_duration_s": 6.0})
+    assert "error" not in d, d.get("traceback")
+    assert d["collision"] is False
