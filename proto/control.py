@@ -14,6 +14,10 @@ from proto.sim import CONTROL_MODELS
 from proto.wire import Reader, pack_array
 
 
+#: the longest ControlCommand.reason kept (the wire's default string limit is 256)
+MAX_REASON_CHARS = 240
+
+
 @message
 @dataclass(frozen=True, eq=False)
 class ControlCommand:
@@ -42,6 +46,10 @@ class ControlCommand:
         if self.model not in CONTROL_MODELS:
             raise ValueError(f"ControlCommand.model {self.model!r} not in {CONTROL_MODELS}")
         object.__setattr__(self, "u", np.asarray(self.u, dtype=np.float64).reshape(-1))
+        # the reason is for people; cut to what the wire carries, so that a long one (an
+        # exception's text) never gets a braking command refused on decode
+        if len(self.reason) > MAX_REASON_CHARS:
+            object.__setattr__(self, "reason", self.reason[:MAX_REASON_CHARS - 3] + "...")
 
     def to_body(self) -> dict[str, Any]:
         return {"vehicle_id": self.vehicle_id, "tick": self.tick, "stamp_ns": self.stamp_ns,

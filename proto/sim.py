@@ -24,7 +24,7 @@ MAX_POSE_LAG_NS = 10_000_000_000
 MAX_SPEED_MPS = 200.0
 MAX_YAW_RATE_RADPS = 1000.0
 #: the largest odometry displacement over the largest pose lag [m]
-MAX_ODOM_DELTA_M = MAX_SPEED_MPS * MAX_POSE_LAG_NS * 1e-9
+MAX_ODOM_DELTA_M = MAX_SPEED_MPS * MAX_POSE_LAG_NS / 1e9
 
 
 @dataclass(frozen=True)
@@ -117,8 +117,10 @@ class SimLidar:
         check_vehicle_id(self.vehicle_id)
         if self.odom_delta is not None:
             dl = tuple(float(v) for v in self.odom_delta)
-            if len(dl) != 3 or not all(math.isfinite(v) for v in dl):
-                raise ValueError(f"odom_delta must be 3 finite numbers or None, got {self.odom_delta!r}")
+            if len(dl) != 3 or not all(math.isfinite(v) for v in dl) or max(abs(dl[0]), abs(dl[1])) > \
+                    MAX_ODOM_DELTA_M or abs(dl[2]) > math.pi:
+                raise ValueError(f"odom_delta must be None or 3 finite numbers (|dx|, |dy| <= {MAX_ODOM_DELTA_M} m,"
+                                 f" |dyaw| <= pi), got {self.odom_delta!r}")
             object.__setattr__(self, "odom_delta", dl)
         if not 0 <= int(self.pose_lag_ns) <= MAX_POSE_LAG_NS:
             raise ValueError(f"pose_lag_ns must be in [0, {MAX_POSE_LAG_NS}], got {self.pose_lag_ns}")

@@ -511,8 +511,12 @@ class SafeController:
         return xr, wq, wf
 
     def _brake(self, x: np.ndarray, t0: float, reason: str, min_hbar: float) -> ControlResult:
-        """Degraded braking command (model.brake) and its rollout; resets the warm start."""
+        """Degraded braking command (model.brake) and its rollout; resets the warm start but
+        not the hold's floor (it only rises while the walking-speed bound is not kept: a brake
+        in between does not let a car held beside an approaching pedestrian start deeper)."""
+        floor, rebase = self._floor, self._rebase
         self.reset()
+        self._floor, self._rebase = floor, rebase
         u = self.model.brake(x, self._u_lo, self._u_hi)
         xs = [x]
         for _ in range(self.config.horizon):

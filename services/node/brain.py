@@ -16,6 +16,7 @@ UNVERIFIED and keeps it in the unsafe region).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections import Counter
@@ -38,6 +39,8 @@ from services.node.frames import FrameRing, StoredFrame, column_window, crop, di
 from services.node.localisation import pose_at_stamp
 from services.node.plausibility import Plausibility
 from services.perception.geometry import oriented_rectangle
+
+log = logging.getLogger("v2v.vehicle")
 
 
 #: Secure mode: a neighbour's message more than this far from our clock is stale/future [s].
@@ -421,15 +424,39 @@ class VehicleBrain:
                 polygons, moving = self.fdii.unsafe_polygons(report, st, self.static_map)
             except Exception as exc:  # noqa: BLE001 -- fail safe: no unsafe region, no driving on
                 self.counters["control_input_error"] += 1
+                if self.counters["control_input_error"] == 1:
+                    log.exception("%s: the unsafe region for the controller failed", self.vehicle_id)
                 res = ctrl.brake(st.x, f"internal error building the unsafe region: {type(exc).__name__}: {exc}")
             else:
                 age_s = 0.0 if report is None else (st.stamp_ns - report.stamp_ns) * 1e-9
+                before = getattr(ctrl, "internal_errors", 0)
                 res = ctrl.step(st.x, polygons, st.goal_m, moving, age_s)
+                if getattr(ctrl, "internal_errors", 0) > before:   # it braked on a bug: count it, say it once
+                    self.counters["control_internal_error"] += 1
+                    if self.counters["control_internal_error"] == 1:
+                        log.error("%s: controller braked on an internal error: %s", self.vehicle_id, res.reason)
             u, degraded, reason, solve_ms = res.u, res.degraded, res.reason, res.solve_ms
         cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, u, degraded, reason, solve_ms,
                              self.last_report.seq if self.last_report is not None else -1,
                              self._latest_lidar_seq)
         return Outgoing(cmd, encode(cmd, **self._encode_kw))
+
+    def brake_command(self, data: bytes, reason: str) -> Outgoing | None:
+        """A degraded braking command for the SimState ``data``, for a control tick that failed
+        past the controller's own fail-safe (the node's shell); None if even that cannot be
+        built (the failure is counted there)."""
+        try:
+            st = self.peek_state(data)
+            model = st.model
+            if self.config.controller == "none" or model == "none":
+                return None
+            res = self._get_controller(model).brake(st.x, reason)
+            cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, res.u, True, reason, 0.0,
+                                 self.last_report.seq if self.last_report is not None else -1,
+                                 self._latest_lidar_seq)
+            return Outgoing(cmd, encode(cmd, **self._encode_kw))
+        except Exception:  # noqa: BLE001 -- the caller has counted and logged the tick's failure
+            return None
 
     def _get_controller(self, model: str):
         if self._controller is None or self._controller[0] != model:

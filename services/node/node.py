@@ -371,6 +371,9 @@ class VehicleNode:
                 self.counters["control_tick_error"] += 1
                 if self.counters["control_tick_error"] == 1:
                     log.exception("%s: control tick failed: %s", self.brain.vehicle_id, e)
+                brake = self.brain.brake_command(data, f"internal error in the control tick: {type(e).__name__}")
+                if brake is not None:   # a tick without a command would leave the car coasting
+                    self._put(pub, "cmd", brake.data)
 
     def _dispatch(self, session, pub, item: tuple) -> None:
         kind = item[0]

@@ -42,16 +42,18 @@ def summarize(scenes: list[dict], methods: list[str], wall_s: float | None = Non
             k: s.get(k) for k in ("collision", "min_clearance_m", "goal_reached", "time_to_goal_s", "phantom_stop",
                                   "collisions")} | {"coverage_min": s["methods"].get(s.get("drive", "ours"), {})
                                                     .get("coverage_min") if "methods" in s else None}
-    cl = cl_noise.get("none", {})  # the headline closed loop: noise-free, as the open-loop figures
+    # the headline closed loop: noise-free, as the open-loop figures (or the one setting run)
+    head_noise = "none" if "none" in cl_noise or not cl_noise else sorted(cl_noise)[0]
+    cl = cl_noise.get(head_noise, {})
     out = {"scenes": [_scene_brief(s) for s in scenes], "confusion": main["confusion"], "tpr": main["tpr"],
            "closed_loop_by_method": closed_loop_by_method(cl, methods),
            "fpr": main["fpr"], "coverage_min": main["coverage_min"],
-           "collisions": sum(bool(s.get("collision")) for s in scenes
-                             if s.get("drive", "ours") == primary and s.get("noise", "none") == "none"),
+           "collisions": sum(bool(s.get("collision")) for s in closed
+                             if s.get("drive", "ours") == primary and s.get("noise", "none") == head_noise),
            "frames": main["frames"],
            "methods": per_method, "by_noise": per_method_noise, "closed_loop": cl,
            "closed_loop_by_noise": {n: {"closed_loop": c, "closed_loop_by_method": closed_loop_by_method(c, methods)}
-                                    for n, c in cl_noise.items() if n != "none"},
+                                    for n, c in cl_noise.items() if n != head_noise},
            "errors": [{"name": s["name"], "error": s["error"]} for s in scenes if "error" in s],
            "failing": failing_scenes(open_loop), "wall_s": wall_s,
            "scene_wall_s_mean": (sum(s.get("wall_s", 0) for s in scenes) / len(scenes)) if scenes else None}
@@ -137,7 +139,9 @@ def table(summary: dict, noise: str | None = None) -> str:
         if m not in per:
             continue
         a = per[m]
-        cl = [v.get(m) for v in summary.get("closed_loop", {}).values() if v.get(m)]
+        loop = summary.get("closed_loop", {}) if noise in (None, "none") else \
+            summary.get("closed_loop_by_noise", {}).get(noise, {}).get("closed_loop", {})
+        cl = [v.get(m) for v in loop.values() if v.get(m)]
         coll = sum(bool(c["collision"]) for c in cl) if cl else None
         coll_s = f"{coll}/{len(cl)} closed-loop" if cl else "-"
         ph_s = f"{sum(bool(c['phantom_stop']) for c in cl)}/{len(cl)} closed-loop" if cl else "-"

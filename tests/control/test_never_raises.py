@@ -48,3 +48,35 @@ def test_a_tick_whose_unsafe_region_cannot_be_built_brakes(monkeypatch):
     assert brain.counters["control_input_error"] == 1
     x1 = double_integrator(0.03).f(X, np.asarray(out.msg.u))
     assert np.hypot(*x1[2:4]) < np.hypot(*X[2:4])
+
+
+def test_a_long_internal_error_still_reaches_the_harness_as_a_brake(monkeypatch):
+    """Review: an exception's text of 300 characters made a reason the harness's decoder
+    refused (256), so the braking command was dropped and the car coasted."""
+    from proto.control import ControlCommand
+    from proto.envelope import decode
+
+    ctrl = SafeController(MpcConfig(prebuild=False))
+    monkeypatch.setattr(ctrl, "_motion", lambda *a, **k: (_ for _ in ()).throw(KeyError("k" * 300)))
+    res = ctrl.step(X, [], GOAL)
+    cmd = ControlCommand("A", 7, 1, "double_integrator", res.u, res.degraded, res.reason)
+    back = decode(encode(cmd), ControlCommand)
+    assert back.degraded and back.reason.startswith("internal error: KeyError") and len(back.reason) <= 240
+
+
+def test_the_node_shell_can_always_get_a_brake_for_a_state():
+    brain = VehicleBrain(VehicleConfig("A"))
+    out = brain.brake_command(encode(SimState("A", 7, 700_000_000, "double_integrator", X, GOAL, 3)), "tick failed")
+    assert out is not None and out.msg.degraded and out.msg.tick == 7 and out.msg.reason == "tick failed"
+    x1 = double_integrator(0.03).f(X, np.asarray(out.msg.u))
+    assert np.hypot(*x1[2:4]) < np.hypot(*X[2:4])
+    assert brain.brake_command(b"not a state", "x") is None
+
+
+def test_a_brake_keeps_the_holds_floor():
+    """Review: every brake reset the hold's floor, which only rises while the walking-speed
+    bound is not kept; after a brake a held car could start deeper."""
+    ctrl = SafeController(MpcConfig(prebuild=False))
+    ctrl._floor, ctrl._rebase = -0.3, True
+    ctrl.brake(X, "test")
+    assert ctrl._floor == -0.3 and ctrl._rebase is True and ctrl._U is None

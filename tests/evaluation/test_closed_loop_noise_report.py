@@ -43,3 +43,18 @@ def test_the_report_keeps_the_noise_settings_apart(tmp_path):
     write_report(scenes, tmp_path, ["ours"])
     md = (tmp_path / "report.md").read_text()
     assert "## closed loop (MPC)\n" in md and "## closed loop (MPC) under noise `pose0.2_lat100`" in md
+
+
+def test_a_noise_only_run_keeps_its_collisions_in_the_headline_and_each_table_its_own(tmp_path):
+    """Review: with --noise pose0.2_lat100 alone the closed loop's collision hid in
+    closed_loop_by_noise (top-level collisions 0), and a noise table showed the noise-free
+    closed loop's counts."""
+    only = summarize([_scene("closed-a", "pose0.2_lat100", True)], ["ours"])
+    assert only["collisions"] == 1 and only["closed_loop_by_method"]["ours"]["collisions"]
+    scenes = [_scene("closed-a", "none", False), _scene("closed-a", "pose0.2_lat100", True)]
+    write_report(scenes, tmp_path, ["ours"])
+    s = summarize(scenes, ["ours"])
+    from sim_harness.evaluation.report import table
+
+    s["by_noise"] = {"pose0.2_lat100": s["methods"]}
+    assert "1/1 closed-loop" in table(s, "pose0.2_lat100") and "0/1 closed-loop" in table(s)

@@ -163,3 +163,11 @@ def test_a_bad_odometry_delta_is_refused_with_its_cause(body, cause):
     with pytest.raises(WireError) as e:
         SimLidar.from_body(Reader({**msg.to_body(), **body}, "SimLidar"))
     assert e.value.cause == cause
+
+
+@pytest.mark.parametrize("delta", [(0.0, 0.0, 4.0), (2500.0, 0.0, 0.0), (0.0, float("inf"), 0.0), (0.0, 0.0)])
+def test_the_constructor_refuses_what_the_decoder_refuses(delta):
+    sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06)
+    with pytest.raises(ValueError, match="odom_delta"):
+        SimLidar("A", 1, 10**9, Pose(1.0, 2.0, 1.8, 0.3), Pose(1.0, 2.0, 0.0, 0.3), BodySize(4.5, 1.8, 1.5),
+                 sensor, np.full((4, 8), np.nan, np.float32), pose_lag_ns=10**8, odom_delta=delta)
