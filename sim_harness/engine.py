@@ -47,6 +47,16 @@ class Observation:
     timings_ms: dict[str, float] = field(default_factory=dict)
 
 
+
+def odometry_delta(lagged: tuple[float, float, float], now: tuple[float, float, float]
+                   ) -> tuple[float, float, float]:
+    """The motion from pose ``lagged`` to pose ``now`` (x, y, yaw) as the vehicle's odometry
+    integrates it over the localisation lag (exact: wheel odometry and the IMU drift by mm over
+    100 ms): (forward, left, yaw) in the body frame of ``lagged``."""
+    c, s = math.cos(lagged[2]), math.sin(lagged[2])
+    ex, ey = now[0] - lagged[0], now[1] - lagged[1]
+    return c * ex + s * ey, -s * ex + c * ey, float(wrap_angle(now[2] - lagged[2]))
+
 class Simulation:
     """The world, the LiDARs and the attacker of one scenario; see the module docstring."""
 
@@ -134,10 +144,11 @@ class Simulation:
         self._observed = False
 
     # --- one LiDAR frame ----------------------------------------------------------------
-    def _shared_pose(self, vid: str, stamp: int) -> tuple[tuple[float, float, float], int]:
-        """(the localisation estimate the vehicle has at ``stamp``, its lag [ns]): the true
-        pose ``latency_ms`` earlier (the newest one at or before; the first one at the start)
-        plus the stated noise."""
+    def _shared_pose(self, vid: str, stamp: int
+                     ) -> tuple[tuple[float, float, float], int, tuple[float, float, float]]:
+        """(the localisation estimate the vehicle has at ``stamp``, its lag [ns], the true pose
+        it estimates): the true pose ``latency_ms`` earlier (the newest one at or before; the
+        first one at the start) plus the stated noise."""
         lat_ns = int(round(self.scenario.noise.latency_ms * 1e6))
         t_pose, pose = self._history[0][0], self._history[0][1][vid]
         for t, p in self._history:
@@ -146,22 +157,7 @@ class Simulation:
         nz = self.scenario.noise
         dx, dy = self.rng.normal(0.0, nz.pose_position_stddev, 2) if nz.pose_position_stddev else (0.0, 0.0)
         dyaw = self.rng.normal(0.0, nz.pose_yaw_stddev) if nz.pose_yaw_stddev else 0.0
-        return (pose[0] + dx, pose[1] + dy, pose[2] + dyaw), max(stamp - t_pose, 0)
-
-    def _odometry_delta(self, vid: str, lag_ns: int, now: tuple[float, float, float]
-                        ) -> tuple[float, float, float] | None:
-        """The vehicle's motion over the pose lag as its odometry integrates it (exact: wheel
-        odometry and the IMU drift by mm over 100 ms): (forward, left, yaw) in the body frame
-        of the true pose ``lag_ns`` before the current one ``now``; None without a lag."""
-        if lag_ns <= 0:
-            return None
-        pose = self._history[0][1][vid]
-        for t, p in self._history:                 # the pose _shared_pose lagged (t = stamp - lag)
-            if t <= self._history[-1][0] - lag_ns:
-                pose = p[vid]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        ex, ey = now[0] - pose[0], now[1] - pose[1]
-        return c * ex + s * ey, -s * ex + c * ey, float(wrap_angle(now[2] - pose[2]))
+        return (pose[0] + dx, pose[1] + dy, pose[2] + dyaw), max(stamp - t_pose, 0), pose
 
     def _odometry(self, vid: str) -> tuple[float, float, float]:
         """(v_x, v_y, yaw rate) over the last control step (what wheel odometry and the IMU
@@ -216,10 +212,10 @@ class Simulation:
                     info = {"pra_visible_fraction": frac, "pra_best_neighbour": best}
                     label = T.pra_label(frac) if tp.spoofed_mask.any() else "NONE"
                 ranges, extra, mask = tp.ranges_m, tp.extra_points_m, tp.spoofed_mask
-            (bx, by, byaw), lag_ns = self._shared_pose(v.id, stamp)
+            (bx, by, byaw), lag_ns, lagged = self._shared_pose(v.id, stamp)
             msg = SimLidar(v.id, self.seq, stamp, Pose(bx, by, v.lidar.height, byaw), Pose(bx, by, 0.0, byaw),
                            v.size, self._sensors[v.id], ranges, extra, lag_ns, self._odometry(v.id),
-                           self._odometry_delta(v.id, lag_ns, poses[v.id]))
+                           odometry_delta(lagged, poses[v.id]) if lag_ns > 0 else None)
             lidar[v.id] = msg
             present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
             counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))

@@ -199,14 +199,9 @@ class SafeController:
         Anything unforeseen inside (a bug, a solver plugin's own exception) also brakes, with
         ``internal error: ...`` as the reason, and is counted in ``internal_errors``."""
         t0 = time.perf_counter()
-        try:
-            x = np.asarray(x, dtype=float).reshape(-1)
-        except (ValueError, TypeError):
-            x = np.zeros(0)
-        nx = self.model.nx
-        if x.shape != (nx,) or not np.isfinite(x).all():
-            x = np.zeros(nx) if x.shape != (nx,) else np.nan_to_num(x)
-            return self._brake(x, t0, f"bad state: expected {nx} finite values", np.nan)
+        x, ok = self._as_state(x)
+        if not ok:
+            return self._brake(x, t0, f"bad state: expected {self.model.nx} finite values", np.nan)
         try:
             return self._step(x, polygons, reference, moving, age_s, t0)
         except Exception as exc:  # noqa: BLE001 -- the contract: a failure brakes, it never raises
@@ -216,13 +211,18 @@ class SafeController:
     def brake(self, x, reason: str) -> ControlResult:
         """The degraded braking command for state ``x`` (for a caller whose own input to
         :meth:`step`, e.g. the unsafe region, could not be built: no evidence never drives on)."""
+        return self._brake(self._as_state(x)[0], time.perf_counter(), reason, np.nan)
+
+    def _as_state(self, x) -> tuple[np.ndarray, bool]:
+        """(a state of the model's size to brake from, whether ``x`` was one: finite, nx values);
+        a wrong size gives zeros, non-finite entries 0."""
         try:
-            x = np.asarray(x, dtype=float).reshape(-1)
+            a = np.asarray(x, dtype=float).reshape(-1)
         except (ValueError, TypeError):
-            x = np.zeros(0)
-        if x.shape != (self.model.nx,):
-            x = np.zeros(self.model.nx)
-        return self._brake(np.nan_to_num(x), time.perf_counter(), reason, np.nan)
+            a = np.zeros(0)
+        if a.shape != (self.model.nx,):
+            return np.zeros(self.model.nx), False
+        return (a, True) if np.isfinite(a).all() else (np.nan_to_num(a), False)
 
     def _step(self, x: np.ndarray, polygons, reference, moving, age_s, t0: float) -> ControlResult:
         """:meth:`step` for a finite state of the model's size."""

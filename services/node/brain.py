@@ -436,6 +436,11 @@ class VehicleBrain:
                     if self.counters["control_internal_error"] == 1:
                         log.error("%s: controller braked on an internal error: %s", self.vehicle_id, res.reason)
             u, degraded, reason, solve_ms = res.u, res.degraded, res.reason, res.solve_ms
+        return self._command(st, model, u, degraded, reason, solve_ms)
+
+    def _command(self, st: SimState, model: str, u: np.ndarray, degraded: bool, reason: str,
+                 solve_ms: float) -> Outgoing:
+        """The ControlCommand answering state ``st``, encoded."""
         cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, u, degraded, reason, solve_ms,
                              self.last_report.seq if self.last_report is not None else -1,
                              self._latest_lidar_seq)
@@ -450,11 +455,7 @@ class VehicleBrain:
             model = st.model
             if self.config.controller == "none" or model == "none":
                 return None
-            res = self._get_controller(model).brake(st.x, reason)
-            cmd = ControlCommand(self.vehicle_id, st.tick, st.stamp_ns, model, res.u, True, reason, 0.0,
-                                 self.last_report.seq if self.last_report is not None else -1,
-                                 self._latest_lidar_seq)
-            return Outgoing(cmd, encode(cmd, **self._encode_kw))
+            return self._command(st, model, self._get_controller(model).brake(st.x, reason).u, True, reason, 0.0)
         except Exception:  # noqa: BLE001 -- the caller has counted and logged the tick's failure
             return None
 
