@@ -257,7 +257,7 @@ def in_free_space(fs: FreeSpace, xy: np.ndarray, margin_m: np.ndarray | float,
     k = np.nonzero(lat > 1e-12)[0]
     if k.size == 0:
         return (d >= fs.near_m + margin_m) & (d + margin_m <= free)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # lat/d -> inf: no reach
         ratio = np.where(d[k] > 1e-9, lat[k] / d[k], np.inf)
     reach = ratio < 1.0
     half = np.arcsin(np.minimum(ratio, 1.0))
