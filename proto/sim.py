@@ -97,6 +97,13 @@ class SimLidar:
     integrated over the lag, in the body frame at ``stamp_ns - pose_lag_ns`` (what a stack
     composes with its localisation estimate). The vehicle brings the pose to the stamp with
     the delta, or with the twist when there is none (services.node.localisation).
+
+    ``ego_pose``, when given, is the sensor pose at ``stamp_ns`` in the frame of the
+    vehicle's own state (``SimState``: what its controller steers by), exact: the harness's
+    pose noise is on the *shared* poses (what ``pose`` carries and the vehicle sends its
+    neighbours), and a vehicle's own returns are exact relative to itself. The vehicle places
+    its own scan there (services.node.localisation.own_frame); without it (a real car, whose
+    controller runs on the same localisation it shares) ``pose`` serves both.
     """
 
     KIND = "SimLidar"
@@ -112,9 +119,12 @@ class SimLidar:
     pose_lag_ns: int = 0
     odom_twist: tuple[float, float, float] = (0.0, 0.0, 0.0)
     odom_delta: tuple[float, float, float] | None = None
+    ego_pose: Pose | None = None
 
     def __post_init__(self) -> None:
         check_vehicle_id(self.vehicle_id)
+        if self.ego_pose is not None and not isinstance(self.ego_pose, Pose):
+            raise ValueError(f"ego_pose must be None or a Pose, got {type(self.ego_pose).__name__}")
         if self.odom_delta is not None:
             dl = tuple(float(v) for v in self.odom_delta)
             if len(dl) != 3 or not all(math.isfinite(v) for v in dl) or max(abs(dl[0]), abs(dl[1])) > \
@@ -144,7 +154,8 @@ class SimLidar:
                 "odom_vy_mps": self.odom_twist[1], "odom_wz_radps": self.odom_twist[2],
                 **({} if self.odom_delta is None else
                    {"odom_dx_m": self.odom_delta[0], "odom_dy_m": self.odom_delta[1],
-                    "odom_dyaw_rad": self.odom_delta[2]})}
+                    "odom_dyaw_rad": self.odom_delta[2]}),
+                **({} if self.ego_pose is None else {"ego_pose": self.ego_pose.to_body()})}
 
     @classmethod
     def from_body(cls, r: Reader) -> "SimLidar":
@@ -163,7 +174,7 @@ class SimLidar:
                    (r.float("odom_vx_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
                     r.float("odom_vy_mps", -MAX_SPEED_MPS, MAX_SPEED_MPS, default=0.0),
                     r.float("odom_wz_radps", -MAX_YAW_RATE_RADPS, MAX_YAW_RATE_RADPS, default=0.0)),
-                   _odom_delta(r))
+                   _odom_delta(r), Pose.from_body(r.sub("ego_pose")) if r.has("ego_pose") else None)
 
 
 def _odom_delta(r: Reader) -> tuple[float, float, float] | None:

@@ -28,6 +28,7 @@ import numpy as np
 from proto.control import ControlCommand
 from proto.scan import Pose
 from proto.sim import SimLidar, SimMap, SimState
+from services.node.localisation import own_frame
 from sim_harness import attacker, truth as T
 from sim_harness.geometry import wrap_angle
 from sim_harness.lidar import make_request, sensor_model
@@ -215,7 +216,8 @@ class Simulation:
             (bx, by, byaw), lag_ns, lagged = self._shared_pose(v.id, stamp)
             msg = SimLidar(v.id, self.seq, stamp, Pose(bx, by, v.lidar.height, byaw), Pose(bx, by, 0.0, byaw),
                            v.size, self._sensors[v.id], ranges, extra, lag_ns, self._odometry(v.id),
-                           odometry_delta(lagged, poses[v.id]) if lag_ns > 0 else None)
+                           odometry_delta(lagged, poses[v.id]) if lag_ns > 0 else None,
+                           Pose(*poses[v.id][:2], v.lidar.height, poses[v.id][2]))
             lidar[v.id] = msg
             present = (s.object_index >= 0) & ~mask & np.isfinite(ranges)
             counts = np.bincount(s.object_index[present].ravel(), minlength=len(s.object_names))
@@ -227,7 +229,8 @@ class Simulation:
             if n_ao:
                 info["ao_returns_above_ground"] = n_ao
             if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
-                info["ao_check"], detail = T.ao_detector_check(ranges, extra, msg.sensor, msg.pose, self.sim_map,
+                own = own_frame(msg)   # the victim's detector runs on its scan in its own frame
+                info["ao_check"], detail = T.ao_detector_check(ranges, extra, own.sensor, own.pose, self.sim_map,
                                                                footprints[AO_NAME])
                 resolvable = n_ao >= T.ao_min_returns()   # else below the detector's resolution
                 if v.id == a.victim:

@@ -6,7 +6,8 @@ match, unsafe region (services.fdii.run_fdii). The scans are the harness's
 (:func:`sim_harness.bench.street_scene` without its attack: two walls in the default map,
 parked cars, pedestrians and the vehicles' own bodies, explained by their reported poses),
 ray-cast by sim_harness.engine with 2 cm range noise and 5 cm / 0.1 degree shared-pose
-noise. Each neighbour's scan is cropped to the columns that see the victim's region of
+noise (the victim's own scan in its own frame, services.node.localisation.own_frame, as the
+node places it). Each neighbour's scan is cropped to the columns that see the victim's region of
 interest and encoded the way the vehicle node answers a query (services.node.frames).
 
 Reported per case: CPU time of this thread (time.thread_time: what the pipeline costs, not
@@ -74,6 +75,7 @@ def frames(channels: int, columns: int, n_nb: int, n_scans: int = N_SCANS, seed:
     from proto.scan_codec import encode_scan
     from services.fdii import FdiiConfig, victim_areas
     from services.node.frames import column_window, crop
+    from services.node.localisation import own_frame
     from services.perception import perceive
     from services.perception.bodies import as_known_bodies
     from sim_harness.engine import Simulation
@@ -88,7 +90,7 @@ def frames(channels: int, columns: int, n_nb: int, n_scans: int = N_SCANS, seed:
         sim.step({})
         if len(obs.lidar) != n_nb + 1:
             continue
-        me = obs.lidar["V0"]
+        me = own_frame(obs.lidar["V0"])   # the victim's own scan in its own frame, as the node places it
         others = [obs.lidar[v] for v in sorted(obs.lidar) if v != "V0"]
         bodies = [(o.vehicle_id, o.body_pose, o.body, o.sensor.pose_position_stddev_m, o.sensor.pose_yaw_stddev_rad)
                   for o in others]

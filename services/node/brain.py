@@ -20,7 +20,7 @@ import logging
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -36,7 +36,7 @@ from proto.scan_codec import encode_scan
 from proto.sim import SimLidar, SimMap, SimState
 from services.node.fdii_adapter import FdiiStage, neighbour_view
 from services.node.frames import FrameRing, StoredFrame, column_window, crop, direct_window, mm_box, window_view
-from services.node.localisation import pose_at_stamp
+from services.node.localisation import own_frame, pose_at_stamp
 from services.node.plausibility import Plausibility
 from services.perception.geometry import oriented_rectangle
 
@@ -122,6 +122,13 @@ class OwnFrame:
     """What to ask neighbours about; None: nothing to verify this frame."""
     t_received: float = field(default_factory=time.perf_counter)
     encode_kw: dict = field(default_factory=dict)
+    own: SimLidar | None = None
+    """``lidar`` in the vehicle's own frame (localisation.own_frame), what it perceived and
+    what its FDII runs on; None: the same as ``lidar``."""
+
+    @property
+    def own_lidar(self) -> SimLidar:
+        return self.lidar if self.own is None else self.own
 
     @property
     def scan_bytes(self) -> bytes:
@@ -247,11 +254,14 @@ class VehicleBrain:
         stored = self.ring.nearest(lidar.stamp_ns)
         if stored is None or stored.lidar is not lidar:
             raise ValueError("perceive_frame: give it the frame receive_lidar returned")
-        perception, occupied = self.fdii.perceive_own(lidar, self.static_map)
-        roi = self._roi(occupied, lidar)
+        own = own_frame(lidar)
+        perception, occupied = self.fdii.perceive_own(own, self.static_map)
+        if own is not lidar:   # what we publish carries the pose we share, as our scan does
+            occupied = replace(occupied, pose=lidar.pose)
+        roi = self._roi(occupied, own)
         self._last_roi = roi
         return OwnFrame(lidar, stored, occupied, encode(occupied, **self._encode_kw), perception, roi,
-                        encode_kw=self._encode_kw)
+                        encode_kw=self._encode_kw, own=None if own is lidar else own)
 
     def _roi(self, occupied: OccupiedAreas, lidar: SimLidar | None = None) -> tuple[float, float, float, float] | None:
         """World box we ask neighbours about: our occupied areas (obstacles and residual
@@ -392,7 +402,7 @@ class VehicleBrain:
                 missing.append(nb)
                 continue
             self.neighbour_poses[nb] = (sf.stamp_ns, sf.pose.x_m, sf.pose.y_m)
-        report = self.fdii.assess(frame.lidar, frame.perception, views, missing, self.static_map)
+        report = self.fdii.assess(frame.own_lidar, frame.perception, views, missing, self.static_map)
         self.last_report = report
         return Outgoing(report, encode(report, **self._encode_kw))
 

@@ -51,3 +51,27 @@ def pose_at_stamp(lidar: SimLidar) -> SimLidar:
     d = (vx * lag_s, vy * lag_s, wz * lag_s)
     return dataclasses.replace(lidar, pose=shift_pose(lidar.pose, *d), body_pose=shift_pose(lidar.body_pose, *d),
                                pose_lag_ns=0)
+
+
+def own_frame(lidar: SimLidar) -> SimLidar:
+    """The frame the vehicle places its own scan in: ``lidar`` at its ``ego_pose`` (the pose
+    of the vehicle's own state, the frame its controller steers in) with the sensor's stated
+    pose error 0, or ``lidar`` itself when the harness gives no ego pose (a real car, whose
+    controller runs on the same localisation it shares).
+
+    The stated pose error is the error of what the vehicle *shares* (``lidar.pose``, sent to
+    its neighbours with its scan); its own returns are exact relative to itself and to the
+    state its controller uses. Placed at the shared pose instead, every area of its own was
+    grown by its own k-sigma bound (0.6 m under 0.2 m noise) around the car that must keep
+    out of it, and the bound entered its comparisons with the neighbours twice (theirs are
+    already bounded by both vehicles' sigmas). The body pose keeps its offset from the sensor
+    pose (the mounting)."""
+    e = lidar.ego_pose
+    if e is None:
+        return lidar
+    p, b = lidar.pose, lidar.body_pose
+    c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)     # the body in the sensor's frame
+    fx, fy = c * (b.x_m - p.x_m) + s * (b.y_m - p.y_m), -s * (b.x_m - p.x_m) + c * (b.y_m - p.y_m)
+    body = compose_pose(Pose(e.x_m, e.y_m, b.z_m, e.yaw_rad), fx, fy, b.yaw_rad - p.yaw_rad)
+    exact = dataclasses.replace(lidar.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+    return dataclasses.replace(lidar, pose=e, body_pose=body, sensor=exact, pose_lag_ns=0, odom_delta=None)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from proto.scan import BodySize, Pose, SensorModel
 from proto.sim import SimLidar
-from services.node.localisation import pose_at_stamp
+from services.node.localisation import own_frame, pose_at_stamp
 from sim_harness.engine import Simulation
 from sim_harness.evaluation.runner import with_noise
 from sim_harness.generator import generate
@@ -148,3 +148,60 @@ def test_no_false_attack_in_the_control_scene_with_100ms_pose_latency():
     res = run_inprocess(with_noise(parse_scenario(d, "control"), "lat100"))
     classes = [r.attack_class for reps in res.reports.values() for r in reps]
     assert len(classes) >= 70 and set(classes) == {"NONE"}, sorted(set(classes))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-50, 50), st.floats(-50, 50), st.floats(-3.1, 3.1), st.floats(-2, 2), st.floats(-1, 1),
+       st.floats(-0.5, 0.5), st.floats(-50, 50), st.floats(-50, 50), st.floats(-3.1, 3.1))
+def test_the_own_frame_is_the_ego_pose_with_the_mounting_kept_and_no_stated_error(px, py, pyaw, fx, fy, dyaw,
+                                                                                  ex, ey, eyaw):
+    """own_frame: the sensor pose becomes the ego pose, the body keeps its offset from the
+    sensor (forward fx, left fy, yaw dyaw in the sensor's frame), the stated pose error is 0;
+    without an ego pose the frame is the same object."""
+    sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06,
+                         pose_position_stddev_m=0.2, pose_yaw_stddev_rad=0.0035)
+    c, s = math.cos(pyaw), math.sin(pyaw)
+    body = Pose(px + c * fx - s * fy, py + s * fx + c * fy, 0.0, pyaw + dyaw)
+    m = SimLidar("A", 1, 10**9, Pose(px, py, 1.8, pyaw), body, BodySize(4.5, 1.8, 1.5), sensor,
+                 np.full((4, 8), np.nan, np.float32), pose_lag_ns=10**8)
+    assert own_frame(m) is m
+    out = own_frame(dataclasses.replace(m, ego_pose=Pose(ex, ey, 1.8, eyaw)))
+    assert out.pose == Pose(ex, ey, 1.8, eyaw)
+    ce, se = math.cos(eyaw), math.sin(eyaw)
+    b = out.body_pose
+    assert math.isclose(b.x_m, ex + ce * fx - se * fy, abs_tol=1e-9)
+    assert math.isclose(b.y_m, ey + se * fx + ce * fy, abs_tol=1e-9)
+    assert math.isclose(b.yaw_rad, eyaw + dyaw, abs_tol=1e-9) and b.z_m == 0.0
+    assert out.sensor.pose_position_stddev_m == 0.0 and out.sensor.pose_yaw_stddev_rad == 0.0
+    assert out.pose_lag_ns == 0 and out.odom_delta is None
+    assert m.sensor.pose_position_stddev_m == 0.2          # what the vehicle shares keeps its stated error
+
+
+def test_under_pose_noise_the_vehicle_places_its_own_scan_at_its_true_pose_and_shares_the_noisy_one():
+    """Generated street scene under 0.2 m / 0.2 deg pose noise and 100 ms latency: the shared
+    pose (what neighbours get) is off by the noise, the own frame is the true pose exactly,
+    and the brain publishes its scan and occupied areas with the shared pose."""
+    from proto.envelope import decode, encode
+    from proto.occupied import OccupiedAreas
+    from proto.scan import ScanFrame
+    from services.node.brain import VehicleBrain, VehicleConfig
+
+    sc = with_noise(parse_scenario(generate("NONE", 1, 7)[0], "gen"), "pose0.2_lat100")
+    sim = Simulation(sc, np.random.default_rng(sc.seed))
+    vid = sc.vehicles[0].id
+    brain = VehicleBrain(VehicleConfig(vid))
+    brain.on_map(encode(sim.sim_map))
+    off = []
+    for _ in range(3):
+        obs = sim.observe()
+        if vid in obs.lidar:
+            true = sim.world.vehicles[vid]
+            lidar = brain.receive_lidar(encode(obs.lidar[vid]))
+            frame = brain.perceive_frame(lidar)
+            own = frame.own_lidar
+            assert own.pose.x_m == true.xy[0] and own.pose.y_m == true.xy[1] and own.pose.yaw_rad == true.yaw_rad
+            off.append(math.hypot(lidar.pose.x_m - true.xy[0], lidar.pose.y_m - true.xy[1]))
+            assert decode(frame.occupied_bytes, OccupiedAreas).pose == lidar.pose
+            assert decode(frame.scan_bytes, ScanFrame).pose == lidar.pose
+        sim.step({})
+    assert off and max(off) > 0.01                    # the shared pose really is noisy

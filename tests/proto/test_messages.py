@@ -6,6 +6,7 @@ classes with ``eq=False`` (numpy fields) compare the same way as the others.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -83,7 +84,7 @@ def sim_lidars(draw):
     twist = draw(st.tuples(st.floats(-200, 200), st.floats(-200, 200), st.floats(-1000, 1000)))
     delta = draw(st.none() | st.tuples(st.floats(-2000, 2000), st.floats(-2000, 2000), st.floats(-3.14, 3.14)))
     return SimLidar(draw(ids), draw(u63), draw(u63), draw(poses), draw(poses), draw(bodies), s, ranges, extra,
-                    draw(st.integers(0, 10_000_000_000)), twist, delta)
+                    draw(st.integers(0, 10_000_000_000)), twist, delta, draw(st.none() | poses))
 
 
 walls = st.tuples(st.tuples(coord, coord), st.tuples(coord, coord)).filter(
@@ -171,3 +172,26 @@ def test_the_constructor_refuses_what_the_decoder_refuses(delta):
     with pytest.raises(ValueError, match="odom_delta"):
         SimLidar("A", 1, 10**9, Pose(1.0, 2.0, 1.8, 0.3), Pose(1.0, 2.0, 0.0, 0.3), BodySize(4.5, 1.8, 1.5),
                  sensor, np.full((4, 8), np.nan, np.float32), pose_lag_ns=10**8, odom_delta=delta)
+
+
+def test_the_ego_pose_is_optional_and_decoded_strictly():
+    """SimLidar's optional ego pose (the vehicle's own state's pose): absent is None, present
+    round-trips, and a bad one is refused with its cause, never read as "no ego pose"."""
+    from proto.errors import WireError
+    from proto.wire import Reader
+
+    sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06)
+    msg = SimLidar("A", 1, 10**9, Pose(1.0, 2.0, 1.8, 0.3), Pose(1.0, 2.0, 0.0, 0.3), BodySize(4.5, 1.8, 1.5),
+                   sensor, np.full((4, 8), np.nan, np.float32))
+    assert SimLidar.from_body(Reader(msg.to_body(), "SimLidar")).ego_pose is None
+    ego = Pose(1.2, 1.9, 1.8, 0.31)
+    with_ego = dataclasses.replace(msg, ego_pose=ego)
+    assert SimLidar.from_body(Reader(with_ego.to_body(), "SimLidar")).ego_pose == ego
+    for bad, cause in (({"x_m": float("nan"), "y_m": 0.0, "z_m": 1.8, "yaw_rad": 0.0}, "non_finite"),
+                       ({"x_m": 1e12, "y_m": 0.0, "z_m": 1.8, "yaw_rad": 0.0}, "range"),
+                       ({"x_m": 1.0, "y_m": 0.0, "z_m": 1.8}, "type"), (7, "type")):
+        with pytest.raises(WireError) as e:
+            SimLidar.from_body(Reader({**msg.to_body(), "ego_pose": bad}, "SimLidar"))
+        assert e.value.cause == cause, (bad, e.value.cause)
+    with pytest.raises(ValueError, match="ego_pose"):
+        dataclasses.replace(msg, ego_pose=(1.0, 2.0, 0.3))
