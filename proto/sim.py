@@ -102,8 +102,8 @@ class SimLidar:
     vehicle's own state (``SimState``: what its controller steers by), exact: the harness's
     pose noise is on the *shared* poses (what ``pose`` carries and the vehicle sends its
     neighbours), and a vehicle's own returns are exact relative to itself. The vehicle places
-    its own scan there (services.node.localisation.own_frame); without it (a real car, whose
-    controller runs on the same localisation it shares) ``pose`` serves both.
+    its own scan there (services.node.localisation.own_frame); without it ``pose`` serves both
+    (the vehicle's own areas then carry its own stated error).
     """
 
     KIND = "SimLidar"

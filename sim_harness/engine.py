@@ -28,7 +28,6 @@ import numpy as np
 from proto.control import ControlCommand
 from proto.scan import Pose
 from proto.sim import SimLidar, SimMap, SimState
-from services.node.localisation import own_frame
 from sim_harness import attacker, truth as T
 from sim_harness.geometry import wrap_angle
 from sim_harness.lidar import make_request, sensor_model
@@ -229,8 +228,9 @@ class Simulation:
             if n_ao:
                 info["ao_returns_above_ground"] = n_ao
             if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
-                own = own_frame(msg)   # the victim's detector runs on its scan in its own frame
-                info["ao_check"], detail = T.ao_detector_check(ranges, extra, own.sensor, own.pose, self.sim_map,
+                # the victim's detector runs on its scan in its own frame (exact, no stated error)
+                exact = dataclasses.replace(msg.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+                info["ao_check"], detail = T.ao_detector_check(ranges, extra, exact, msg.ego_pose, self.sim_map,
                                                                footprints[AO_NAME])
                 resolvable = n_ao >= T.ao_min_returns()   # else below the detector's resolution
                 if v.id == a.victim:

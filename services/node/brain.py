@@ -45,6 +45,9 @@ log = logging.getLogger("v2v.vehicle")
 
 #: Secure mode: a neighbour's message more than this far from our clock is stale/future [s].
 FRESHNESS_WINDOW_S = 2.0
+#: How much further than k sigma the ego pose may lie from the shared one before it is
+#: counted (the shared pose's odometry step over the lag, rounding) [m].
+EGO_SLACK_M = 0.5
 
 
 class QueryRefused(Exception):
@@ -255,27 +258,44 @@ class VehicleBrain:
         if stored is None or stored.lidar is not lidar:
             raise ValueError("perceive_frame: give it the frame receive_lidar returned")
         own = own_frame(lidar)
+        if own is not lidar:
+            self._check_ego(lidar, own)
         perception, occupied = self.fdii.perceive_own(own, self.static_map)
         if own is not lidar:   # what we publish carries the pose we share, as our scan does
             occupied = replace(occupied, pose=lidar.pose)
-        roi = self._roi(occupied, own)
+        roi = self._roi(occupied, lidar, own)
         self._last_roi = roi
         return OwnFrame(lidar, stored, occupied, encode(occupied, **self._encode_kw), perception, roi,
                         encode_kw=self._encode_kw, own=None if own is lidar else own)
 
-    def _roi(self, occupied: OccupiedAreas, lidar: SimLidar | None = None) -> tuple[float, float, float, float] | None:
+    def _check_ego(self, shared: SimLidar, own: SimLidar) -> None:
+        """Count (and log once) an ego pose further from the shared pose than the stated error
+        allows (k sigma plus ``EGO_SLACK_M``): the two frames would then disagree, e.g. a
+        harness that mixes up vehicles. The own frame is still used: it is the frame of the
+        state the controller steers by."""
+        s = shared.sensor
+        bound = self.fdii.config.perception.k_sigma * s.pose_position_stddev_m + EGO_SLACK_M
+        if math.hypot(own.pose.x_m - shared.pose.x_m, own.pose.y_m - shared.pose.y_m) > bound:
+            self.counters["ego_pose_far_from_shared"] += 1
+            if self.counters["ego_pose_far_from_shared"] == 1:
+                log.warning("%s: ego pose %.2f m from the shared pose (stated 3-sigma %.2f m)", self.vehicle_id,
+                            math.hypot(own.pose.x_m - shared.pose.x_m, own.pose.y_m - shared.pose.y_m), bound)
+
+    def _roi(self, occupied: OccupiedAreas, lidar: SimLidar | None = None, own: SimLidar | None = None
+             ) -> tuple[float, float, float, float] | None:
         """World box we ask neighbours about: our occupied areas (obstacles and residual
         clusters with their shadows, the reported bodies and what they hide), plus a margin.
         None when there is nothing to verify (no area at all): no query is needed.
 
-        With a stated pose error the box also covers our own body (``lidar``'s): a
+        With a stated error on the pose we share (``lidar``'s) the box also covers our own body,
+        where our own frame (``own``, localisation.own_frame; default ``lidar``) has it: a
         neighbour's returns on it register its scan to our frame (services.fdii.registration)."""
         if not occupied.areas:
             return None
         polys = [a.polygon_m for a in occupied.areas]
         s = None if lidar is None else lidar.sensor
         if s is not None and lidar.body is not None and (s.pose_position_stddev_m > 0 or s.pose_yaw_stddev_rad > 0):
-            bp = lidar.body_pose
+            bp = (own or lidar).body_pose
             polys.append(oriented_rectangle(np.array([bp.x_m, bp.y_m]), lidar.body.length_m, lidar.body.width_m,
                                             bp.yaw_rad))
         allp = np.vstack(polys)

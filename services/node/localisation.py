@@ -56,8 +56,8 @@ def pose_at_stamp(lidar: SimLidar) -> SimLidar:
 def own_frame(lidar: SimLidar) -> SimLidar:
     """The frame the vehicle places its own scan in: ``lidar`` at its ``ego_pose`` (the pose
     of the vehicle's own state, the frame its controller steers in) with the sensor's stated
-    pose error 0, or ``lidar`` itself when the harness gives no ego pose (a real car, whose
-    controller runs on the same localisation it shares).
+    pose error 0, or ``lidar`` itself when the harness gives no ego pose (then the vehicle's
+    own areas carry its own stated error, as before).
 
     The stated pose error is the error of what the vehicle *shares* (``lidar.pose``, sent to
     its neighbours with its scan); its own returns are exact relative to itself and to the
@@ -65,7 +65,13 @@ def own_frame(lidar: SimLidar) -> SimLidar:
     grown by its own k-sigma bound (0.6 m under 0.2 m noise) around the car that must keep
     out of it, and the bound entered its comparisons with the neighbours twice (theirs are
     already bounded by both vehicles' sigmas). The body pose keeps its offset from the sensor
-    pose (the mounting)."""
+    pose (the mounting).
+
+    This models an error on the shared pose only: the harness's controller state, default map
+    and goal are exact. On a real car the controller runs on the same localisation it shares;
+    there the own scan needs no own sigma in the controller's frame either, but the
+    neighbours' data, the map's walls and the own-footprint cut do, and that split is not
+    built (README, own frame)."""
     e = lidar.ego_pose
     if e is None:
         return lidar

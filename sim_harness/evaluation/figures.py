@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon as MplPolygon  # noqa: E402
 
+from services.node.localisation import own_frame  # noqa: E402
 from sim_harness.evaluation.baselines import ATTACKS, METHODS  # noqa: E402
 
 VERDICT_COLOUR = {"REAL": "tab:green", "FAKE": "tab:red", "HIDDEN": "tab:purple", "UNVERIFIED": "tab:orange",
@@ -111,7 +112,7 @@ def scene_figure(scenario, obs, reports_at_frame: dict, victim: str, neighbour: 
     for vid, colour in ((victim, "tab:blue"), (neighbour, "tab:green")):
         if vid is None or vid not in obs.lidar:
             continue
-        m = obs.lidar[vid]
+        m = obs.lidar[vid] if vid != victim else own_frame(obs.lidar[vid])   # as the vehicle placed it
         pts, ch, col = _world_points(m)
         vt = obs.truth.vehicles[vid]
         spoofed = ch < 0

@@ -24,6 +24,7 @@ import numpy as np
 from services.fdii.config import FdiiConfig
 from services.fdii.neighbour import NeighbourView
 from services.fdii.registration import register_view, victim_cloud
+from services.node.localisation import own_frame
 from services.perception.observation import observe_above
 from sim_harness.engine import Simulation
 from sim_harness.evaluation.runner import with_noise
@@ -51,7 +52,10 @@ def check_scene(path: Path | str, noise: str = "pose0.2", frames: int = 4, confi
             true = sim._history[-1][1]
             views = {vid: NeighbourView(vid, m.ranges_m, m.sensor, m.pose, m.body_pose, m.body, m.extra_points_m, 0)
                      for vid, m in ob.lidar.items()}
-            for a, va in views.items():
+            # the victim registers to its own frame, as the node does (localisation.own_frame)
+            own = {vid: NeighbourView(vid, o.ranges_m, o.sensor, o.pose, o.body_pose, o.body, o.extra_points_m, 0)
+                   for vid, o in ((vid, own_frame(m)) for vid, m in ob.lidar.items())}
+            for a, va in own.items():
                 pts = observe_above(va.ranges_m, va.extra_points_m, va.sensor, va.pose, pc.zeta_z_m).points_m
                 cloud = victim_cloud(pts, va, pc.zeta_z_m, pc.k_sigma, sim.sim_map, pc.map_margin_m, rc.cell_m)
                 for b, vb in views.items():

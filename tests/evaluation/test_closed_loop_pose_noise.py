@@ -20,3 +20,6 @@ def test_under_pose_noise_the_car_passes_the_hidden_crossing_pedestrian_and_reac
     assert "error" not in d, d.get("traceback")
     assert d["collision"] is False and d["min_clearance_m"] > 0.3
     assert d["goal_reached"], d["time_to_goal_s"]
+    # Theorem 1 in the true world: every real obstacle a neighbour saw is in A's unsafe region
+    m = d["methods"]["ours"]
+    assert m["coverage_min"] == 1.0 and not m["coverage_misses"], m["coverage_misses"]

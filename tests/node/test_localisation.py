@@ -202,6 +202,31 @@ def test_under_pose_noise_the_vehicle_places_its_own_scan_at_its_true_pose_and_s
             assert own.pose.x_m == true.xy[0] and own.pose.y_m == true.xy[1] and own.pose.yaw_rad == true.yaw_rad
             off.append(math.hypot(lidar.pose.x_m - true.xy[0], lidar.pose.y_m - true.xy[1]))
             assert decode(frame.occupied_bytes, OccupiedAreas).pose == lidar.pose
-            assert decode(frame.scan_bytes, ScanFrame).pose == lidar.pose
+            from proto.keys import ScanQuery
+            x, y = true.xy
+            crop = brain.answer_query(ScanQuery(lidar.stamp_ns, (x + 5, y - 3, x + 15, y + 3)).to_parameters())
+            for sf in (decode(frame.scan_bytes, ScanFrame), decode(crop, ScanFrame)):
+                assert sf.pose == lidar.pose          # what neighbours get: the shared pose, and its
+                assert sf.sensor.pose_position_stddev_m == 0.2 and sf.sensor.pose_yaw_stddev_rad > 0  # error
+            assert decode(crop, ScanFrame).column_count < lidar.sensor.columns
         sim.step({})
     assert off and max(off) > 0.01                    # the shared pose really is noisy
+
+
+def test_an_ego_pose_far_from_the_shared_one_is_counted_and_the_own_frame_still_used():
+    """A harness that gave an ego pose 5 m from the shared pose (stated 0.2 m): counted once per
+    frame, and the vehicle still perceives in the frame its controller steers by."""
+    from proto.envelope import encode
+    from proto.sim import SimMap
+    from services.node.brain import VehicleBrain, VehicleConfig
+
+    sensor = SensorModel(np.radians(np.linspace(10, -30, 4)), -math.pi, 2 * math.pi / 8, 8, 50.0, 0.06,
+                         pose_position_stddev_m=0.2, pose_yaw_stddev_rad=0.0035)
+    brain = VehicleBrain(VehicleConfig("A"))
+    brain.on_map(encode(SimMap()))
+    for seq, dx in ((1, 0.1), (2, 5.0)):
+        m = SimLidar("A", seq, 10**9 * seq, Pose(1.0, 2.0, 1.8, 0.3), Pose(1.0, 2.0, 0.0, 0.3), BodySize(4.5, 1.8, 1.5),
+                     sensor, np.full((4, 8), np.nan, np.float32), ego_pose=Pose(1.0 + dx, 2.0, 1.8, 0.3))
+        frame = brain.perceive_frame(brain.receive_lidar(encode(m)))
+        assert frame.own_lidar.pose.x_m == 1.0 + dx
+        assert brain.counters["ego_pose_far_from_shared"] == (0 if dx < 1 else 1)
