@@ -73,6 +73,8 @@ def sample_messages(rng: np.random.Generator) -> list[Any]:
         ControlCommand("A", 7, stamp, "bicycle", np.array([3.0, 0.1]), False, "", 2.0, 3, 3),
         SimMap((Wall((0.0, 0.0), (10.0, 0.0)),), "street"),
         SimLidar("A", 3, stamp, pose, pose, BodySize(), sensor, ranges, rng.uniform(-5, 5, (2, 3))),
+        SimLidar("A", 4, stamp, pose, pose, BodySize(), sensor, ranges, rng.uniform(-5, 5, (2, 3)), 10**8,
+                 (1.0, 0.0, 0.1), (0.1, 0.0, 0.01), pose),
         SimState("A", 7, stamp, "double_integrator", rng.normal(size=4), np.array([50.0, 0.0]), 3),
         SimClock(7, stamp, True),
     ]
