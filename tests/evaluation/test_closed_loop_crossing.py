@@ -53,7 +53,9 @@ def test_the_crossing_at_the_walking_speed_bound_is_not_hit():
     """Issue 9, left open: the sparse-PRA crossing from kerb x = -7 m at 1.5 m/s. The car detours
     on the side the pedestrian walks toward, rides the walking-speed bound at 2-3 m/s, loses it
     when FDII's polygon of the pedestrian jumps between frames, and its least-violation escape
-    is a hand too late. Strict: when it passes, this test fails and the README must change."""
+    is a hand too late: the controller's disc body model (radius 2.53 m) holds the car 2.53 m
+    from the far wall, so it can only flee along it while the pedestrian walks into the rear
+    corner. Strict: when it passes, this test fails and the README must change."""
     d = evaluate_task({"closed": "closed-sparse-x-7-v1.5", "methods": ["ours"], "crossing_grid": True,
                        "closed_duration_s": 6.0})
     assert "error" not in d, d.get("traceback")
