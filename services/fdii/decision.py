@@ -128,6 +128,12 @@ def decide_box(evs: list[MatchEvidence], cfg: FdiiConfig) -> Decision:
     # a partial view counts for a contradiction both ways: as its rays through the box may
     # call it fake (sees_through), its own returns on the box may refute that (sees_surface)
     surface = [e.neighbour for e in evs if e.neighbour not in outs and sees_surface(e, cfg)]
+    # counts judged per relative pose (MatchEvidence.stated) contradict a fake also by the
+    # per-point counts they came from: the surface test is never weaker than before
+    seen_surface = [e.neighbour for e in evs if outs.get(e.neighbour) != "FAKE" and e.stated is not None
+                    and (sees_surface(e.stated, cfg)
+                         or (has_view(e.stated, cfg) and box_outcome(e.stated, cfg) == "REAL_SEEN"))]
+    surface += [n for n in seen_surface if n not in surface and outs.get(n) != "REAL_SEEN"]
     if "FAKE" in vals and ("REAL_SEEN" in vals or surface):
         return Decision("DISAGREE", "UNVERIFIED", tuple(outs) + tuple(surface), best)
     if "FAKE" in vals:

@@ -12,8 +12,10 @@ import numpy as np
 from proto.fdii import FdiiReport
 from proto.sim import SimMap
 from services.fdii.config import FdiiConfig
-from services.fdii.decision import Decision, decide_box, decide_residual, frame_class
+from services.fdii.decision import (Decision, box_outcome, decide_box, decide_residual, frame_class, has_view,
+                                   sees_surface)
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
+from services.fdii.pose_hypotheses import joint_evidence
 from services.fdii.registration import Registration, register_view, stated_bounds, victim_cloud
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
@@ -260,6 +262,62 @@ def unsafe_region(p: Perception, va: VictimAreas, box_dec: list[Decision], res_d
     return verdicts, unsafe
 
 
+def exact_view(view: NeighbourView) -> NeighbourView:
+    """j's view taken as exact in its own frame (no pose term in its areas or margins), for
+    the per-pose tests of pose_hypotheses; its points are still pruned against the default
+    map with its stated bound (``map_pose_stddev``)."""
+    s = view.sensor
+    mp = view.map_pose_stddev if view.map_pose_stddev is not None else \
+        (s.pose_position_stddev_m, s.pose_yaw_stddev_rad)
+    return replace(view, sensor=replace(s, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0),
+                   map_pose_stddev=mp)
+
+
+def _joint_evidence(ev: dict, loose: list[tuple[NeighbourView, NeighbourData]], p: Perception, roi: list,
+                    static_map: SimMap | None, known_all: list[KnownBody], victim_body: int | None,
+                    config: FdiiConfig, pair: dict) -> None:
+    """ev[j][s] replaced by pose_hypotheses.joint_evidence for the neighbours in ``loose``
+    (with a pose error relative to the victim: the stated ones, or a registration's;
+    ``pair``: the victim's sensor with the sigmas of the pair), for the subjects whose
+    decision it can change: counts per relative pose only add outside and take away
+    inside, so a box already FAKE, or one that a neighbour's own returns on it keep real
+    (its per-point counts contradict any fake: decide_box), and a residual cluster already
+    PRA1 or below the detector's count prior are left as they are. Only subjects within
+    j's range (+ the bound) are judged."""
+    pc = config.perception
+    ids = [nb.vehicle_id for _, nb in loose]
+    all_ids = list(ev)
+    nk = len(p.boxes)
+    todo = []
+    for k, b in enumerate(p.boxes):
+        evs = [ev[n][k] for n in all_ids]
+        if decide_box(evs, config).verdict == "FAKE":
+            continue
+        if any(sees_surface(e, config) or (has_view(e, config) and box_outcome(e, config) == "REAL_SEEN")
+               for e in evs):
+            continue
+        todo.append((k, b.points_m, True))
+    for r, c in enumerate(p.residual_clusters):
+        if len(c) < pc.min_box_points:
+            continue
+        if decide_residual([ev[n][nk + r] for n in all_ids], config).attack_class == "PRA1":
+            continue
+        todo.append((nk + r, p.points_m[c], False))
+    if not todo:
+        return
+    exact = prepare_neighbours([exact_view(v) for v, _ in loose], p, roi, static_map, known_all, pc)
+    for vid, (view, nb), nb0 in zip(ids, loose, exact):
+        areas_box = [a for a in nb0.areas if not (a.tag == "body" and a.index == victim_body)]
+        row = ev[vid]
+        for k, q, is_box in todo:
+            d = float(np.hypot(*(q[:, :2].mean(axis=0) - nb0.sensor_xyz[:2])))
+            if d > nb.sensor.max_range_m + 10.0:
+                continue
+            depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
+            subj = Subject(q, areas_box if is_box else nb0.areas, depth, is_box, None, None)
+            row[k] = joint_evidence(subj, row[k], nb0, p.sensor_xyz, pair[vid], nb.sensor, pc.k_sigma)
+
+
 def register_neighbours(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,
                         static_map: SimMap | None = None, pruned: PrunedScan | None = None
                         ) -> tuple[list[NeighbourView], dict[str, Registration]]:
@@ -353,6 +411,12 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     ev = {nb.vehicle_id: scan_match_many(subj_match[nb.vehicle_id], nb, p.sensor_xyz, pair[nb.vehicle_id],
                                          pc.k_sigma)
           for nb in nbs}
+    # the neighbours not registered: Lemma 2 per relative pose within the stated bound, for
+    # the whole subject at once (pose_hypotheses), instead of the whole bound per point
+    loose = [(v, nb) for v, nb in zip(neighbours, nbs)
+             if any(b > 0.0 for b in stated_bounds(pair[nb.vehicle_id], nb.sensor, pc.k_sigma))] if nbs else []
+    if loose:
+        _joint_evidence(ev, loose, p, roi, static_map, known_all, victim_body, config, pair)
     nk = len(p.boxes)
     box_dec = [decide_box([ev[nb.vehicle_id][i] for nb in nbs], config) for i in range(nk)]
     res_dec: list[Decision] = [decide_residual([ev[nb.vehicle_id][nk + r] for nb in nbs], config)

@@ -33,6 +33,10 @@ class MatchEvidence:
     witness: int = 0
     """j's own obstacle returns on the subject's footprint (within the tolerances of the hull
     of its points): j's LiDAR hit something physically there."""
+    stated: MatchEvidence | None = None
+    """For counts judged per relative pose (pose_hypotheses.joint_evidence): the per-point
+    counts with the whole stated bound they were derived from (a contradiction of a fake
+    is taken from either)."""
 
     @property
     def seen(self) -> int:
