@@ -39,7 +39,8 @@ the disc |tau| <= R:
   bound. On-surface and witness counts (which only ever *prevent* a FAKE or make an AO)
   stay the per-point ones, with the whole bound.
 
-The first cells have half side R / 4 (within [``MIN_HALF_M``, ``CELL_HALF_M``]); then
+The first cells have half side R / 4, or less near j (one beam step at the subject's
+distance from j, where j's 3-D evidence needs a narrow window) (within [``MIN_HALF_M``, ``CELL_HALF_M``]); then
 branch and bound: the count at a cell's centre itself (tolerance: the rotation residual
 only) caps what any partition can reach (no cell bound may exceed the smallest centre
 outside count, nor go below the largest centre inside count), so only the cells whose
@@ -70,7 +71,7 @@ CELL_HALF_M = 0.3
 #: cells are split down to this half side [m] (tolerance 0.053 m + the rotation residual)
 MIN_HALF_M = 0.0375
 #: at most this many cell tests per (subject, neighbour)
-MAX_EVALS = 200
+MAX_EVALS = 400
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,11 @@ def joint_evidence(subject: Subject, per_point: MatchEvidence, nb0: NeighbourDat
     bound = shift_bound(subject.points_m, victim_xyz, victim_sensor, nb0.sensor_xyz, nb_sensor, k_sigma)
     if not (bound.radius_m > 0.0 and math.isfinite(bound.radius_m) and math.isfinite(bound.rotation_m)):
         return per_point
-    half = min(max(bound.radius_m / 4.0, MIN_HALF_M), CELL_HALF_M)
+    # near j a cell's tolerance is an angle of j's beams (tol / d): past a few beam steps
+    # j's 3-D evidence has no window (visibility.BEAM_WINDOW); start at about one of them
+    d_j = float(np.hypot(*(bound.ref_xy - nb0.sensor_xyz[:2])))
+    step = max(nb0.sensor.azimuth_step_rad, nb0.sensor.elevation_step_rad)
+    half = min(max(min(bound.radius_m / 4.0, d_j * step), MIN_HALF_M), CELL_HALF_M)
     args = (bound, nb0, victim_xyz, victim_sensor, k_sigma)
     cells = _new_cells(subject, _cells(bound.radius_m, half), half, *args)
     evals = len(cells)

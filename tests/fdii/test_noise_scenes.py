@@ -50,14 +50,17 @@ def test_registration_names_the_attack_under_pose_noise(name: str, victim: str) 
 
 
 @pytest.mark.parametrize("name,victim", [("gen-neo-2024-0006", "A"), ("gen-pra-2024-0007-pra2", "A"),
-                                         ("gen-pra-2024-0013-pra2", "A")])
+                                         ("gen-pra-2024-0013-pra2", "A"), ("gen-neo-2024-0026", "A"),
+                                         ("gen-pra-2024-0040-pra2", "A")])
 def test_per_pose_counts_name_the_attack_under_pose_noise(name: str, victim: str) -> None:
     """Frames where the pair's per-point bound swallowed the neighbour's evidence: NEO read
     NONE (the fake's points all within 1.2 m + yaw of another area or of a column something
     stopped), PRA2 read PRA3 (the partly seen spoof area all within the bound of the hidden
     pedestrian's shadow, the best neighbour not registered). Judged per relative pose for the
     whole subject (services.fdii.pose_hypotheses), every frame names the attack of the ground
-    truth."""
+    truth. gen-neo-2024-0026 (UNVERIFIED) and gen-pra-2024-0040-pra2 (PRA3) needed the first
+    cells near the neighbour to be about one of its beam steps wide (coarser cells left its
+    3-D beam test no window)."""
     sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
     res = run_inprocess(sc)
     got = [rep.attack_class for rep in res.reports[victim]]
