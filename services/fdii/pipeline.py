@@ -15,7 +15,7 @@ from services.fdii.config import FdiiConfig
 from services.fdii.decision import (Decision, box_outcome, decide_box, decide_residual, frame_class, has_view,
                                    sees_surface)
 from services.fdii.neighbour import NeighbourData, NeighbourView, prepare_neighbours
-from services.fdii.pose_hypotheses import joint_evidence
+from services.fdii.pose_hypotheses import Budget, joint_evidence
 from services.fdii.registration import Registration, register_view, stated_bounds, victim_cloud
 from services.fdii.report import build_report, explained_verdict, verdict_of
 from services.fdii.scan_match import Subject, beam_evidence, scan_match_many
@@ -282,8 +282,11 @@ def _joint_evidence(ev: dict, loose: list[tuple[NeighbourView, NeighbourData]], 
     decision it can change: counts per relative pose only add outside and take away
     inside, so a box already FAKE, or one that a neighbour's own returns on it keep real
     (its per-point counts contradict any fake: decide_box), and a residual cluster already
-    PRA1 or below the detector's count prior are left as they are. Only subjects within
-    j's range (+ the bound) are judged."""
+    PRA1 or below the detector's count prior are left as they are, and so is a residual
+    cluster for a neighbour whose own returns lie on its footprint (the witness count: a real
+    object there; kept as a veto, so no bound error can turn it into an attack). Only
+    subjects within j's range (+ the bound) are judged, within the frame's budget of shifted
+    points (pose_hypotheses.FRAME_BUDGET_POINTS; a pair over it keeps its per-point counts)."""
     pc = config.perception
     ids = [nb.vehicle_id for _, nb in loose]
     all_ids = list(ev)
@@ -306,6 +309,7 @@ def _joint_evidence(ev: dict, loose: list[tuple[NeighbourView, NeighbourData]], 
     if not todo:
         return
     exact = prepare_neighbours([exact_view(v) for v, _ in loose], p, roi, static_map, known_all, pc)
+    budget = Budget()
     for vid, (view, nb), nb0 in zip(ids, loose, exact):
         areas_box = [a for a in nb0.areas if not (a.tag == "body" and a.index == victim_body)]
         row = ev[vid]
@@ -313,9 +317,12 @@ def _joint_evidence(ev: dict, loose: list[tuple[NeighbourView, NeighbourData]], 
             d = float(np.hypot(*(q[:, :2].mean(axis=0) - nb0.sensor_xyz[:2])))
             if d > nb.sensor.max_range_m + 10.0:
                 continue
+            if not is_box and row[k].witness >= max(config.min_evidence_points, 1):
+                continue
             depth = float(np.hypot(*(q[:, :2].max(axis=0) - q[:, :2].min(axis=0))))
             subj = Subject(q, areas_box if is_box else nb0.areas, depth, is_box, None, None)
-            row[k] = joint_evidence(subj, row[k], nb0, p.sensor_xyz, pair[vid], nb.sensor, pc.k_sigma)
+            row[k] = joint_evidence(subj, row[k], nb0, p.sensor_xyz, pair[vid], nb.sensor, pc.k_sigma,
+                                    budget=budget)
 
 
 def register_neighbours(victim: NeighbourView, neighbours: list[NeighbourView], config: FdiiConfig,

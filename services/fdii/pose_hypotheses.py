@@ -72,6 +72,27 @@ CELL_HALF_M = 0.3
 MIN_HALF_M = 0.0375
 #: at most this many cell tests per (subject, neighbour)
 MAX_EVALS = 400
+#: at most this many first cells (the first grid is coarsened to fit: sound, only weaker)
+MAX_FIRST_CELLS = 100
+#: per frame, at most this many shifted subject points over all (subject, neighbour) pairs:
+#: each cell test is one shifted copy of the subject, with its centre test two. A pair that
+#: would exceed it keeps its per-point counts (sound: only weaker); a 10 Hz vehicle keeps
+#: its deadline
+FRAME_BUDGET_POINTS = 200_000
+
+
+class Budget:
+    """What is left of a frame's ``FRAME_BUDGET_POINTS`` (shifted points)."""
+
+    def __init__(self, points: int | None = None) -> None:
+        self.left = FRAME_BUDGET_POINTS if points is None else int(points)
+
+    def take(self, points: int) -> bool:
+        """Spend ``points`` if that many are left (else spend nothing and say no)."""
+        if points > self.left:
+            return False
+        self.left -= points
+        return True
 
 
 @dataclass(frozen=True)
@@ -161,7 +182,7 @@ def _new_cells(subject: Subject, centres: np.ndarray, half_m: float, bound: Shif
 
 def joint_evidence(subject: Subject, per_point: MatchEvidence, nb0: NeighbourData, victim_xyz: np.ndarray,
                    victim_sensor: SensorModel, nb_sensor: SensorModel, k_sigma: float,
-                   max_evals: int = MAX_EVALS) -> MatchEvidence:
+                   max_evals: int = MAX_EVALS, budget: Budget | None = None) -> MatchEvidence:
     """The subject's evidence from j judged per relative pose (module docstring).
 
     ``subject``: as scan_match takes it, its ``areas`` from ``nb0`` (j's data in j's own
@@ -173,7 +194,12 @@ def joint_evidence(subject: Subject, per_point: MatchEvidence, nb0: NeighbourDat
     Branch and bound: a cell whose outside bound is below the smallest outside count at any
     cell centre may set the minimum and is split (the outside bound first, then the inside
     bound the same way), until the cells are ``MIN_HALF_M`` or ``max_evals`` cells were
-    tested; the bounds are sound at every step (the cells always cover the disc)."""
+    tested; the bounds are sound at every step (the cells always cover the disc).
+
+    The first grid has at most ``MAX_FIRST_CELLS`` cells (coarser first cells where the
+    bound is wide). ``budget``: the frame's shifted points left (:class:`Budget`); the pair
+    keeps ``per_point`` if its first grid does not fit, and splits no further once a split
+    would not fit. Stopping early is sound, only weaker."""
     n = int(subject.points_m.shape[0])
     if n == 0:
         return per_point
@@ -185,8 +211,14 @@ def joint_evidence(subject: Subject, per_point: MatchEvidence, nb0: NeighbourDat
     d_j = float(np.hypot(*(bound.ref_xy - nb0.sensor_xyz[:2])))
     step = max(nb0.sensor.azimuth_step_rad, nb0.sensor.elevation_step_rad)
     half = min(max(min(bound.radius_m / 4.0, d_j * step), MIN_HALF_M), CELL_HALF_M)
+    first = _cells(bound.radius_m, half)
+    while first.shape[0] > MAX_FIRST_CELLS:     # coarser first cells: sound, only weaker
+        half *= 1.25
+        first = _cells(bound.radius_m, half)
+    if budget is not None and not budget.take(2 * first.shape[0] * n):
+        return per_point
     args = (bound, nb0, victim_xyz, victim_sensor, k_sigma)
-    cells = _new_cells(subject, _cells(bound.radius_m, half), half, *args)
+    cells = _new_cells(subject, first, half, *args)
     evals = len(cells)
     while cells and evals < max_evals:
         o_top = min(c.at_centre[1] for c in cells)   # no partition lifts the outside bound above it
@@ -214,6 +246,8 @@ def joint_evidence(subject: Subject, per_point: MatchEvidence, nb0: NeighbourDat
             break
         chosen, h, kids = split
         new = np.concatenate(kids)
+        if budget is not None and not budget.take(2 * new.shape[0] * n):
+            break
         drop = set(chosen)
         cells = [c for k, c in enumerate(cells) if k not in drop] + _new_cells(subject, new, h / 2.0, *args)
         evals += new.shape[0]

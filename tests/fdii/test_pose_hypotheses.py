@@ -176,3 +176,35 @@ def test_shift_bound_is_the_pair_bound():
     d_a, d_j = math.hypot(10.0, 0.5), 10.0
     assert b.radius_m == pytest.approx(K * (2 * SIGMA_POS + SIGMA_YAW * (d_a + d_j)))
     assert b.rotation_m == pytest.approx(K * 2 * SIGMA_YAW * 0.5)
+
+
+def test_the_frame_budget_caps_the_work_and_an_empty_budget_keeps_the_per_point_counts(monkeypatch):
+    """The per-pose tests cost one shifted copy of the subject per cell test (two with the
+    centre's): a frame spends at most FRAME_BUDGET_POINTS of them, and a pair that no longer
+    fits keeps its per-point counts (sound: only weaker). The first grid has at most
+    MAX_FIRST_CELLS cells, however wide the bound and however near the neighbour."""
+    import services.fdii.pose_hypotheses as ph
+
+    for radius in (0.3, 0.7, 1.2, 1.65):
+        half = ph.MIN_HALF_M
+        first = ph._cells(radius, half)
+        while first.shape[0] > ph.MAX_FIRST_CELLS:
+            half *= 1.25
+            first = ph._cells(radius, half)
+        assert first.shape[0] <= ph.MAX_FIRST_CELLS
+    spent = []
+    real_take = ph.Budget.take
+
+    def take(self, points):  # noqa: ANN001, ANN202
+        ok = real_take(self, points)
+        spent.append((ok, points, self.left))
+        return ok
+
+    monkeypatch.setattr(ph.Budget, "take", take)
+    va, vj = _fake_beside_a_car(0.0, -3.2, -0.5, (0.0, -0.35, 0.0), (0.0, 0.35, 0.0))
+    assert run_fdii(va, [vj], FdiiConfig(), None, 0, 0).attack_class == "NEO"
+    assert spent and sum(p for ok, p, _ in spent if ok) <= ph.FRAME_BUDGET_POINTS
+    monkeypatch.setattr(ph, "FRAME_BUDGET_POINTS", 0)     # nothing left: the per-point counts (NONE)
+    spent.clear()
+    assert run_fdii(va, [vj], FdiiConfig(), None, 0, 0).attack_class == "NONE"
+    assert spent and not any(ok for ok, _, _ in spent)
