@@ -19,6 +19,16 @@ SCENES = Path(__file__).resolve().parent / "noise_scenes"
 ATTACKS = {"NEO", "PRA1", "PRA2", "PRA3"}
 
 
+def _assert_victim_named_every_frame(name: str, victim: str) -> None:
+    """Under pose0.2_lat100, every frame of ``victim`` reads the class of the ground truth."""
+    sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
+    res = run_inprocess(sc)
+    got = [rep.attack_class for rep in res.reports[victim]]
+    want = [next(t for t in res.truth if t.vehicles and t.vehicles[victim].seq == rep.seq).vehicles[victim].label
+            for rep in res.reports[victim]]
+    assert got == want
+
+
 @pytest.mark.parametrize("name", ["gen-neo-2024-0000", "gen-ao-2024-0001", "gen-none-2024-0005"])
 def test_attack_free_frames_under_pose_noise_are_no_attack(name: str) -> None:
     sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
@@ -41,12 +51,7 @@ def test_registration_names_the_attack_under_pose_noise(name: str, victim: str) 
     default map's walls fixed the lateral direction (registration.wall_pins): the key
     neighbour sees one face of the victim's car and shares only walls with it along the
     other direction."""
-    sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
-    res = run_inprocess(sc)
-    got = [rep.attack_class for rep in res.reports[victim]]
-    want = [next(t for t in res.truth if t.vehicles and t.vehicles[victim].seq == rep.seq).vehicles[victim].label
-            for rep in res.reports[victim]]
-    assert got == want
+    _assert_victim_named_every_frame(name, victim)
 
 
 @pytest.mark.parametrize("name,victim", [("gen-neo-2024-0006", "A"), ("gen-pra-2024-0007-pra2", "A"),
@@ -61,9 +66,4 @@ def test_per_pose_counts_name_the_attack_under_pose_noise(name: str, victim: str
     truth. gen-neo-2024-0026 (UNVERIFIED) and gen-pra-2024-0040-pra2 (PRA3) needed the first
     cells near the neighbour to be about one of its beam steps wide (coarser cells left its
     3-D beam test no window)."""
-    sc = with_noise(load_scenario(SCENES / f"{name}.yaml"), "pose0.2_lat100")
-    res = run_inprocess(sc)
-    got = [rep.attack_class for rep in res.reports[victim]]
-    want = [next(t for t in res.truth if t.vehicles and t.vehicles[victim].seq == rep.seq).vehicles[victim].label
-            for rep in res.reports[victim]]
-    assert got == want
+    _assert_victim_named_every_frame(name, victim)
