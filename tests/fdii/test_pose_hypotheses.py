@@ -208,3 +208,58 @@ def test_the_frame_budget_caps_the_work_and_an_empty_budget_keeps_the_per_point_
     spent.clear()
     assert run_fdii(va, [vj], FdiiConfig(), None, 0, 0).attack_class == "NONE"
     assert spent and not any(ok for ok, _, _ in spent)
+
+
+def _bound_violations(trials: int, seed: int = 1) -> tuple[int, int]:
+    """(subjects, subjects whose per-pose counts do not bound the counts at the true relative
+    pose) over ``trials`` streets of a thin pole and a long box that j sees partly (mixed
+    counts at the true pose), both vehicles' poses off by random errors within 3 sigma, each
+    subject read as a box and as a residual cluster (a review's harness, made a test)."""
+    rng = np.random.default_rng(seed)
+    pc = FdiiConfig().perception
+    n = bad = 0
+    for trial in range(trials):
+        x, py, pr, length = rng.uniform(10, 18), rng.uniform(-1.5, 1.5), rng.uniform(0.2, 0.4), rng.uniform(3, 9)
+        objs = [ground(), cylinder(x, py, pr, 1.7), box(x + 3, py - 3, length, 0.5, 1.5, rng.uniform(-0.5, 0.5))]
+        a_true, j_true = (0.0, 0.0, 1.8, 0.0), (rng.uniform(18, 34), rng.uniform(-3, 3), 1.8, math.pi)
+        e_a = _err(rng.uniform(0, 1), rng.uniform(0, 2 * math.pi), rng.uniform(-1, 1))
+        e_j = _err(rng.uniform(0, 1), rng.uniform(0, 2 * math.pi), rng.uniform(-1, 1))
+        va, vj = _views(objs, objs, a_true, j_true, e_a, e_j, seed=trial)
+        true_pts = observe_above(va.ranges_m, va.extra_points_m, va.sensor, Pose(*a_true), 0.2).points_m
+        pts_all = _victim_points(va)
+        p = perceive(va.ranges_m, va.extra_points_m, va.sensor, va.pose, None, pc)
+        roi = [np.array([[x - 10, -10.0], [x + 10, -10.0], [x + 10, 10.0], [x - 10, 10.0]])]
+        nb, = prepare_neighbours([vj], p, roi, None, [], pc)
+        nb0, = prepare_neighbours([exact_view(vj)], p, roi, None, [], pc)
+        vt = _true_frame_view(replace(exact_view(vj), pose=Pose(*j_true[:3], j_true[3])), a_true, va.pose)
+        nbt, = prepare_neighbours([vt], p, roi, None, [], pc)
+        exact_a = replace(va.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+        masks = [np.hypot(true_pts[:, 0] - x, true_pts[:, 1] - py) <= pr + 0.15,
+                 (np.abs(true_pts[:, 0] - (x + 3)) <= length / 2 + 0.6)
+                 & (np.abs(true_pts[:, 1] - (py - 3)) <= 0.85 + length / 4)]
+        for mask in masks:
+            pts = pts_all[mask]
+            if pts.shape[0] < 8:
+                continue
+            depth = float(np.hypot(*(pts[:, :2].max(axis=0) - pts[:, :2].min(axis=0))))
+            for as_box in (True, False):
+                pp = scan_match(pts, nb, nb.areas, p.sensor_xyz, va.sensor, K, depth, as_box, None)
+                ev = joint_evidence(Subject(pts, nb0.areas, depth, as_box), pp, nb0, p.sensor_xyz, va.sensor,
+                                    vj.sensor, K)
+                at = scan_match(pts, nbt, nbt.areas, p.sensor_xyz, exact_a, K, depth, as_box, None)
+                n += 1
+                bad += ev.outside > at.outside or ev.inside < at.inside
+    return n, bad
+
+
+def test_the_per_pose_bounds_hold_on_partly_seen_subjects_and_a_broken_grid_is_caught(monkeypatch):
+    """The bound claim on subjects with mixed counts at the true pose, where a wrong bound
+    shows (the hypothesis test above has its subjects wholly outside or inside). The same
+    streets with the cells cut to the one at the origin (no cover of the bound's disc) break
+    it: the test can fail."""
+    import services.fdii.pose_hypotheses as ph
+
+    n, bad = _bound_violations(8)
+    assert n >= 20 and bad == 0
+    monkeypatch.setattr(ph, "_cells", lambda radius_m, half_m: np.zeros((1, 2)))
+    assert _bound_violations(8)[1] > 0
