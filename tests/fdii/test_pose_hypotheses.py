@@ -75,6 +75,19 @@ def _true_frame_view(v: NeighbourView, a_true, a_believed: Pose) -> NeighbourVie
                                 v.pose.yaw_rad + dth))
 
 
+def _pair(va: NeighbourView, vj: NeighbourView, a_true, j_true, x: float, half_m: float, pc):  # noqa: ANN001, ANN202
+    """The victim's perception and j's data three ways for an ROI of +-``half_m`` around x: as
+    the scan match gets it (stated bounds), exact in j's frame (the per-pose tests), and at
+    the true relative pose (what the bounds must hold); plus the victim's exact sensor."""
+    p = perceive(va.ranges_m, va.extra_points_m, va.sensor, va.pose, None, pc)
+    roi = [np.array([[x - half_m, -half_m], [x + half_m, -half_m], [x + half_m, half_m], [x - half_m, half_m]])]
+    nb, = prepare_neighbours([vj], p, roi, None, [], pc)
+    nb0, = prepare_neighbours([exact_view(vj)], p, roi, None, [], pc)
+    vt = _true_frame_view(replace(exact_view(vj), pose=Pose(*j_true[:3], j_true[3])), a_true, va.pose)
+    nbt, = prepare_neighbours([vt], p, roi, None, [], pc)
+    return p, nb, nb0, nbt, replace(va.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.floats(-4.0, -2.2), st.floats(0.3, 0.9), st.floats(10.0, 18.0), st.floats(-0.8, 0.8), st.floats(18.0, 34.0),
        st.floats(0.0, 1.0), st.floats(0.0, 2 * math.pi), st.floats(-1.0, 1.0),
@@ -99,13 +112,7 @@ def test_per_pose_counts_bound_the_true_relative_pose(car_y, fake_r, x, fake_y, 
     on_car = (np.abs(true_pts[:, 0] - x) <= 2.2) & (np.abs(true_pts[:, 1] - car_y) <= 1.0)
     cfg = FdiiConfig()
     pc = cfg.perception
-    p = perceive(va.ranges_m, va.extra_points_m, va.sensor, va.pose, None, pc)
-    roi = [np.array([[x - 8, -8.0], [x + 8, -8.0], [x + 8, 8.0], [x - 8, 8.0]])]
-    nb, = prepare_neighbours([vj], p, roi, None, [], pc)
-    nb0, = prepare_neighbours([exact_view(vj)], p, roi, None, [], pc)
-    vt = _true_frame_view(replace(exact_view(vj), pose=Pose(*j_true[:3], j_true[3])), a_true, va.pose)
-    nbt, = prepare_neighbours([vt], p, roi, None, [], pc)
-    exact_a = replace(va.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+    p, nb, nb0, nbt, exact_a = _pair(va, vj, a_true, j_true, x, 8.0, pc)
     xyz = p.sensor_xyz
     for real, mask in ((False, on_fake), (True, on_car)):
         pts = pts_all[mask]
@@ -227,13 +234,7 @@ def _bound_violations(trials: int, seed: int = 1) -> tuple[int, int]:
         va, vj = _views(objs, objs, a_true, j_true, e_a, e_j, seed=trial)
         true_pts = observe_above(va.ranges_m, va.extra_points_m, va.sensor, Pose(*a_true), 0.2).points_m
         pts_all = _victim_points(va)
-        p = perceive(va.ranges_m, va.extra_points_m, va.sensor, va.pose, None, pc)
-        roi = [np.array([[x - 10, -10.0], [x + 10, -10.0], [x + 10, 10.0], [x - 10, 10.0]])]
-        nb, = prepare_neighbours([vj], p, roi, None, [], pc)
-        nb0, = prepare_neighbours([exact_view(vj)], p, roi, None, [], pc)
-        vt = _true_frame_view(replace(exact_view(vj), pose=Pose(*j_true[:3], j_true[3])), a_true, va.pose)
-        nbt, = prepare_neighbours([vt], p, roi, None, [], pc)
-        exact_a = replace(va.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+        p, nb, nb0, nbt, exact_a = _pair(va, vj, a_true, j_true, x, 10.0, pc)
         masks = [np.hypot(true_pts[:, 0] - x, true_pts[:, 1] - py) <= pr + 0.15,
                  (np.abs(true_pts[:, 0] - (x + 3)) <= length / 2 + 0.6)
                  & (np.abs(true_pts[:, 1] - (py - 3)) <= 0.85 + length / 4)]
