@@ -10,7 +10,7 @@ paper (section 3.A) and its noise bound zeta_n and resolution (for zeta_h, secti
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -137,6 +137,10 @@ class SensorModel:
         n = self.columns if column_count is None else column_count
         c = (column_start + np.arange(n)) % self.columns
         return self.azimuth_start_rad + c * self.azimuth_step_rad
+
+    def without_pose_error(self) -> "SensorModel":
+        """The same sensor with no stated pose error (data taken as exact in its frame)."""
+        return replace(self, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
 
     @property
     def elevation_step_rad(self) -> float:

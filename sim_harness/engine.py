@@ -229,8 +229,8 @@ class Simulation:
                 info["ao_returns_above_ground"] = n_ao
             if active and a.kind == "AO" and per_obj.get(AO_NAME, 0) > 0:
                 # the victim's detector runs on its scan in its own frame (exact, no stated error)
-                exact = dataclasses.replace(msg.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
-                info["ao_check"], detail = T.ao_detector_check(ranges, extra, exact, msg.ego_pose, self.sim_map,
+                info["ao_check"], detail = T.ao_detector_check(ranges, extra, msg.sensor.without_pose_error(),
+                                                               msg.ego_pose, self.sim_map,
                                                                footprints[AO_NAME])
                 resolvable = n_ao >= T.ao_min_returns()   # else below the detector's resolution
                 if v.id == a.victim:

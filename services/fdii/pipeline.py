@@ -269,7 +269,7 @@ def exact_view(view: NeighbourView) -> NeighbourView:
     s = view.sensor
     mp = view.map_pose_stddev if view.map_pose_stddev is not None else \
         (s.pose_position_stddev_m, s.pose_yaw_stddev_rad)
-    return replace(view, sensor=replace(s, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0),
+    return replace(view, sensor=s.without_pose_error(),
                    map_pose_stddev=mp)
 
 
@@ -310,7 +310,7 @@ def _joint_evidence(ev: dict, loose: list[tuple[NeighbourView, NeighbourData]], 
         return
     exact = prepare_neighbours([exact_view(v) for v, _ in loose], p, roi, static_map, known_all, pc)
     budget = Budget()
-    for vid, (view, nb), nb0 in zip(ids, loose, exact):
+    for vid, (_, nb), nb0 in zip(ids, loose, exact):
         areas_box = [a for a in nb0.areas if not (a.tag == "body" and a.index == victim_body)]
         row = ev[vid]
         for k, q, is_box in todo:
@@ -408,7 +408,7 @@ def run_fdii(victim: NeighbourView, neighbours: list[NeighbourView], config: Fdi
     passed = {}
     # a registered neighbour is in the victim's frame: its sensor's sigmas are the relative
     # ones, and the victim's own pose bound does not enter the pair's tests
-    exact = replace(p.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
+    exact = p.sensor.without_pose_error()
     pair = {nb.vehicle_id: exact if nb.vehicle_id in registered else p.sensor for nb in nbs}
     for nb in nbs:
         ev = beam_evidence(allp, nb, p.sensor_xyz, pair[nb.vehicle_id], pc.k_sigma)

@@ -273,13 +273,12 @@ class VehicleBrain:
         allows (k sigma plus ``EGO_SLACK_M``): the two frames would then disagree, e.g. a
         harness that mixes up vehicles. The own frame is still used: it is the frame of the
         state the controller steers by."""
-        s = shared.sensor
-        bound = self.fdii.config.perception.k_sigma * s.pose_position_stddev_m + EGO_SLACK_M
-        if math.hypot(own.pose.x_m - shared.pose.x_m, own.pose.y_m - shared.pose.y_m) > bound:
+        bound = self.fdii.config.perception.k_sigma * shared.sensor.pose_position_stddev_m + EGO_SLACK_M
+        d = math.hypot(own.pose.x_m - shared.pose.x_m, own.pose.y_m - shared.pose.y_m)
+        if d > bound:
             self.counters["ego_pose_far_from_shared"] += 1
             if self.counters["ego_pose_far_from_shared"] == 1:
-                log.warning("%s: ego pose %.2f m from the shared pose (stated 3-sigma %.2f m)", self.vehicle_id,
-                            math.hypot(own.pose.x_m - shared.pose.x_m, own.pose.y_m - shared.pose.y_m), bound)
+                log.warning("%s: ego pose %.2f m from the shared pose (bound %.2f m)", self.vehicle_id, d, bound)
 
     def _roi(self, occupied: OccupiedAreas, lidar: SimLidar | None = None, own: SimLidar | None = None
              ) -> tuple[float, float, float, float] | None:

@@ -79,5 +79,5 @@ def own_frame(lidar: SimLidar) -> SimLidar:
     c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)     # the body in the sensor's frame
     fx, fy = c * (b.x_m - p.x_m) + s * (b.y_m - p.y_m), -s * (b.x_m - p.x_m) + c * (b.y_m - p.y_m)
     body = compose_pose(Pose(e.x_m, e.y_m, b.z_m, e.yaw_rad), fx, fy, b.yaw_rad - p.yaw_rad)
-    exact = dataclasses.replace(lidar.sensor, pose_position_stddev_m=0.0, pose_yaw_stddev_rad=0.0)
-    return dataclasses.replace(lidar, pose=e, body_pose=body, sensor=exact, pose_lag_ns=0, odom_delta=None)
+    return dataclasses.replace(lidar, pose=e, body_pose=body, sensor=lidar.sensor.without_pose_error(), pose_lag_ns=0,
+                               odom_delta=None)
